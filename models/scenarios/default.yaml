@@ -1,0 +1,13 @@
+# The default scenario: a Panda at the origin, a table, 3 blue + 3 pink task blocks among 28 grey
+# distractors. Every key is optional; see teleop_drake/scenario.py for all of them and their units.
+name: default
+time_step: 0.002
+clutter:
+  num_distractors: 28
+  seeds: {"1": 101, "2": 202, "3": 303}
+control:
+  max_linear_speed: 0.15
+  max_angular_speed: 0.8
+  filter_time_constant: 0.05
+meshcat:
+  port: 7000

@@ -1,0 +1,187 @@
+"""The `teleop-drake` command line."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import time
+from dataclasses import dataclass
+
+from teleop_drake.scenario import CLUTTER_CONFIGS, ScenarioError, load_scenario
+
+log = logging.getLogger("teleop_drake")
+
+
+class UsageError(RuntimeError):
+    """A problem the user can fix; printed as one line, exit status 2."""
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = make_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    if not hasattr(args, "func"):
+        parser.print_help()
+        return 2
+    try:
+        return args.func(args)
+    except (UsageError, ScenarioError) as e:
+        print(f"teleop-drake: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("\nteleop-drake: stopped.", file=sys.stderr)
+        return 0
+
+
+def make_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="teleop-drake", description=__doc__)
+    commands = parser.add_subparsers(title="commands")
+    run = commands.add_parser("run", help="drive the Panda in Meshcat (or headless)")
+    run.add_argument("--scenario", default="default", help="a name in models/scenarios/ or a path")
+    run.add_argument("--config", default="1", choices=CLUTTER_CONFIGS, help="clutter configuration")
+    run.add_argument("--seed", type=int, default=None, help="seed for --config random")
+    run.add_argument(
+        "--input", default="auto",
+        help="auto | spacemouse | keyboard | scripted | replay:FILE (auto: SpaceMouse if present)",
+    )
+    run.add_argument("--headless", action="store_true", help="no browser; run as fast as possible")
+    run.add_argument("--duration", type=float, default=None, help="simulated seconds to run")
+    run.add_argument("--port", type=int, default=None, help="Meshcat port (default from scenario)")
+    run.add_argument("--record", default=None, metavar="FILE", help="record operator input")
+    run.set_defaults(func=run_command)
+    return parser
+
+
+@dataclass
+class InputChoice:
+    kind: str  # "spacemouse", "keyboard", "scripted", "replay"
+    replay_path: str | None = None
+    device: object = None  # an opened SpaceMouse
+
+
+def choose_input(spec: str, headless: bool) -> InputChoice:
+    from teleop_drake.inputs.spacemouse import SpaceMouseUnavailableError, open_spacemouse
+
+    if spec.startswith("replay:"):
+        return InputChoice("replay", replay_path=spec.split(":", 1)[1])
+    if spec in ("scripted", "keyboard"):
+        if spec == "keyboard" and headless:
+            raise UsageError("--input keyboard needs the browser; drop --headless, or use "
+                             "--input scripted or --input replay:FILE.")
+        return InputChoice(spec)
+    if spec == "spacemouse":
+        try:
+            return InputChoice("spacemouse", device=open_spacemouse())
+        except SpaceMouseUnavailableError as e:
+            raise UsageError(str(e)) from None
+    if spec == "auto":
+        try:
+            device = open_spacemouse()
+            print("teleop-drake: input: SpaceMouse found.", file=sys.stderr)
+            return InputChoice("spacemouse", device=device)
+        except SpaceMouseUnavailableError:
+            fallback = "scripted" if headless else "keyboard"
+            print(f"teleop-drake: input: no SpaceMouse found, using the {fallback}.",
+                  file=sys.stderr)
+            return InputChoice(fallback)
+    raise UsageError(
+        f"unknown --input '{spec}'; use auto, spacemouse, keyboard, scripted or replay:FILE."
+    )
+
+
+def make_source_factory(choice: InputChoice):
+    from teleop_drake.inputs.keyboard import KeyboardSource
+    from teleop_drake.inputs.replay import OperatorLogError, ReplaySource
+    from teleop_drake.inputs.scripted import ScriptedSource, demo_script
+    from teleop_drake.inputs.spacemouse import SpaceMouseReader, SpaceMouseSource
+
+    if choice.kind == "replay":  # load now, so a bad file fails before anything is built
+        try:
+            ReplaySource(choice.replay_path)
+        except OperatorLogError as e:
+            raise UsageError(str(e)) from None
+
+    def factory(scenario, meshcat):
+        period = scenario.control.period
+        i = scenario.input
+        if choice.kind == "scripted":
+            return ScriptedSource(demo_script, period)
+        if choice.kind == "replay":
+            return ReplaySource(choice.replay_path, period)
+        if choice.kind == "keyboard":
+            return KeyboardSource(meshcat, period, hold_time=i.keyboard_hold_time)
+        reader = SpaceMouseReader(poll_period=i.spacemouse_poll_period).start(choice.device)
+        return SpaceMouseSource(
+            reader, period, i.dead_band, i.linear_sensitivity, i.angular_sensitivity
+        )
+
+    return factory
+
+
+def start_meshcat(host: str, port: int):
+    from pydrake.geometry import Meshcat, MeshcatParams
+
+    try:
+        return Meshcat(MeshcatParams(host=host, port=port))
+    except RuntimeError as e:
+        raise UsageError(
+            f"Meshcat could not listen on port {port} ({e}); another session may be running. "
+            f"Stop it or pick another port, e.g. --port {port + 1}."
+        ) from None
+
+
+def run_command(args) -> int:
+    from teleop_drake.diagram import build_teleop, make_blocks
+
+    scenario = load_scenario(args.scenario)
+    if args.duration is not None and args.duration <= 0:
+        raise UsageError("--duration must be a positive number of seconds.")
+    if args.headless and args.duration is None:
+        raise UsageError("--headless needs --duration SECONDS.")
+    choice = choose_input(args.input, args.headless)
+    factory = make_source_factory(choice)
+    meshcat = None
+    if not args.headless:
+        meshcat = start_meshcat(scenario.meshcat.host, args.port or scenario.meshcat.port)
+
+    blocks = make_blocks(scenario, args.config, args.seed)
+    teleop = build_teleop(scenario, blocks, factory, meshcat, record_path=args.record)
+    simulator = teleop.create_simulator()
+    try:
+        if args.headless:
+            start = time.perf_counter()
+            simulator.AdvanceTo(args.duration)
+            wall = time.perf_counter() - start
+            print(f"real_time_rate={args.duration / wall:.3f} sim_seconds={args.duration:.3f}")
+            return 0
+        return run_interactive(teleop, simulator, args.duration, choice.kind)
+    finally:
+        reader = getattr(teleop.source, "reader", None)
+        if reader is not None:
+            reader.stop()
+
+
+def run_interactive(teleop, simulator, duration: float | None, input_kind: str) -> int:
+    meshcat = teleop.meshcat
+    meshcat.AddButton("Stop session", "Escape")
+    print(f"teleop-drake: Meshcat at {meshcat.web_url()} — open it in a browser.", file=sys.stderr)
+    if input_kind == "keyboard":
+        print("teleop-drake: keyboard: click the Meshcat page, then W/S A/D R/F move, "
+              "I/K U/O J/L rotate, G gripper, Space assist, V view, H home, Esc stop.",
+              file=sys.stderr)
+    print("teleop-drake: Ctrl-C or the 'Stop session' button ends the session.", file=sys.stderr)
+    simulator.set_target_realtime_rate(1.0)
+    context = simulator.get_context()
+    while meshcat.GetButtonClicks("Stop session") == 0:
+        if duration is not None and context.get_time() >= duration:
+            break
+        simulator.AdvanceTo(context.get_time() + 0.1)
+    rate = simulator.get_actual_realtime_rate()
+    print(f"teleop-drake: session ended at t={context.get_time():.1f} s "
+          f"(real-time rate {rate:.2f}).", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,128 @@
+"""TwistIntegrator: operator twist -> gripper pose goal, plus the view/control-frame and home modes."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.framework import LeafSystem
+
+from teleop_drake import se3
+from teleop_drake.inputs.base import NUM_BUTTONS, Button
+from teleop_drake.se3 import pose_to_vector, vector_to_pose
+
+WORKSPACE_VIEW, WRIST_VIEW = 0.0, 1.0
+
+# Device axes (x right, y forward, z up) in the frame the operator looks through.
+# Workspace camera behind the robot looking along +x_W: right = -y_W, forward = +x_W, up = +z_W.
+R_WD_WORKSPACE = RotationMatrix(np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]))
+# Wrist camera looking along the approach axis z_G, image-up along x_G: right = +y_G,
+# forward (push) = +z_G, up = +x_G.
+R_GD_WRIST = RotationMatrix(np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]))
+
+
+def rising(buttons, previous, button: Button) -> bool:
+    return buttons[button] > 0.5 and previous[button] <= 0.5
+
+
+class TwistIntegrator(LeafSystem):
+    """Integrates the operator's twist over a fixed step into a gripper pose goal X_WG_goal.
+
+    The twist (device frame, normalised) is scaled to `max_linear_speed` / `max_angular_speed` and
+    expressed in the world frame (workspace view) or the gripper frame (wrist view); "swap view"
+    toggles which, and the `view` output tells the camera. The goal may run ahead of the measured
+    gripper pose by at most `max_lead_distance` / `max_lead_angle`, so it never winds up while the
+    arm is blocked. "Home" glides the goal back to `X_WG_home` at `home_speed` until it arrives or
+    the operator moves. Rotations are applied about the gripper origin.
+
+    Input ports:
+        twist (6), buttons (4): the operator contract.
+        X_WG_measured (AbstractValue[RigidTransform]).
+    Output ports:
+        X_WG_goal (AbstractValue[RigidTransform]).
+        view (1): 0 workspace view (world frame control), 1 wrist view (gripper frame control).
+        homing (1): 1 while gliding home.
+    State (discrete): goal [p_WG (3), quaternion wxyz (4)], modes [view, homing],
+        previous buttons (4).
+    """
+
+    def __init__(
+        self,
+        period: float,
+        X_WG_home: RigidTransform,
+        max_linear_speed: float = 0.15,
+        max_angular_speed: float = 0.8,
+        max_lead_distance: float = 0.05,
+        max_lead_angle: float = 0.35,
+        home_speed: float = 0.15,
+        start_view: float = WORKSPACE_VIEW,
+    ):
+        super().__init__()
+        self._period = period
+        self._X_WG_home = X_WG_home
+        self._scale = np.array([max_angular_speed] * 3 + [max_linear_speed] * 3)
+        self._max_lead = (max_lead_distance, max_lead_angle)
+        self._home_step = (home_speed * period, home_speed / 0.15 * 0.8 * period)
+        self.DeclareVectorInputPort("twist", 6)
+        self.DeclareVectorInputPort("buttons", NUM_BUTTONS)
+        self.DeclareAbstractInputPort("X_WG_measured", AbstractValue.Make(RigidTransform()))
+        self._goal = self.DeclareDiscreteState(pose_to_vector(X_WG_home))
+        self._modes = self.DeclareDiscreteState([start_view, 0.0])
+        self._previous = self.DeclareDiscreteState(NUM_BUTTONS)
+        self.DeclareAbstractOutputPort(
+            "X_WG_goal", lambda: AbstractValue.Make(RigidTransform()), self._calc_goal,
+            prerequisites_of_calc={self.discrete_state_ticket(self._goal)},
+        )
+        self.DeclareVectorOutputPort(
+            "view", 1, lambda c, out: out.SetAtIndex(0, c.get_discrete_state(self._modes)[0]),
+            prerequisites_of_calc={self.discrete_state_ticket(self._modes)},
+        )
+        self.DeclareVectorOutputPort(
+            "homing", 1, lambda c, out: out.SetAtIndex(0, c.get_discrete_state(self._modes)[1]),
+            prerequisites_of_calc={self.discrete_state_ticket(self._modes)},
+        )
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+
+    def set_goal(self, context, X_WG: RigidTransform):
+        """Resets the goal (e.g. to the measured pose at the start of a session)."""
+        context.SetDiscreteState(self._goal, pose_to_vector(X_WG))
+
+    def _calc_goal(self, context, output):
+        output.set_value(vector_to_pose(context.get_discrete_state(self._goal).get_value()))
+
+    def _update(self, context, discrete_state):
+        twist = self.get_input_port(0).Eval(context)
+        buttons = self.get_input_port(1).Eval(context)
+        X_WG_measured = self.get_input_port(2).Eval(context)
+        previous = context.get_discrete_state(self._previous).get_value()
+        view, homing = context.get_discrete_state(self._modes).get_value()
+        X_WG_goal = vector_to_pose(context.get_discrete_state(self._goal).get_value())
+
+        if rising(buttons, previous, Button.VIEW):
+            view = WRIST_VIEW if view == WORKSPACE_VIEW else WORKSPACE_VIEW
+        if rising(buttons, previous, Button.HOME):
+            homing = 1.0
+        if np.any(twist != 0):
+            homing = 0.0  # the operator takes over at once
+
+        if homing:
+            X_WG_goal = se3.step_toward(X_WG_goal, self._X_WG_home, *self._home_step)
+            if se3.pose_distance(X_WG_goal, self._X_WG_home) < 1e-4:
+                homing = 0.0
+        else:
+            V = self._scale * twist * self._period  # [dtheta, dp] in device axes
+            R_WD = (
+                R_WD_WORKSPACE if view == WORKSPACE_VIEW
+                else X_WG_measured.rotation() @ R_GD_WRIST
+            )
+            dtheta_W, dp_W = R_WD @ V[:3], R_WD @ V[3:]
+            X_WG_goal = RigidTransform(
+                se3.rotation_exp(dtheta_W) @ X_WG_goal.rotation(),
+                X_WG_goal.translation() + dp_W,
+            )
+        X_WG_goal = se3.step_toward(X_WG_measured, X_WG_goal, *self._max_lead)
+
+        discrete_state.set_value(self._goal, pose_to_vector(X_WG_goal))
+        discrete_state.set_value(self._modes, [view, homing])
+        discrete_state.set_value(self._previous, buttons)
+

@@ -1,0 +1,197 @@
+"""Wires the teleoperation diagram from a scenario.
+
+ operator ──twist, buttons──► TwistIntegrator ──X_WG_goal──► SE3LowPassFilter ──► DiffIK ──q──►
+ StateInterpolator ──[q, v]──► PandaDesiredState ──► MultibodyPlant (PD position control)
+ operator ──buttons──► GripperCommand ──finger [q, v]──┘
+ MultibodyPlant ──body poses──► GripperPoseSensor ──X_WG──► TwistIntegrator (and the wrist camera)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import StateInterpolatorWithDiscreteDerivative
+
+from teleop_drake.control.diff_ik import make_arm_plant, make_diff_ik
+from teleop_drake.control.gripper import GripperCommand, GripperPoseSensor, PandaDesiredState
+from teleop_drake.control.se3_filter import SE3LowPassFilter
+from teleop_drake.control.twist_integrator import WORKSPACE_VIEW, WRIST_VIEW, TwistIntegrator
+from teleop_drake.inputs.base import OperatorSource
+from teleop_drake.scenario import Scenario
+from teleop_drake.scene import (
+    GRIPPER_FRAME,
+    BlockSpec,
+    Scene,
+    add_scene,
+    clutter_seed,
+    generate_blocks,
+    settle_blocks,
+)
+from teleop_drake.viz.cameras import ViewCamera
+
+SourceFactory = Callable[[Scenario, Meshcat | None], OperatorSource]
+
+
+@dataclass
+class Teleop:
+    """The built diagram and handles to its parts."""
+
+    diagram: Diagram
+    scenario: Scenario
+    scene: Scene
+    source: OperatorSource
+    integrator: TwistIntegrator
+    pose_filter: SE3LowPassFilter
+    diff_ik: object
+    gripper: GripperCommand
+    meshcat: Meshcat | None
+    q0: np.ndarray
+
+    @property
+    def plant(self):
+        return self.scene.plant
+
+    def create_simulator(self) -> Simulator:
+        """A Simulator whose context starts at the scenario's start posture with the goal, filter
+        and IK state all agreeing with it (so nothing jumps at t = 0)."""
+        simulator = Simulator(self.diagram)
+        self.reset(simulator.get_mutable_context())
+        simulator.Initialize()
+        return simulator
+
+    def reset(self, root_context):
+        plant_context = self.plant.GetMyMutableContextFromRoot(root_context)
+        open_width = self.scenario.robot.finger_open
+        self.plant.SetPositions(plant_context, self.scene.panda, [*self.q0, open_width, open_width])
+        X_WG = self.plant.CalcRelativeTransform(
+            plant_context, self.plant.world_frame(), self.scene.gripper_frame
+        )
+        self.integrator.set_goal(self.integrator.GetMyMutableContextFromRoot(root_context), X_WG)
+        self.pose_filter.set_pose(self.pose_filter.GetMyMutableContextFromRoot(root_context), X_WG)
+        self.diff_ik.SetPositions(self.diff_ik.GetMyMutableContextFromRoot(root_context), self.q0)
+        interpolator = self.diagram.GetSubsystemByName("arm_state_interpolator")
+        interpolator.set_initial_position(
+            interpolator.GetMyMutableContextFromRoot(root_context), self.q0
+        )
+
+    def X_WG(self, root_context):
+        plant_context = self.plant.GetMyContextFromRoot(root_context)
+        return self.plant.CalcRelativeTransform(
+            plant_context, self.plant.world_frame(), self.scene.gripper_frame
+        )
+
+
+def make_blocks(scenario: Scenario, config: str, random_seed: int | None = None) -> list[BlockSpec]:
+    """The settled blocks of clutter configuration `config` ("1", "2", "3" or "random")."""
+    seed = clutter_seed(scenario.clutter, config, random_seed)
+    return settle_blocks(scenario, generate_blocks(scenario.clutter, seed))
+
+
+def build_teleop(
+    scenario: Scenario,
+    blocks: list[BlockSpec],
+    make_source: SourceFactory,
+    meshcat: Meshcat | None = None,
+    record_path=None,
+) -> Teleop:
+    builder = DiagramBuilder()
+    scene = add_scene(builder, scenario, blocks)
+    plant = scene.plant
+    control = scenario.control
+    q0 = np.array(scenario.robot.q0)
+
+    arm_plant = make_arm_plant()
+    arm_context = arm_plant.CreateDefaultContext()
+    arm_plant.SetPositions(arm_context, q0)
+    X_WG_home = arm_plant.CalcRelativeTransform(
+        arm_context, arm_plant.world_frame(), arm_plant.GetFrameByName(GRIPPER_FRAME)
+    )
+
+    source = builder.AddNamedSystem("operator", make_source(scenario, meshcat))
+    integrator = builder.AddNamedSystem(
+        "twist_integrator",
+        TwistIntegrator(
+            control.period,
+            X_WG_home,
+            max_linear_speed=control.max_linear_speed,
+            max_angular_speed=control.max_angular_speed,
+            max_lead_distance=control.max_goal_lead_distance,
+            max_lead_angle=control.max_goal_lead_angle,
+            home_speed=control.home_speed,
+            start_view=WORKSPACE_VIEW if control.start_frame == "world" else WRIST_VIEW,
+        ),
+    )
+    pose_filter = builder.AddNamedSystem(
+        "pose_filter", SE3LowPassFilter(control.period, control.filter_time_constant, X_WG_home)
+    )
+    diff_ik = builder.AddNamedSystem(
+        "diff_ik", make_diff_ik(arm_plant, control.period, q0, control.joint_centering_gain)
+    )
+    interpolator = builder.AddNamedSystem(
+        "arm_state_interpolator",
+        StateInterpolatorWithDiscreteDerivative(7, control.period, suppress_initial_transient=True),
+    )
+    gripper = builder.AddNamedSystem(
+        "gripper",
+        GripperCommand(control.period, scenario.robot.finger_open, scenario.robot.finger_speed),
+    )
+    desired = builder.AddNamedSystem("panda_desired_state", PandaDesiredState())
+    sensor = builder.AddNamedSystem(
+        "gripper_pose_sensor", GripperPoseSensor(plant, scene.gripper_frame)
+    )
+
+    builder.Connect(source.GetOutputPort("twist"), integrator.GetInputPort("twist"))
+    builder.Connect(source.GetOutputPort("buttons"), integrator.GetInputPort("buttons"))
+    builder.Connect(source.GetOutputPort("buttons"), gripper.GetInputPort("buttons"))
+    builder.Connect(plant.get_body_poses_output_port(), sensor.GetInputPort("body_poses"))
+    builder.Connect(sensor.GetOutputPort("X_WG"), integrator.GetInputPort("X_WG_measured"))
+    if source.HasInputPort("X_WG"):  # a closed-loop scripted operator watches the gripper
+        builder.Connect(sensor.GetOutputPort("X_WG"), source.GetInputPort("X_WG"))
+    builder.Connect(integrator.GetOutputPort("X_WG_goal"), pose_filter.GetInputPort("X_in"))
+    builder.Connect(pose_filter.GetOutputPort("X_out"), diff_ik.GetInputPort("X_AE_desired"))
+    builder.Connect(diff_ik.GetOutputPort("joint_positions"), interpolator.get_input_port())
+    builder.Connect(interpolator.get_output_port(), desired.GetInputPort("arm_desired_state"))
+    builder.Connect(
+        gripper.GetOutputPort("finger_desired_state"), desired.GetInputPort("finger_desired_state")
+    )
+    builder.Connect(
+        desired.GetOutputPort("desired_state"), plant.get_desired_state_input_port(scene.panda)
+    )
+
+    if meshcat is not None:
+        params = MeshcatVisualizerParams(
+            role=Role.kIllustration, publish_period=scenario.meshcat.publish_period
+        )
+        MeshcatVisualizer.AddToBuilder(builder, scene.scene_graph, meshcat, params)
+        camera = builder.AddNamedSystem(
+            "view_camera",
+            ViewCamera(
+                meshcat,
+                scenario.meshcat.publish_period,
+                scenario.meshcat.workspace_camera_position,
+                scenario.meshcat.workspace_camera_target,
+            ),
+        )
+        builder.Connect(integrator.GetOutputPort("view"), camera.GetInputPort("view"))
+        builder.Connect(sensor.GetOutputPort("X_WG"), camera.GetInputPort("X_WG"))
+
+    if record_path is not None:
+        from teleop_drake.inputs.replay import OperatorRecorder
+
+        recorder = builder.AddNamedSystem(
+            "operator_recorder",
+            OperatorRecorder(record_path, control.period, {"scenario": scenario.name}),
+        )
+        builder.Connect(source.GetOutputPort("twist"), recorder.GetInputPort("twist"))
+        builder.Connect(source.GetOutputPort("buttons"), recorder.GetInputPort("buttons"))
+
+    diagram = builder.Build()
+    diagram.set_name("teleop")
+    return Teleop(
+        diagram, scenario, scene, source, integrator, pose_filter, diff_ik, gripper, meshcat, q0
+    )

@@ -1,0 +1,86 @@
+"""The port contract every operator source shares, and the sample clean-up they all apply.
+
+Every source outputs
+  - ``twist``: 6 numbers [wx, wy, wz, vx, vy, vz] in the *device* frame (x right, y forward, z up, as
+    pyspacemouse's HID_Z_UP), normalised to [-1, 1], dead band already applied;
+  - ``buttons``: 4 levels (1 held, 0 released), indexed by `Button`.
+so nothing downstream knows which device is in use. Sources hold their latest sample in declared
+discrete state, refreshed by a periodic update; the output calcs only copy that state.
+"""
+
+from __future__ import annotations
+
+import logging
+from enum import IntEnum
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+log = logging.getLogger(__name__)
+
+
+class Button(IntEnum):
+    ASSIST = 0  # held: drive to the suggestion
+    GRIPPER = 1  # press: toggle open/closed
+    VIEW = 2  # press: swap workspace/wrist view (the control frame follows)
+    HOME = 3  # press: return to the start posture
+
+
+NUM_BUTTONS = len(Button)
+
+
+def sanitize_twist(raw, dead_band: float) -> tuple[np.ndarray, bool]:
+    """Returns (twist, ok). Non-finite samples give zeros and ok=False; values are clipped to
+    [-1, 1]; each axis gets a dead band rescaled so the output is continuous at its edge."""
+    twist = np.asarray(raw, dtype=float).reshape(6)
+    if not np.all(np.isfinite(twist)):
+        return np.zeros(6), False
+    twist = np.clip(twist, -1.0, 1.0)
+    magnitude = np.maximum(np.abs(twist) - dead_band, 0.0) / (1.0 - dead_band)
+    return np.sign(twist) * magnitude, True
+
+
+class OperatorSource(LeafSystem):
+    """Base of all operator sources.
+
+    Output ports: ``twist`` (6), ``buttons`` (4); see the module docstring.
+    Subclasses implement `read(context, discrete_state) -> (twist_raw, buttons)`, called every
+    `period` (a subclass may keep its own declared state in `discrete_state`); the result is
+    sanitised (NaN rejected, clipped, dead band) and stored in discrete state.
+    """
+
+    def __init__(self, period: float, dead_band: float):
+        super().__init__()
+        self._dead_band = dead_band
+        self._twist = self.DeclareDiscreteState(6)
+        self._buttons = self.DeclareDiscreteState(NUM_BUTTONS)
+        self._rejected = self.DeclareDiscreteState(1)  # count of non-finite samples
+        self.DeclareStateOutputPort("twist", self._twist)
+        self.DeclareStateOutputPort("buttons", self._buttons)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+
+    def read(self, context, discrete_state) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+    def _update(self, context, discrete_state):
+        raw, buttons = self.read(context, discrete_state)
+        twist, ok = sanitize_twist(raw, self._dead_band)
+        rejected = context.get_discrete_state(self._rejected).GetAtIndex(0)
+        if not ok:
+            if rejected == 0:
+                log.warning("%s: non-finite input %s rejected; holding still.",
+                            self.GetSystemName(), raw)
+            discrete_state.set_value(self._rejected, [rejected + 1])
+        buttons = np.asarray(buttons, dtype=float).reshape(NUM_BUTTONS)
+        buttons = np.where(np.isfinite(buttons) & (buttons > 0.5), 1.0, 0.0)
+        discrete_state.set_value(self._twist, twist)
+        discrete_state.set_value(self._buttons, buttons)
+
+    def rejected_count(self, context) -> int:
+        """How many samples were rejected as non-finite (for diagnostics and tests)."""
+        return int(context.get_discrete_state(self._rejected).GetAtIndex(0))
+
+
+def zero_sample() -> tuple[np.ndarray, np.ndarray]:
+    return np.zeros(6), np.zeros(NUM_BUTTONS)
+

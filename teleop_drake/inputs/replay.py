@@ -1,0 +1,104 @@
+"""Recording operator input to a JSON Lines file, and playing it back as an operator source.
+
+The file's first line is a header {"format": "teleop_drake.operator_log", "version": 1, ...}; each
+further line is one sample {"t": seconds, "twist": [6], "buttons": [4]}. Lines are flushed as they
+are written, so a crash loses at most the last sample period.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from teleop_drake.inputs.base import NUM_BUTTONS, OperatorSource
+
+FORMAT = "teleop_drake.operator_log"
+
+
+class OperatorLogError(ValueError):
+    pass
+
+
+def load_operator_log(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Returns (times, twists, buttons) arrays from an operator log file."""
+    path = Path(path)
+    if not path.is_file():
+        raise OperatorLogError(f"Operator log '{path}' does not exist.")
+    lines = path.read_text().splitlines()
+    try:
+        header = json.loads(lines[0]) if lines else {}
+    except json.JSONDecodeError:
+        header = {}
+    if header.get("format") != FORMAT:
+        raise OperatorLogError(
+            f"'{path}' is not an operator log (its first line must be a {FORMAT} header); "
+            "record one with `teleop-drake run --record FILE`."
+        )
+    times, twists, buttons = [], [], []
+    for number, line in enumerate(lines[1:], start=2):
+        if not line.strip():
+            continue
+        try:
+            sample = json.loads(line)
+            times.append(float(sample["t"]))
+            twists.append(np.asarray(sample["twist"], dtype=float).reshape(6))
+            buttons.append(np.asarray(sample["buttons"], dtype=float).reshape(NUM_BUTTONS))
+        except (json.JSONDecodeError, KeyError, ValueError, TypeError) as e:
+            if number == len(lines):  # a torn last line from a crash: keep what came before
+                break
+            raise OperatorLogError(f"{path}:{number}: bad sample ({e}).") from None
+    if not times:
+        raise OperatorLogError(f"Operator log '{path}' has no samples.")
+    return np.array(times), np.array(twists), np.array(buttons)
+
+
+class ReplaySource(OperatorSource):
+    """Plays back an operator log (zero-order hold; zeros after the last sample).
+
+    Output ports: ``twist`` (6), ``buttons`` (4) — the shared operator contract.
+    """
+
+    def __init__(self, path, period: float = 0.01):
+        super().__init__(period, dead_band=0.0)  # the log holds already-cleaned samples
+        self._times, self._twists, self._buttons_log = load_operator_log(path)
+
+    @property
+    def duration(self) -> float:
+        return float(self._times[-1])
+
+    def read(self, context, discrete_state):
+        t = context.get_time()
+        i = int(np.searchsorted(self._times, t + 1e-9, side="right")) - 1
+        if i < 0 or t > self._times[-1] + 1e-9:
+            return np.zeros(6), np.zeros(NUM_BUTTONS)
+        return self._twists[i], self._buttons_log[i]
+
+
+class OperatorRecorder(LeafSystem):
+    """Writes the operator contract to an operator log every `period` (a publish event).
+
+    Input ports: ``twist`` (6), ``buttons`` (4).
+    """
+
+    def __init__(self, path, period: float = 0.01, metadata: dict | None = None):
+        super().__init__()
+        self.DeclareVectorInputPort("twist", 6)
+        self.DeclareVectorInputPort("buttons", NUM_BUTTONS)
+        self._file = open(path, "w", buffering=1)  # line buffered: each sample hits the OS
+        header = {"format": FORMAT, "version": 1, "period": period, **(metadata or {})}
+        self._file.write(json.dumps(header) + "\n")
+        self.DeclarePeriodicPublishEvent(period, 0.0, self._write)
+
+    def _write(self, context):
+        sample = {
+            "t": round(context.get_time(), 6),
+            "twist": [round(v, 6) for v in self.get_input_port(0).Eval(context)],
+            "buttons": [int(v) for v in self.get_input_port(1).Eval(context)],
+        }
+        self._file.write(json.dumps(sample) + "\n")
+
+    def close(self):
+        self._file.close()
