@@ -120,7 +120,7 @@ class MeshcatConfig:
 @dataclass
 class Scenario:
     name: str = "default"
-    time_step: float = 0.002
+    time_step: float = 0.003
     table: TableConfig = field(default_factory=TableConfig)
     clutter: ClutterConfig = field(default_factory=ClutterConfig)
     robot: RobotConfig = field(default_factory=RobotConfig)

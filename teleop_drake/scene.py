@@ -2,9 +2,10 @@
 
 `generate_blocks` turns a clutter configuration into block specs (sizes, colours, start poses), and
 `add_scene` adds everything to a `MultibodyPlant` (SAP, point contact). The Panda model comes from the
-PyPI package example-robot-data; its finger collision shapes are coarse avoidance spheres, so we give
-each finger pad a grid of small contact spheres (under point contact Drake reports one contact point
-per geometry pair; a single pad shape would let a held block pivot) and filter the original spheres.
+PyPI package example-robot-data; its hand and finger collision shapes are coarse avoidance spheres,
+so we replace them with boxes fitted to the collision meshes and give each finger pad a grid of small
+contact spheres (under point contact Drake reports one contact point per geometry pair; a single pad
+shape would let a held block pivot).
 """
 
 from __future__ import annotations
@@ -47,11 +48,18 @@ COLORS = {
     "grey": [0.6, 0.6, 0.6, 1.0],
 }
 
+# The URDF's hand and finger collision shapes are coarse avoidance spheres and cylinders (the hand's
+# reaches 8 mm below the top of the finger pads, so no block could be grasped near its top). For
+# contact we use boxes fitted to the model's collision meshes (hand.stl, finger.stl) instead:
+HAND_BOX_SIZE = (0.063, 0.204, 0.066)  # in the hand frame, z from 0 to 0.066
+P_HAND_BOX = (0.0, -0.0018, 0.033)
+FINGER_BOX_SIZE = (0.021, 0.022, 0.054)  # behind the pad: y from 0.0045 to 0.0265, z 0 to 0.054
+P_FINGER_BOX = (0.0, 0.0155, 0.027)
 # Finger pad contact spheres, in the finger frame (the pad's inner surface is the plane y = 0 when
-# the finger joint is at its zero). A 3 x 3 grid over the pad near the fingertip.
-PAD_SPHERE_RADIUS = 0.002
-PAD_GRID_X = (-0.007, 0.0, 0.007)
-PAD_GRID_Z = (0.030, 0.039, 0.048)
+# the finger joint is at its zero): a 3 x 3 grid over the pad near the fingertip.
+PAD_SPHERE_RADIUS = 0.0022
+PAD_GRID_X = (-0.0075, 0.0, 0.0075)
+PAD_GRID_Z = (0.034, 0.042, 0.050)
 
 
 def example_robot_data_share() -> Path:
@@ -207,7 +215,7 @@ def add_scene(builder, scenario: Scenario, blocks: list[BlockSpec]) -> Scene:
     )
     plant, scene_graph = AddMultibodyPlant(config, builder)
     panda = add_panda(plant)
-    _add_finger_pads(plant, scene_graph, panda, scenario.robot.pad_friction)
+    _add_hand_contact_geometry(plant, scene_graph, panda, scenario.robot.pad_friction)
     _add_actuators(plant, panda, scenario)
     # The real Panda compensates its own gravity; blocks it holds still weigh on the fingers.
     plant.set_gravity_enabled(panda, False)
@@ -274,30 +282,38 @@ def _contact_properties(friction: float) -> ProximityProperties:
     return props
 
 
-def _add_finger_pads(plant, scene_graph, panda, friction: float) -> None:
-    old = []
-    for name, side in (("panda_leftfinger", 1.0), ("panda_rightfinger", -1.0)):
-        body = plant.GetBodyByName(name, panda)
+def _add_hand_contact_geometry(plant, scene_graph, panda, pad_friction: float) -> None:
+    """Replaces the hand's and fingers' URDF collision shapes with boxes and finger-pad spheres."""
+    inspector = scene_graph.model_inspector()
+    hand = plant.GetBodyByName("panda_hand", panda)
+    fingers = [(plant.GetBodyByName("panda_leftfinger", panda), 1.0),
+               (plant.GetBodyByName("panda_rightfinger", panda), -1.0)]
+    urdf_shapes = []
+    for body in [hand] + [f for f, _ in fingers]:
         frame_id = plant.GetBodyFrameIdOrThrow(body.index())
-        old += scene_graph.model_inspector().GetGeometries(frame_id, Role.kProximity)
-        props = _contact_properties(friction)
+        urdf_shapes += inspector.GetGeometries(frame_id, Role.kProximity)
+
+    plant.RegisterCollisionGeometry(
+        hand, RigidTransform(P_HAND_BOX), Box(*HAND_BOX_SIZE), "hand_box", _contact_properties(0.5)
+    )
+    pad_props = _contact_properties(pad_friction)
+    for body, side in fingers:  # the right finger is the left one mirrored in y
         for i, x in enumerate(PAD_GRID_X):
             for j, z in enumerate(PAD_GRID_Z):
                 p_FS = [x, side * PAD_SPHERE_RADIUS, z]
                 plant.RegisterCollisionGeometry(
-                    body, RigidTransform(p_FS), Sphere(PAD_SPHERE_RADIUS), f"pad_{i}{j}", props
+                    body, RigidTransform(p_FS), Sphere(PAD_SPHERE_RADIUS), f"pad_{i}{j}", pad_props
                 )
-        # The finger's body behind the pad, so fingers push blocks they bump into from outside.
-        p_FB = [0.0, side * 0.011, 0.027]
+        x, y, z = P_FINGER_BOX
         plant.RegisterCollisionGeometry(
-            body, RigidTransform(p_FB), Box(0.018, 0.014, 0.05), "finger_body",
+            body, RigidTransform([x, side * y, z]), Box(*FINGER_BOX_SIZE), "finger_box",
             _contact_properties(0.5),
         )
-    # Keep the URDF's coarse finger spheres for nothing: they would touch a held block first.
+    all_ids = GeometrySet(inspector.GetAllGeometryIds())
     scene_graph.collision_filter_manager().Apply(
-        CollisionFilterDeclaration().ExcludeWithin(GeometrySet(old)).ExcludeBetween(
-            GeometrySet(old), GeometrySet(scene_graph.model_inspector().GetAllGeometryIds())
-        )
+        CollisionFilterDeclaration()
+        .ExcludeWithin(GeometrySet(urdf_shapes))
+        .ExcludeBetween(GeometrySet(urdf_shapes), all_ids)
     )
 
 

@@ -1,7 +1,7 @@
 # The default scenario: a Panda at the origin, a table, 3 blue + 3 pink task blocks among 28 grey
 # distractors. Every key is optional; see teleop_drake/scenario.py for all of them and their units.
 name: default
-time_step: 0.002
+time_step: 0.003
 clutter:
   num_distractors: 28
   seeds: {"1": 101, "2": 202, "3": 303}
