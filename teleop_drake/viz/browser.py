@@ -24,6 +24,7 @@ Why these flags:
 from __future__ import annotations
 
 import collections
+import contextlib
 import json
 import os
 import pathlib
@@ -34,6 +35,7 @@ import tempfile
 import threading
 import time
 from base64 import b64decode
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -168,20 +170,76 @@ class _Chromium:
         shutil.rmtree(self.tmp, ignore_errors=True)
 
 
-def screenshot(
+_KEY_CODES = {
+    "Space": 32, "Escape": 27, "Enter": 13, "Tab": 9, "Backspace": 8,
+    "ArrowLeft": 37, "ArrowUp": 38, "ArrowRight": 39, "ArrowDown": 40,
+}  # fmt: skip
+
+
+class Page:
+    """A page loaded in headless Chromium (see `open_page`). Each method's CDP calls get
+    ``timeout_s`` afresh."""
+
+    def __init__(self, browser: _Chromium, timeout_s: float):
+        self._browser = browser
+        self._timeout_s = timeout_s
+
+    def _call(self, method: str, **params) -> dict:
+        self._browser.deadline = time.monotonic() + self._timeout_s
+        return self._browser.call(method, **params)
+
+    def wait(self, seconds: float) -> None:
+        """Sleep ``seconds`` of real time (the page keeps running, e.g. loading meshes)."""
+        time.sleep(seconds)
+
+    def evaluate(self, js: str):
+        """The value of the JavaScript expression ``js`` (awaited if it is a promise)."""
+        reply = self._call("Runtime.evaluate", expression=js, returnByValue=True, awaitPromise=True)
+        if "exceptionDetails" in reply:
+            raise self._browser.fail(f"JavaScript error in {js!r}: {reply['exceptionDetails']}")
+        return reply["result"].get("value")
+
+    def click(self, x: float, y: float) -> None:
+        """A left click at viewport pixel (x, y); also gives the page the keyboard focus."""
+        for kind in ("mousePressed", "mouseReleased"):
+            self._call("Input.dispatchMouseEvent", type=kind, x=x, y=y, button="left", clickCount=1)
+
+    def press_key(self, code: str, key: str, repeat: int = 1, interval_s: float = 0.03) -> None:
+        """Press and release a key: ``code`` as in KeyboardEvent.code ("KeyW", "Space"), ``key``
+        as in KeyboardEvent.key ("w", " "). ``repeat`` > 1 holds it with that many keydowns
+        (the later ones flagged as auto-repeat), ``interval_s`` apart, like a held key."""
+        vk = _KEY_CODES.get(code) or ord(code[-1].upper())  # KeyW -> 87, Digit1 -> 49
+        text = key if len(key) == 1 else ""
+        common = {"code": code, "key": key, "windowsVirtualKeyCode": vk, "nativeVirtualKeyCode": vk}
+        for i in range(repeat):
+            if i:
+                time.sleep(interval_s)
+            self._call("Input.dispatchKeyEvent", type="keyDown" if text else "rawKeyDown",
+                       text=text, autoRepeat=i > 0, **common)  # fmt: skip
+        self._call("Input.dispatchKeyEvent", type="keyUp", **common)
+
+    def screenshot(self, png_path) -> pathlib.Path:
+        """Save the viewport as a PNG at ``png_path`` (returned as a Path)."""
+        shot = self._call("Page.captureScreenshot", format="png")
+        out = pathlib.Path(png_path)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_bytes(b64decode(shot["data"]))
+        return out
+
+
+@contextlib.contextmanager
+def open_page(
     url: str,
-    png_path,
     *,
     width: int = 1280,
     height: int = 800,
-    wait_s: float = 8.0,
     timeout_s: float = 60.0,
     chromium: str | None = None,
-) -> pathlib.Path:
-    """Load ``url`` in headless Chromium, wait ``wait_s`` real seconds after the load event,
-    and save a ``width`` x ``height`` PNG screenshot to ``png_path`` (returned as a Path).
+) -> Iterator[Page]:
+    """``with open_page(url) as page:`` - ``url`` loaded (load event fired) in a fresh headless
+    Chromium with a ``width`` x ``height`` viewport; the browser is closed on exit.
 
-    ``timeout_s`` bounds start-up, navigation and capture (not counting ``wait_s``).
+    ``timeout_s`` bounds start-up plus navigation, then each `Page` call.
     Raises RuntimeError, with Chromium's last stderr lines, on timeout, crash or load error.
     """
     exe = chromium or find_chromium()
@@ -196,20 +254,37 @@ def screenshot(
             "Emulation.setDeviceMetricsOverride",
             width=width, height=height, deviceScaleFactor=1, mobile=False,
         )  # fmt: skip
+        # Keep the page "focused" so keyboard events reach its window listeners.
+        browser.call("Emulation.setFocusEmulationEnabled", enabled=True)
         browser.call("Page.enable")
         nav = browser.call("Page.navigate", url=url)
         if nav.get("errorText"):
             raise browser.fail(f"could not load {url}: {nav['errorText']}")
         browser.wait_event("Page.loadEventFired")
-        time.sleep(wait_s)
-        browser.deadline += wait_s
-        shot = browser.call("Page.captureScreenshot", format="png")
-        out = pathlib.Path(png_path)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_bytes(b64decode(shot["data"]))
-        return out
+        yield Page(browser, timeout_s)
     finally:
         browser.close()
+
+
+def screenshot(
+    url: str,
+    png_path,
+    *,
+    width: int = 1280,
+    height: int = 800,
+    wait_s: float = 8.0,
+    timeout_s: float = 60.0,
+    chromium: str | None = None,
+) -> pathlib.Path:
+    """Load ``url`` in headless Chromium, wait ``wait_s`` real seconds after the load event,
+    and save a ``width`` x ``height`` PNG screenshot to ``png_path`` (returned as a Path).
+
+    ``timeout_s`` bounds start-up plus navigation, and the capture (not counting ``wait_s``).
+    Raises RuntimeError, with Chromium's last stderr lines, on timeout, crash or load error.
+    """
+    with open_page(url, width=width, height=height, timeout_s=timeout_s, chromium=chromium) as page:
+        page.wait(wait_s)
+        return page.screenshot(png_path)
 
 
 def _pixels(png_path) -> np.ndarray:

@@ -1,0 +1,132 @@
+"""End to end in a real browser: `teleop-drake run --input keyboard` draws the scene in Meshcat, and
+W pressed in the page drives the operator twist (seen in the --record log)."""
+
+import json
+import os
+import pathlib
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from teleop_drake.viz import browser
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("localhost", 0))
+        return s.getsockname()[1]
+
+
+def start_session(port: int, log: pathlib.Path):
+    """The CLI as a subprocess, its stderr lines (read by a thread) and the Meshcat URL."""
+    cmd = [sys.executable, "-m", "teleop_drake.cli", "run", "--input", "keyboard",
+           "--port", str(port), "--record", str(log), "--duration", "60"]  # fmt: skip
+    proc = subprocess.Popen(cmd, cwd=REPO, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)  # fmt: skip
+    lines: list[str] = []
+
+    def read_stderr():
+        for line in proc.stderr:
+            lines.append(line)
+
+    threading.Thread(target=read_stderr, daemon=True).start()
+    deadline = time.monotonic() + 120
+    while not any("Meshcat at" in line for line in lines):
+        if proc.poll() is not None or time.monotonic() > deadline:
+            time.sleep(0.5)  # the rest of stderr
+            state = f"exited with {proc.returncode}" if proc.poll() is not None else "timed out"
+            proc.kill()
+            pytest.fail(f"teleop-drake {state} before 'Meshcat at'; stderr:\n{''.join(lines)}")
+        time.sleep(0.1)
+    return proc, lines, f"http://localhost:{port}"
+
+
+def colour_masks(png) -> dict[str, np.ndarray]:
+    """Pixels of the scene's colours, with room for shading (calibrated on 1280x800 shots)."""
+    px = np.asarray(Image.open(png).convert("RGB")).astype(int)
+    r, g, b = px[..., 0], px[..., 1], px[..., 2]
+    return {
+        "blue": (b > 140) & (b - r > 80) & (b - g > 60),  # lit (56,101,228), shaded (76,100,186)
+        "pink": (r > 150) & (r - g > 60) & (b - g > 30) & (r > b),  # (252,133,205), (204,108,165)
+        "brown": (r - g >= 20) & (g - b >= 20) & (r > 90) & (r < 230),  # table, ~(185,148,108)
+        # Robot: neutral and brighter than the grey blocks (<= ~195); the background gradient
+        # is bluish (b - r ~ 10), so not neutral.
+        "robot": (px.max(-1) - px.min(-1) <= 4) & (px.min(-1) >= 200),
+    }
+
+
+def extent(indices) -> int:
+    return int(indices.max() - indices.min()) if len(indices) else 0
+
+
+def scene_problems(png) -> list[str]:
+    m = colour_masks(png)
+    h, w = m["blue"].shape
+    problems = []
+    if m["blue"].sum() < 100:
+        problems.append(f"blue pixels: {m['blue'].sum()} < 100")
+    if m["pink"].sum() < 50:
+        problems.append(f"pink pixels: {m['pink'].sum()} < 50")
+    brown_xs = np.nonzero(m["brown"].any(axis=0))[0]
+    if m["brown"].mean() < 0.10 or extent(brown_xs) < 0.5 * w:
+        problems.append(f"brown table: {m['brown'].mean():.3f} of the image (< 0.10) or narrow")
+    robot = m["robot"][int(0.08 * h) :, int(0.35 * w) : int(0.65 * w)]  # not the controls bar
+    rows = np.nonzero(robot.any(axis=1))[0]
+    if robot.mean() < 0.10 or extent(rows) < 0.4 * h:
+        problems.append(f"robot: {robot.mean():.3f} of the middle strip (< 0.10) or short")
+    return problems
+
+
+def samples(log: pathlib.Path) -> list[dict]:
+    lines = log.read_text().splitlines()
+    assert json.loads(lines[0])["format"] == "teleop_drake.operator_log"
+    return [json.loads(line) for line in lines[1:] if line.endswith("}")]  # skip a partial line
+
+
+def test_keyboard_session_in_browser(tmp_path):
+    if browser.find_chromium() is None:
+        message = "install Debian's chromium: apt-get install chromium"
+        if os.environ.get("CI") == "true":
+            pytest.fail(message)
+        pytest.skip(message)
+    log = tmp_path / "op.jsonl"
+    proc, stderr, url = start_session(free_port(), log)
+    try:
+        with browser.open_page(url, width=1280, height=800, timeout_s=60) as page:
+            png = tmp_path / "meshcat.png"
+            deadline = time.monotonic() + 40  # meshes take a few seconds with SwiftShader
+            while scene_problems(page.screenshot(png)) and time.monotonic() < deadline:
+                page.wait(1.0)
+            assert not scene_problems(png), (scene_problems(png), png)
+            if os.environ.get("TELEOP_SAVE_SCREENSHOT") == "1":
+                (REPO / "docs").mkdir(exist_ok=True)
+                shutil.copy(png, REPO / "docs" / "screenshot_meshcat.png")
+
+            before = samples(log)
+            assert before and all(s["twist"][4] == 0 for s in before)
+            page.press_key("KeyW", "w", repeat=15)
+            deadline = time.monotonic() + 10
+            while time.monotonic() < deadline:
+                forward = [s for s in samples(log)[len(before) :] if s["twist"][4] > 0]
+                if forward:
+                    break
+                page.wait(0.2)
+            assert forward, f"no twist[4] > 0 after pressing W; stderr:\n{''.join(stderr)}"
+            assert forward[0]["t"] > before[-1]["t"]
+
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=15) == 0, "".join(stderr)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()

@@ -1,0 +1,211 @@
+"""Each control system alone, in a small diagram advanced by a Simulator."""
+
+import numpy as np
+import pytest
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
+
+from teleop_drake import se3
+from teleop_drake.control.diff_ik import make_arm_plant, make_diff_ik
+from teleop_drake.control.gripper import GripperCommand
+from teleop_drake.control.se3_filter import SE3LowPassFilter
+from teleop_drake.control.twist_integrator import (
+    R_GD_WRIST,
+    WRIST_VIEW,
+    TwistIntegrator,
+)
+from teleop_drake.inputs.base import NUM_BUTTONS, Button
+from teleop_drake.inputs.scripted import ScriptedSource
+from teleop_drake.scene import GRIPPER_FRAME
+
+PERIOD = 0.01
+X_WG_START = RigidTransform(RotationMatrix(np.diag([1.0, -1.0, -1.0])), [0.45, 0.0, 0.35])
+
+
+def integrator_diagram(script, X_WG_measured=X_WG_START, **kwargs):
+    builder = DiagramBuilder()
+    source = builder.AddSystem(ScriptedSource(script, PERIOD))
+    integrator = builder.AddSystem(TwistIntegrator(PERIOD, X_WG_START, **kwargs))
+    measured = builder.AddSystem(ConstantValueSource(AbstractValue.Make(X_WG_measured)))
+    builder.Connect(source.GetOutputPort("twist"), integrator.GetInputPort("twist"))
+    builder.Connect(source.GetOutputPort("buttons"), integrator.GetInputPort("buttons"))
+    builder.Connect(measured.get_output_port(), integrator.GetInputPort("X_WG_measured"))
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    return simulator, integrator
+
+
+def goal(simulator, integrator) -> RigidTransform:
+    context = integrator.GetMyContextFromRoot(simulator.get_context())
+    return integrator.GetOutputPort("X_WG_goal").Eval(context)
+
+
+def constant(twist, buttons=()):
+    b = np.zeros(NUM_BUTTONS)
+    b[list(buttons)] = 1
+    return lambda t: (np.asarray(twist, float), b)
+
+
+def test_integrator_moves_goal_at_commanded_speed_in_world_view():
+    # device forward (+y) in the workspace view is world +x; full deflection = max speed
+    simulator, integrator = integrator_diagram(
+        constant([0, 0, 0, 0, 1, 0]), max_linear_speed=0.1, max_lead_distance=10.0
+    )
+    simulator.AdvanceTo(0.5)
+    X = goal(simulator, integrator)
+    # 50 updates of 1 mm each (the source and the integrator sample at the same instants, so the
+    # first twist arrives one period late: 0.49 s of motion by t = 0.5).
+    np.testing.assert_allclose(X.translation() - X_WG_START.translation(), [0.049, 0, 0], atol=1e-9)
+    assert se3.angle_between(X.rotation(), X_WG_START.rotation()) < 1e-12
+
+
+def test_goal_lead_is_bounded_when_the_arm_does_not_follow():
+    simulator, integrator = integrator_diagram(
+        constant([0, 0, 1, 0, 1, 0]), max_lead_distance=0.05, max_lead_angle=0.3
+    )
+    simulator.AdvanceTo(3.0)  # measured pose never moves
+    X = goal(simulator, integrator)
+    assert np.linalg.norm(X.translation() - X_WG_START.translation()) == pytest.approx(0.05)
+    assert se3.angle_between(X.rotation(), X_WG_START.rotation()) == pytest.approx(0.3)
+
+
+def test_swap_view_switches_to_the_gripper_frame():
+    def script(t):
+        buttons = np.zeros(NUM_BUTTONS)
+        buttons[Button.VIEW] = 1.0 if t < 0.05 else 0.0
+        return np.array([0, 0, 0, 0, 1.0 if t >= 0.1 else 0.0, 0]), buttons
+
+    simulator, integrator = integrator_diagram(script, max_lead_distance=10.0)
+    simulator.AdvanceTo(0.6)
+    context = integrator.GetMyContextFromRoot(simulator.get_context())
+    assert integrator.GetOutputPort("view").Eval(context)[0] == WRIST_VIEW
+    motion = goal(simulator, integrator).translation() - X_WG_START.translation()
+    # device forward in the wrist view = along the approach axis z_G (down, here)
+    expected_direction = X_WG_START.rotation() @ R_GD_WRIST @ np.array([0, 1.0, 0])
+    np.testing.assert_allclose(motion / np.linalg.norm(motion), expected_direction, atol=1e-9)
+
+
+def test_home_glides_back_and_operator_input_cancels_it():
+    X_away = RigidTransform(RotationMatrix.MakeZRotation(0.5) @ X_WG_START.rotation(),
+                            X_WG_START.translation() + [0.1, 0.1, -0.1])
+
+    def script(t):
+        buttons = np.zeros(NUM_BUTTONS)
+        buttons[Button.HOME] = 1.0 if 0.1 <= t < 0.2 else 0.0
+        return np.zeros(6), buttons
+
+    simulator, integrator = integrator_diagram(script, X_WG_measured=X_away, max_lead_distance=1.0,
+                                               max_lead_angle=3.0, home_speed=0.15)
+    integrator.set_goal(integrator.GetMyMutableContextFromRoot(simulator.get_context()), X_away)
+    simulator.AdvanceTo(0.5)
+    context = integrator.GetMyContextFromRoot(simulator.get_context())
+    assert integrator.GetOutputPort("homing").Eval(context)[0] == 1.0
+    d_mid = se3.pose_distance(goal(simulator, integrator), X_WG_START)
+    assert 0 < d_mid < se3.pose_distance(X_away, X_WG_START)
+    simulator.AdvanceTo(3.0)
+    assert se3.pose_distance(goal(simulator, integrator), X_WG_START) < 1e-3
+    assert integrator.GetOutputPort("homing").Eval(context)[0] == 0.0
+
+
+def filter_response(X_in, X_initial, time_constant=0.05, duration=1.0):
+    builder = DiagramBuilder()
+    f = builder.AddSystem(SE3LowPassFilter(PERIOD, time_constant, X_initial))
+    source = builder.AddSystem(ConstantValueSource(AbstractValue.Make(X_in)))
+    builder.Connect(source.get_output_port(), f.get_input_port())
+    simulator = Simulator(builder.Build())
+    context = f.GetMyContextFromRoot(simulator.get_context())
+    history = []
+    for k in range(1, int(round(duration / PERIOD)) + 1):
+        simulator.AdvanceTo((k - 0.5) * PERIOD)  # between updates: sample k holds k updates
+        history.append(RigidTransform(f.get_output_port().Eval(context)))  # a copy, not the cache
+    return history, f.alpha
+
+
+def test_filter_step_response_is_monotone_and_settles():
+    X_in = RigidTransform(RotationMatrix.MakeXRotation(2.5) @ RotationMatrix.MakeZRotation(1.0),
+                          [0.3, -0.2, 0.1])
+    history, alpha = filter_response(X_in, RigidTransform(), time_constant=0.05)
+    assert alpha == pytest.approx(1 - np.exp(-PERIOD / 0.05))
+    angles = [se3.angle_between(X.rotation(), X_in.rotation()) for X in history]
+    distances = [np.linalg.norm(X.translation() - X_in.translation()) for X in history]
+    assert all(b < a for a, b in zip(angles, angles[1:]) if a > 1e-9)  # no overshoot on rotation
+    assert all(b < a for a, b in zip(distances, distances[1:]) if a > 1e-9)
+    # Exact first-order decay: after k updates the error is (1 - alpha)^k of the initial one.
+    k = 10
+    initial = se3.angle_between(RotationMatrix(), X_in.rotation())
+    assert angles[k - 1] == pytest.approx(initial * (1 - alpha) ** k, rel=1e-6)
+    assert history[-1].IsNearlyEqualTo(X_in, 1e-6)  # steady state is the input
+    for X in history:  # every output is a proper rotation
+        R = X.rotation().matrix()
+        np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-9)
+
+
+def test_diff_ik_tracks_a_pose_goal():
+    arm = make_arm_plant()
+    q0 = np.array([0.0, -0.35, 0.0, -2.3, 0.0, 1.95, 0.785])
+    context = arm.CreateDefaultContext()
+    arm.SetPositions(context, q0)
+    G = arm.GetFrameByName(GRIPPER_FRAME)
+    X_start = arm.CalcRelativeTransform(context, arm.world_frame(), G)
+    X_goal = RigidTransform(RotationMatrix.MakeZRotation(0.4) @ X_start.rotation(),
+                            X_start.translation() + [0.08, -0.1, -0.12])
+
+    builder = DiagramBuilder()
+    ik = builder.AddSystem(make_diff_ik(arm, PERIOD, q0))
+    source = builder.AddSystem(ConstantValueSource(AbstractValue.Make(X_goal)))
+    builder.Connect(source.get_output_port(), ik.GetInputPort("X_AE_desired"))
+    simulator = Simulator(builder.Build())
+    ik.SetPositions(ik.GetMyMutableContextFromRoot(simulator.get_context()), q0)
+    simulator.AdvanceTo(3.0)
+    q = ik.GetOutputPort("joint_positions").Eval(ik.GetMyContextFromRoot(simulator.get_context()))
+    arm.SetPositions(context, q)
+    X = arm.CalcRelativeTransform(context, arm.world_frame(), G)
+    assert np.linalg.norm(X.translation() - X_goal.translation()) < 1e-3
+    assert se3.angle_between(X.rotation(), X_goal.rotation()) < np.deg2rad(0.5)
+    lower, upper = arm.GetPositionLowerLimits(), arm.GetPositionUpperLimits()
+    assert np.all(q > lower) and np.all(q < upper)
+
+
+def test_gripper_toggles_on_presses_and_ramps():
+    def script(t):
+        buttons = np.zeros(NUM_BUTTONS)
+        buttons[Button.GRIPPER] = 1.0 if (0.1 <= t < 0.3) or (1.0 <= t < 1.05) else 0.0
+        return np.zeros(6), buttons
+
+    builder = DiagramBuilder()
+    source = builder.AddSystem(ScriptedSource(script, PERIOD))
+    gripper = builder.AddSystem(GripperCommand(PERIOD, open_position=0.04, speed=0.1))
+    builder.Connect(source.GetOutputPort("buttons"), gripper.GetInputPort("buttons"))
+    simulator = Simulator(builder.Build())
+    context = gripper.GetMyContextFromRoot(simulator.get_context())
+
+    def finger():
+        return gripper.GetOutputPort("finger_desired_state").Eval(context)
+
+    simulator.AdvanceTo(0.25)  # pressed (held), closing at 0.1 m/s
+    q, v = finger()
+    assert gripper.GetOutputPort("closed").Eval(context)[0] == 1.0
+    assert 0.0 < q < 0.04 and v == pytest.approx(-0.1)
+    simulator.AdvanceTo(0.9)  # one press toggles once, however long it is held
+    assert tuple(finger()) == (0.0, 0.0)
+    simulator.AdvanceTo(1.6)
+    assert gripper.GetOutputPort("closed").Eval(context)[0] == 0.0
+    assert finger()[0] == pytest.approx(0.04)
+
+
+def test_twist_integrator_rejects_nothing_silently_with_constant_source():
+    # A ConstantVectorSource works as an operator too: the port contract is just two vectors.
+    builder = DiagramBuilder()
+    integrator = builder.AddSystem(TwistIntegrator(PERIOD, X_WG_START))
+    twist = builder.AddSystem(ConstantVectorSource(np.zeros(6)))
+    buttons = builder.AddSystem(ConstantVectorSource(np.zeros(NUM_BUTTONS)))
+    measured = builder.AddSystem(ConstantValueSource(AbstractValue.Make(X_WG_START)))
+    builder.Connect(twist.get_output_port(), integrator.GetInputPort("twist"))
+    builder.Connect(buttons.get_output_port(), integrator.GetInputPort("buttons"))
+    builder.Connect(measured.get_output_port(), integrator.GetInputPort("X_WG_measured"))
+    simulator = Simulator(builder.Build())
+    simulator.AdvanceTo(1.0)
+    assert goal(simulator, integrator).IsNearlyEqualTo(X_WG_START, 1e-12)

@@ -1,0 +1,175 @@
+"""Operator sources: dead band, clipping, NaN rejection, recording/replay and the SpaceMouse reader."""
+
+import json
+import threading
+import time
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+
+from teleop_drake.inputs.base import NUM_BUTTONS, Button, sanitize_twist
+from teleop_drake.inputs.replay import OperatorLogError, OperatorRecorder, ReplaySource
+from teleop_drake.inputs.scripted import ScriptedSource, demo_script
+from teleop_drake.inputs.spacemouse import (
+    SpaceMouseReader,
+    SpaceMouseSource,
+    SpaceMouseUnavailableError,
+)
+
+PERIOD = 0.01
+
+
+def run_source(source, duration):
+    builder = DiagramBuilder()
+    builder.AddSystem(source)
+    simulator = Simulator(builder.Build())
+    simulator.AdvanceTo(duration)
+    context = source.GetMyContextFromRoot(simulator.get_context())
+    return (source.GetOutputPort("twist").Eval(context).copy(),
+            source.GetOutputPort("buttons").Eval(context).copy(), context)
+
+
+@given(st.lists(st.floats(-1e6, 1e6, allow_nan=False), min_size=6, max_size=6),
+       st.floats(0.0, 0.5))
+def test_sanitize_clips_and_applies_a_continuous_dead_band(raw, dead_band):
+    twist, ok = sanitize_twist(raw, dead_band)
+    assert ok
+    assert np.all(np.abs(twist) <= 1.0)
+    raw = np.asarray(raw)
+    assert np.all(twist[np.abs(raw) <= dead_band] == 0.0)
+    assert np.all(np.sign(twist[twist != 0]) == np.sign(raw[twist != 0]))
+    assert np.all(twist[np.abs(raw) >= 1.0] == np.sign(raw[np.abs(raw) >= 1.0]))
+
+
+def test_dead_band_edge_is_continuous():
+    below, _ = sanitize_twist([0.1 - 1e-9] + [0] * 5, 0.1)
+    above, _ = sanitize_twist([0.1 + 1e-9] + [0] * 5, 0.1)
+    assert below[0] == 0.0 and 0 < above[0] < 1e-8
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite_input_is_rejected_and_counted(bad):
+    source = ScriptedSource(lambda t: ([0.5, 0, bad, 0, 0, 0], [1, 0, 0, 0]), PERIOD)
+    twist, buttons, context = run_source(source, 0.1)
+    assert np.all(twist == 0.0)  # the whole sample is dropped, the robot holds still
+    assert buttons[Button.ASSIST] == 1.0
+    assert source.rejected_count(context) == 10  # one per update at t = 0, 0.01, ..., 0.09
+
+
+def test_recorded_operator_replays_identically(tmp_path):
+    path = tmp_path / "op.jsonl"
+    builder = DiagramBuilder()
+    source = builder.AddSystem(ScriptedSource(demo_script, PERIOD))
+    recorder = builder.AddSystem(OperatorRecorder(path, PERIOD))
+    builder.Connect(source.GetOutputPort("twist"), recorder.GetInputPort("twist"))
+    builder.Connect(source.GetOutputPort("buttons"), recorder.GetInputPort("buttons"))
+    Simulator(builder.Build()).AdvanceTo(6.0)
+    recorder.close()
+
+    header = json.loads(path.read_text().splitlines()[0])
+    assert header["format"] == "teleop_drake.operator_log"
+    for t in (0.3, 2.0, 4.55, 5.5):
+        expected, expected_buttons, _ = run_source(ScriptedSource(demo_script, PERIOD), t)
+        replayed, replayed_buttons, _ = run_source(ReplaySource(path, PERIOD), t)
+        np.testing.assert_allclose(replayed, expected, atol=1e-6)
+        np.testing.assert_array_equal(replayed_buttons, expected_buttons)
+
+
+def test_replay_survives_a_torn_last_line_and_rejects_non_logs(tmp_path):
+    path = tmp_path / "op.jsonl"
+    header = json.dumps({"format": "teleop_drake.operator_log", "version": 1})
+    sample = json.dumps({"t": 0.0, "twist": [0, 0, 0, 0, 0.5, 0], "buttons": [0, 0, 0, 0]})
+    path.write_text(f"{header}\n{sample}\n" + '{"t": 0.01, "twi')  # killed mid-write
+    twist, _, _ = run_source(ReplaySource(path, PERIOD), 0.005)
+    assert twist[4] == 0.5
+    other = tmp_path / "other.txt"
+    other.write_text("hello\n")
+    with pytest.raises(OperatorLogError, match="not an operator log"):
+        ReplaySource(other)
+    with pytest.raises(OperatorLogError, match="does not exist"):
+        ReplaySource(tmp_path / "missing.jsonl")
+
+
+class FakeSpaceMouse:
+    """Stands in for the HID device only: the reader thread and source logic under test are real."""
+
+    def __init__(self, names=("LEFT", "RIGHT")):
+        self.names = names
+        self.state = SimpleNamespace(x=0.0, y=0.0, z=0.0, roll=0.0, pitch=0.0, yaw=0.0,
+                                     buttons=[0] * len(names))
+        self.unplugged = threading.Event()
+
+    def read(self):
+        if self.unplugged.is_set():
+            raise OSError("device disconnected")
+        return self.state
+
+    def get_button_name(self, i):
+        return self.names[i]
+
+    def close(self):
+        pass
+
+
+def wait_for(condition, timeout=2.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        time.sleep(0.005)
+    return False
+
+
+def test_spacemouse_reader_scales_clips_and_survives_unplugging():
+    device = FakeSpaceMouse()
+    plugged_in = threading.Event()
+
+    def opener():  # the reopen path after unplugging
+        if not plugged_in.is_set():
+            raise SpaceMouseUnavailableError("not there")
+        device.unplugged.clear()
+        return device
+
+    reader = SpaceMouseReader(opener=opener, poll_period=0.001, retry_period=0.01).start(device)
+    try:
+        source = SpaceMouseSource(reader, PERIOD, dead_band=0.1, linear_sensitivity=2.0)
+        device.state.y, device.state.z, device.state.yaw = 0.3, 5.0, 0.05  # z unclipped raw/350
+        device.state.buttons = [1, 0]
+        assert wait_for(lambda: reader.drain()[1][Button.GRIPPER] == 1.0)
+        twist, buttons, _ = run_source(source, 0.02)
+        assert twist[4] == pytest.approx((0.6 - 0.1) / 0.9)  # sensitivity, then dead band
+        assert twist[5] == 1.0  # clipped
+        assert twist[2] == 0.0  # inside the dead band
+        assert buttons[Button.GRIPPER] == 1.0 and buttons[Button.ASSIST] == 0.0
+
+        device.unplugged.set()
+        assert wait_for(lambda: not reader.connected)
+        twist, buttons = reader.drain()
+        assert np.all(twist == 0) and np.all(buttons == 0)  # holds still while unplugged
+
+        plugged_in.set()
+        assert wait_for(lambda: reader.connected)  # picked up again
+        assert wait_for(lambda: reader.drain()[0][4] == pytest.approx(0.3))
+    finally:
+        reader.stop()
+
+
+def test_short_button_tap_between_ticks_is_not_lost():
+    device = FakeSpaceMouse(names=("BTN_1", "BTN_2", "BTN_3", "BTN_4"))
+    reader = SpaceMouseReader(opener=lambda: device, poll_period=0.001).start(device)
+    try:
+        device.state.buttons = [0, 0, 0, 1]  # home tapped...
+        assert wait_for(lambda: reader._buttons_pressed[Button.HOME] == 1.0)
+        device.state.buttons = [0, 0, 0, 0]  # ...and released before the next drain
+        time.sleep(0.01)
+        _, buttons = reader.drain()
+        assert buttons[Button.HOME] == 1.0
+        assert reader.drain()[1][Button.HOME] == 0.0  # reported once
+        assert NUM_BUTTONS == 4
+    finally:
+        reader.stop()
