@@ -207,7 +207,13 @@ class Scene:
 
 
 def add_scene(builder, scenario: Scenario, blocks: list[BlockSpec]) -> Scene:
-    """Adds the plant (SAP solver, "similar" approximation, point contact) with the Panda, the table and `blocks` to `builder`."""
+    """Adds the plant (SAP solver, "similar" approximation, point contact) to `builder`, with the
+    Panda, the table and `blocks`.
+
+    Why "similar" and not "sap": with "sap" and these contact properties a resting 3.2 cm cube sinks
+    about 4 mm into the table (measured); "similar" and "lagged" hold it within 0.02 mm, and
+    "similar" is the faster of the two here.
+    """
     config = MultibodyPlantConfig(
         time_step=scenario.time_step,
         discrete_contact_approximation="similar",

@@ -80,10 +80,15 @@ def scene_problems(png) -> list[str]:
     brown_xs = np.nonzero(m["brown"].any(axis=0))[0]
     if m["brown"].mean() < 0.10 or extent(brown_xs) < 0.5 * w:
         problems.append(f"brown table: {m['brown'].mean():.3f} of the image (< 0.10) or narrow")
-    robot = m["robot"][int(0.08 * h) :, int(0.35 * w) : int(0.65 * w)]  # not the controls bar
-    rows = np.nonzero(robot.any(axis=1))[0]
-    if robot.mean() < 0.10 or extent(rows) < 0.4 * h:
-        problems.append(f"robot: {robot.mean():.3f} of the middle strip (< 0.10) or short")
+    # The robot stands in the middle, in front of the table, as a tall white shape; below the
+    # controls bar the rest of the view has (nearly) no such pixels - a blank white page fails.
+    below_bar = m["robot"][int(0.08 * h) :]
+    middle = below_bar[:, int(0.35 * w) : int(0.65 * w)]
+    sides = (below_bar.sum() - middle.sum()) / (below_bar.size - middle.size)
+    rows = np.nonzero(middle.any(axis=1))[0]
+    if not (0.10 < middle.mean() < 0.7 and sides < 0.01 and extent(rows) > 0.4 * h):
+        problems.append(f"robot: {middle.mean():.3f} of the middle strip (not 0.10..0.7), "
+                        f"{sides:.3f} of the sides (>= 0.01), {extent(rows)} px tall")  # fmt: skip
     return problems
 
 
