@@ -20,7 +20,12 @@ from pydrake.systems.primitives import StateInterpolatorWithDiscreteDerivative
 from teleop_drake.control.diff_ik import make_arm_plant, make_diff_ik
 from teleop_drake.control.gripper import GripperCommand, GripperPoseSensor, PandaDesiredState
 from teleop_drake.control.se3_filter import SE3LowPassFilter
-from teleop_drake.control.twist_integrator import WORKSPACE_VIEW, WRIST_VIEW, TwistIntegrator
+from teleop_drake.control.twist_integrator import (
+    WORKSPACE_VIEW,
+    WRIST_VIEW,
+    TwistIntegrator,
+    workspace_device_rotation,
+)
 from teleop_drake.inputs.base import OperatorSource
 from teleop_drake.scenario import Scenario
 from teleop_drake.scene import (
@@ -86,6 +91,12 @@ class Teleop:
         )
 
 
+def workspace_view_rotation(scenario: Scenario):
+    """R_WD of the workspace view: device axes as the operator sees them through that camera."""
+    m = scenario.meshcat
+    return workspace_device_rotation(m.workspace_camera_position, m.workspace_camera_target)
+
+
 def make_blocks(scenario: Scenario, config: str, random_seed: int | None = None) -> list[BlockSpec]:
     """The settled blocks of clutter configuration `config` ("1", "2", "3" or "random")."""
     seed = clutter_seed(scenario.clutter, config, random_seed)
@@ -124,6 +135,7 @@ def build_teleop(
             max_lead_angle=control.max_goal_lead_angle,
             home_speed=control.home_speed,
             start_view=WORKSPACE_VIEW if control.start_frame == "world" else WRIST_VIEW,
+            R_WD_workspace=workspace_view_rotation(scenario),
         ),
     )
     pose_filter = builder.AddNamedSystem(

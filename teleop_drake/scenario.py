@@ -113,8 +113,10 @@ class MeshcatConfig:
     port: int = 7000
     host: str = "localhost"
     publish_period: float = 1.0 / 30.0
-    workspace_camera_position: list[float] = field(default_factory=lambda: [-0.6, 0.0, 0.9])
-    workspace_camera_target: list[float] = field(default_factory=lambda: [0.5, 0.0, 0.0])
+    # Behind the robot's right shoulder, so the arm does not hide the clutter. The workspace control
+    # frame follows this camera's yaw (see control.twist_integrator.workspace_device_rotation).
+    workspace_camera_position: list[float] = field(default_factory=lambda: [-0.3, -0.5, 1.0])
+    workspace_camera_target: list[float] = field(default_factory=lambda: [0.55, 0.0, 0.0])
 
 
 @dataclass

@@ -70,3 +70,24 @@ def pose_to_vector(X: RigidTransform) -> np.ndarray:
 def vector_to_pose(v) -> RigidTransform:
     q = np.asarray(v[3:7], dtype=float)
     return RigidTransform(Quaternion(q / np.linalg.norm(q)), np.asarray(v[:3], dtype=float))
+
+
+def frame_from_z_and_reference(z, reference_x, reference_y) -> np.ndarray:
+    """A rotation whose z axis is exactly `z` (normalised) and whose x axis is the projection of
+    `reference_x` onto the plane normal to z (a Gram-Schmidt step that keeps z exact). When
+    `reference_x` is nearly parallel to z, `reference_y` is projected instead and becomes y.
+    Among all rotations with this z axis, the result is the one nearest a frame with those
+    reference axes (the projection is the closest direction in the plane)."""
+    z = np.asarray(z, dtype=float)
+    z = z / np.linalg.norm(z)
+    rx = np.asarray(reference_x, dtype=float)
+    x = rx - (rx @ z) * z
+    if np.linalg.norm(x) > 0.2 * np.linalg.norm(rx):  # x within ~78 degrees of z: use x
+        x /= np.linalg.norm(x)
+        y = np.cross(z, x)
+    else:
+        ry = np.asarray(reference_y, dtype=float)
+        y = ry - (ry @ z) * z
+        y /= np.linalg.norm(y)
+        x = np.cross(y, z)
+    return np.column_stack([x, y, z])

@@ -9,7 +9,7 @@ import pytest
 from pydrake.math import RigidTransform, RotationMatrix
 
 from teleop_drake import se3
-from teleop_drake.diagram import build_teleop
+from teleop_drake.diagram import build_teleop, workspace_view_rotation
 from teleop_drake.inputs.base import NUM_BUTTONS, Button
 from teleop_drake.inputs.scripted import ScriptedSource, Waypoint, demo_script, waypoint_script
 
@@ -19,7 +19,7 @@ def test_scripted_driving_moves_the_gripper_where_commanded(scenario, settled_bl
         RotationMatrix.MakeZRotation(0.5) @ RotationMatrix(np.diag([1.0, -1.0, -1.0])),
         [0.55, 0.1, 0.25],
     )
-    script = waypoint_script([Waypoint(0.0, target)])
+    script = waypoint_script([Waypoint(0.0, target)], workspace_view_rotation(scenario))
     teleop = build_teleop(scenario, settled_blocks_config1,
                           lambda s, m: ScriptedSource(script, s.control.period, closed_loop=True))
     simulator = teleop.create_simulator()

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RotationMatrix
 
-from teleop_drake.diagram import build_teleop
+from teleop_drake.diagram import build_teleop, workspace_view_rotation
 from teleop_drake.inputs.scripted import ScriptedSource, Waypoint, waypoint_script
 from teleop_drake.scene import BlockSpec
 
@@ -12,7 +12,7 @@ from teleop_drake.scene import BlockSpec
 R_WG_DOWN = RotationMatrix(np.diag([1.0, -1.0, -1.0]))
 
 
-def pick_script(p_top, lift=0.2):
+def pick_script(p_top, R_WD, lift=0.2):
     """Above the block, down until the fingertips are 1.5 cm below its top face, close, lift."""
     above = RigidTransform(R_WG_DOWN, p_top + [0, 0, 0.15])
     grasp = RigidTransform(R_WG_DOWN, p_top - [0, 0, 0.015])
@@ -20,7 +20,7 @@ def pick_script(p_top, lift=0.2):
     return waypoint_script([
         Waypoint(0.0, above), Waypoint(2.0, grasp), Waypoint(4.0, grasp, closed=True),
         Waypoint(5.0, lifted, closed=True),
-    ])
+    ], R_WD)
 
 
 @pytest.mark.parametrize(
@@ -32,7 +32,10 @@ def test_gripper_lifts_block_without_slipping(scenario, units):
     blocks = [BlockSpec("blue_0", "blue", size, RigidTransform(p_WB))]
     teleop = build_teleop(
         scenario, blocks,
-        lambda s, m: ScriptedSource(pick_script(p_WB * [1, 1, 2]), s.control.period, closed_loop=True),
+        lambda s, m: ScriptedSource(
+            pick_script(p_WB * [1, 1, 2], workspace_view_rotation(s)), s.control.period,
+            closed_loop=True,
+        ),
     )
     simulator = teleop.create_simulator()
     plant, body = teleop.plant, teleop.scene.block_bodies[0]

@@ -68,7 +68,8 @@ def test_pose_distance_is_a_symmetric_formula(w1, p1, w2, p2):
     assert np.isclose(d, se3.pose_distance(Y, X))
     assert se3.pose_distance(X, X) < 1e-7
     RX, RY = rodrigues(w1), rodrigues(w2)
-    reference = np.sqrt(np.sum((p1 - p2) ** 2) + 2 * 0.15**2 * (1 - np.trace(RY.T @ RX) / 3))
+    rotation_term = max(0.0, 1 - np.trace(RY.T @ RX) / 3)  # rounding can dip below 0
+    reference = np.sqrt(np.sum((p1 - p2) ** 2) + 2 * 0.15**2 * rotation_term)
     assert np.isclose(d, reference, atol=1e-7)
 
 

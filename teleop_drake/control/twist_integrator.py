@@ -14,11 +14,25 @@ from teleop_drake.se3 import pose_to_vector, vector_to_pose
 WORKSPACE_VIEW, WRIST_VIEW = 0.0, 1.0
 
 # Device axes (x right, y forward, z up) in the frame the operator looks through.
-# Workspace camera behind the robot looking along +x_W: right = -y_W, forward = +x_W, up = +z_W.
+# A workspace camera straight behind the robot looking along +x_W: right = -y_W, forward = +x_W.
 R_WD_WORKSPACE = RotationMatrix(np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]))
 # Wrist camera looking along the approach axis z_G, image-up along x_G: right = +y_G,
 # forward (push) = +z_G, up = +x_G.
 R_GD_WRIST = RotationMatrix(np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]))
+
+
+def workspace_device_rotation(camera_position, camera_target) -> RotationMatrix:
+    """R_WD for a fixed camera: "forward" is the camera's viewing direction projected onto the
+    table, "up" is world up, "right" completes the frame, so pushing the device away moves the
+    gripper away from the viewer on screen whatever the camera's yaw."""
+    forward = np.asarray(camera_target, float) - np.asarray(camera_position, float)
+    forward[2] = 0.0
+    if np.linalg.norm(forward) < 1e-9:  # looking straight down: keep the default orientation
+        return R_WD_WORKSPACE
+    forward /= np.linalg.norm(forward)
+    up = np.array([0.0, 0.0, 1.0])
+    right = np.cross(forward, up)
+    return RotationMatrix(np.column_stack([right, forward, up]))
 
 
 def rising(buttons, previous, button: Button) -> bool:
@@ -29,7 +43,8 @@ class TwistIntegrator(LeafSystem):
     """Integrates the operator's twist over a fixed step into a gripper pose goal X_WG_goal.
 
     The twist (device frame, normalised) is scaled to `max_linear_speed` / `max_angular_speed` and
-    expressed in the world frame (workspace view) or the gripper frame (wrist view); "swap view"
+    expressed in the world frame through `R_WD_workspace` (workspace view; see
+    `workspace_device_rotation`) or in the gripper frame (wrist view); "swap view"
     toggles which, and the `view` output tells the camera. The goal may run ahead of the measured
     gripper pose by at most `max_lead_distance` / `max_lead_angle`, so it never winds up while the
     arm is blocked. "Home" glides the goal back to `X_WG_home` at `home_speed` until it arrives or
@@ -56,9 +71,11 @@ class TwistIntegrator(LeafSystem):
         max_lead_angle: float = 0.35,
         home_speed: float = 0.15,
         start_view: float = WORKSPACE_VIEW,
+        R_WD_workspace: RotationMatrix = R_WD_WORKSPACE,
     ):
         super().__init__()
         self._period = period
+        self._R_WD_workspace = R_WD_workspace
         self._X_WG_home = X_WG_home
         self._scale = np.array([max_angular_speed] * 3 + [max_linear_speed] * 3)
         self._max_lead = (max_lead_distance, max_lead_angle)
@@ -112,7 +129,7 @@ class TwistIntegrator(LeafSystem):
         else:
             V = self._scale * twist * self._period  # [dtheta, dp] in device axes
             R_WD = (
-                R_WD_WORKSPACE if view == WORKSPACE_VIEW
+                self._R_WD_workspace if view == WORKSPACE_VIEW
                 else X_WG_measured.rotation() @ R_GD_WRIST
             )
             dtheta_W, dp_W = R_WD @ V[:3], R_WD @ V[3:]

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RotationMatrix
 
 from teleop_drake.control.twist_integrator import R_WD_WORKSPACE
 from teleop_drake.inputs.base import NUM_BUTTONS, Button, OperatorSource
@@ -50,12 +50,18 @@ class Waypoint:
     closed: bool = False
 
 
-def waypoint_script(waypoints: Sequence[Waypoint], gain: float = 8.0, press_time: float = 0.1):
-    """A closed-loop script (t, X_WG) -> (twist, buttons) in workspace-view device axes: a
+def waypoint_script(
+    waypoints: Sequence[Waypoint],
+    R_WD: RotationMatrix = R_WD_WORKSPACE,
+    gain: float = 8.0,
+    press_time: float = 0.1,
+):
+    """A closed-loop script (t, X_WG) -> (twist, buttons) in the device axes of the workspace view
+    whose device frame is R_WD (see `Teleop.R_WD_workspace`): a
     proportional servo to the current waypoint, saturating at full deflection, and a gripper press
     at the start of each waypoint whose `closed` differs from the one before. A pure function of its
     inputs, so it needs no state of its own."""
-    R_DW = R_WD_WORKSPACE.inverse()
+    R_DW = R_WD.inverse()
 
     def script(t: float, X_WG: RigidTransform):
         buttons = np.zeros(NUM_BUTTONS)

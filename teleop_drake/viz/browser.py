@@ -254,7 +254,8 @@ def open_page(
             "Emulation.setDeviceMetricsOverride",
             width=width, height=height, deviceScaleFactor=1, mobile=False,
         )  # fmt: skip
-        # Keep the page "focused" so keyboard events reach its window listeners.
+        # Input.dispatchKeyEvent reaches window keydown listeners (Meshcat's) even so, but
+        # make the page behave as focused (document.hasFocus()), as if the user clicked in it.
         browser.call("Emulation.setFocusEmulationEnabled", enabled=True)
         browser.call("Page.enable")
         nav = browser.call("Page.navigate", url=url)
