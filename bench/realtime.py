@@ -1,4 +1,4 @@
-"""Real-time rate of the teleop diagram (assistance off), headless, per clutter configuration.
+"""Real-time rate of the teleop diagram, headless, per clutter configuration and condition.
 
     .venv/bin/python bench/realtime.py [--duration 10] [--repeats 3] [--json out/realtime.json]
 
@@ -31,10 +31,10 @@ def machine() -> dict:
             "platform": platform.platform()}
 
 
-def run_once(config: str, duration: float) -> float:
+def run_once(config: str, condition: str, duration: float) -> float:
     out = subprocess.run(
         [sys.executable, "-m", "teleop_drake.cli", "run", "--headless", "--input", "scripted",
-         "--config", config, "--duration", str(duration)],
+         "--config", config, "--condition", condition, "--duration", str(duration)],
         capture_output=True, text=True, check=True,
     ).stdout
     return float(re.search(r"real_time_rate=([0-9.]+)", out).group(1))
@@ -45,17 +45,21 @@ def main():
     parser.add_argument("--duration", type=float, default=10.0)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--configs", default="1,2,3")
+    parser.add_argument("--conditions", default="con")
     parser.add_argument("--json", default="out/realtime.json")
     args = parser.parse_args()
     rows = []
-    for config in args.configs.split(","):
-        rates = [run_once(config, args.duration) for _ in range(args.repeats)]
-        rows.append({"config": config, "rates": rates, "median": statistics.median(rates)})
+    for condition in args.conditions.split(","):
+        for config in args.configs.split(","):
+            rates = [run_once(config, condition, args.duration) for _ in range(args.repeats)]
+            rows.append({"condition": condition, "config": config, "rates": rates,
+                         "median": statistics.median(rates)})
     info = machine()
     print(f"machine: {info['cpu']} ({info['cores']} cores)")
-    print(f"{'config':>6} {'median real-time rate':>22} {'runs':>24}")
+    print(f"{'condition':>9} {'config':>6} {'median real-time rate':>22} {'runs':>24}")
     for r in rows:
-        print(f"{r['config']:>6} {r['median']:>22.2f} {' '.join(f'{x:.2f}' for x in r['rates']):>24}")
+        runs = " ".join(f"{x:.2f}" for x in r["rates"])
+        print(f"{r['condition']:>9} {r['config']:>6} {r['median']:>22.2f} {runs:>24}")
     Path(args.json).parent.mkdir(parents=True, exist_ok=True)
     Path(args.json).write_text(json.dumps(
         {"benchmark": "realtime", "duration_s": args.duration, "machine": info, "results": rows},

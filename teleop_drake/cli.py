@@ -8,7 +8,7 @@ import sys
 import time
 from dataclasses import dataclass
 
-from teleop_drake.scenario import CLUTTER_CONFIGS, ScenarioError, load_scenario
+from teleop_drake.scenario import CLUTTER_CONFIGS, CONDITIONS, ScenarioError, load_scenario
 
 log = logging.getLogger("teleop_drake")
 
@@ -45,6 +45,10 @@ def make_parser() -> argparse.ArgumentParser:
         "--input", default="auto",
         help="auto | spacemouse | keyboard | scripted | replay:FILE (auto: SpaceMouse if present)",
     )
+    run.add_argument("--condition", default=None, choices=CONDITIONS,
+                     help="assistance: con (none) or exp (explicit pointing); default from scenario")
+    run.add_argument("--device", default=None, choices=("auto", "cpu", "cuda"),
+                     help="where the collision kernels run (default from scenario: auto)")
     run.add_argument("--headless", action="store_true", help="no browser; run as fast as possible")
     run.add_argument("--duration", type=float, default=None, help="simulated seconds to run")
     run.add_argument("--port", type=int, default=None, help="Meshcat port (default from scenario)")
@@ -135,6 +139,10 @@ def run_command(args) -> int:
     from teleop_drake.diagram import build_teleop, make_blocks
 
     scenario = load_scenario(args.scenario)
+    if args.condition is not None:
+        scenario.assist.condition = args.condition
+    if args.device is not None:
+        scenario.assist.device = args.device
     if args.duration is not None and args.duration <= 0:
         raise UsageError("--duration must be a positive number of seconds.")
     if args.headless and args.duration is None:

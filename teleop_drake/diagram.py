@@ -17,6 +17,9 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import StateInterpolatorWithDiscreteDerivative
 
+from teleop_drake.assist.grasp import GraspPlanner
+from teleop_drake.assist.system import Assistance
+from teleop_drake.control.assist_driver import AssistDriver
 from teleop_drake.control.diff_ik import make_arm_plant, make_diff_ik
 from teleop_drake.control.gripper import GripperCommand, GripperPoseSensor, PandaDesiredState
 from teleop_drake.control.se3_filter import SE3LowPassFilter
@@ -38,6 +41,7 @@ from teleop_drake.scene import (
     settle_blocks,
 )
 from teleop_drake.viz.cameras import ViewCamera
+from teleop_drake.viz.ghosts import AssistanceVisualizer
 
 SourceFactory = Callable[[Scenario, Meshcat | None], OperatorSource]
 
@@ -56,6 +60,7 @@ class Teleop:
     gripper: GripperCommand
     meshcat: Meshcat | None
     q0: np.ndarray
+    assistance: Assistance | None = None
 
     @property
     def plant(self):
@@ -136,6 +141,8 @@ def build_teleop(
             home_speed=control.home_speed,
             start_view=WORKSPACE_VIEW if control.start_frame == "world" else WRIST_VIEW,
             R_WD_workspace=workspace_view_rotation(scenario),
+            assist_linear_speed=scenario.assist.linear_speed,
+            assist_angular_speed=scenario.assist.angular_speed,
         ),
     )
     pose_filter = builder.AddNamedSystem(
@@ -175,6 +182,11 @@ def build_teleop(
         desired.GetOutputPort("desired_state"), plant.get_desired_state_input_port(scene.panda)
     )
 
+    assistance = None
+    if scenario.assist.condition == "exp":
+        assistance = _add_explicit_assistance(builder, scenario, scene, source, integrator, gripper,
+                                              sensor, meshcat)
+
     if meshcat is not None:
         params = MeshcatVisualizerParams(
             role=Role.kIllustration, publish_period=scenario.meshcat.publish_period
@@ -205,5 +217,48 @@ def build_teleop(
     diagram = builder.Build()
     diagram.set_name("teleop")
     return Teleop(
-        diagram, scenario, scene, source, integrator, pose_filter, diff_ik, gripper, meshcat, q0
+        diagram, scenario, scene, source, integrator, pose_filter, diff_ik, gripper, meshcat, q0,
+        assistance,
     )
+
+
+def make_collision_filter(device: str):
+    """The Warp collision filter on `device` ("auto": cuda when available, else cpu)."""
+    from teleop_drake.assist.collision.warp_filter import WarpCollisionFilter
+
+    return WarpCollisionFilter(None if device == "auto" else device)
+
+
+def _add_explicit_assistance(builder, scenario, scene, source, integrator, gripper, sensor, meshcat):
+    """The exp condition: Assistance (ray, anchor, candidates, filter, snap) -> AssistDriver ->
+    TwistIntegrator, and the ray and ghost in Meshcat."""
+    a = scenario.assist
+    planner = GraspPlanner(make_collision_filter(a.device), a.grasp)
+    assistance = builder.AddNamedSystem(
+        "assistance",
+        Assistance(planner, [b.index() for b in scene.block_bodies], [b.size for b in scene.blocks],
+                   scenario.table.size, scenario.table.center_xy, a.period),
+    )
+    driver = builder.AddNamedSystem(
+        "assist_driver", AssistDriver(scenario.control.period, standoff=a.grasp.standoff)
+    )
+    plant = scene.plant
+    builder.Connect(sensor.GetOutputPort("X_WG"), assistance.GetInputPort("X_WG"))
+    builder.Connect(plant.get_body_poses_output_port(), assistance.GetInputPort("body_poses"))
+    builder.Connect(gripper.GetOutputPort("closed"), assistance.GetInputPort("gripper_closed"))
+    builder.Connect(source.GetOutputPort("buttons"), driver.GetInputPort("buttons"))
+    builder.Connect(assistance.GetOutputPort("suggestion"), driver.GetInputPort("suggestion"))
+    builder.Connect(sensor.GetOutputPort("X_WG"), driver.GetInputPort("X_WG"))
+    builder.Connect(driver.GetOutputPort("assist_target"), integrator.GetInputPort("assist_target"))
+    builder.Connect(driver.GetOutputPort("assist_engaged"),
+                    integrator.GetInputPort("assist_engaged"))
+    if meshcat is not None:
+        visualizer = builder.AddNamedSystem(
+            "assistance_visualizer",
+            AssistanceVisualizer(meshcat, scenario.meshcat.publish_period,
+                                 a.grasp.finger_opening),
+        )
+        builder.Connect(assistance.GetOutputPort("suggestion"),
+                        visualizer.GetInputPort("suggestion"))
+        builder.Connect(sensor.GetOutputPort("X_WG"), visualizer.GetInputPort("X_WG"))
+    return assistance

@@ -17,8 +17,11 @@ from pathlib import Path
 import yaml
 from pydrake.common.yaml import yaml_load_typed
 
+from teleop_drake.assist.grasp import GraspConfig
+
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "models" / "scenarios"
 CLUTTER_CONFIGS = ("1", "2", "3", "random")
+CONDITIONS = ("con", "exp")
 
 
 class ScenarioError(ValueError):
@@ -120,6 +123,18 @@ class MeshcatConfig:
 
 
 @dataclass
+class AssistConfig:
+    """Assistance: which condition runs, how often, on which device, and the grasp search."""
+
+    condition: str = "con"  # "con": none; "exp": explicit pointing
+    period: float = 1.0 / 30.0
+    device: str = "auto"  # collision kernels on "cpu", "cuda", or "auto" (cuda when available)
+    linear_speed: float = 0.12  # m/s while assist drives
+    angular_speed: float = 0.8  # rad/s
+    grasp: GraspConfig = field(default_factory=GraspConfig)
+
+
+@dataclass
 class Scenario:
     name: str = "default"
     time_step: float = 0.003
@@ -129,6 +144,7 @@ class Scenario:
     control: ControlConfig = field(default_factory=ControlConfig)
     input: InputConfig = field(default_factory=InputConfig)
     meshcat: MeshcatConfig = field(default_factory=MeshcatConfig)
+    assist: AssistConfig = field(default_factory=AssistConfig)
 
 
 def resolve_scenario_path(name_or_path: str) -> Path:
@@ -251,4 +267,9 @@ def validate(s: Scenario) -> list[str]:
     need(k.start_frame in ("world", "gripper"), "control.start_frame must be 'world' or 'gripper'")
     need(0 <= s.input.dead_band < 1, "input.dead_band must be in [0, 1)")
     need(0 < s.meshcat.port < 65536, "meshcat.port must be a TCP port number")
+    a = s.assist
+    need(a.condition in CONDITIONS, f"assist.condition must be one of {', '.join(CONDITIONS)}")
+    need(a.device in ("auto", "cpu", "cuda"), "assist.device must be 'auto', 'cpu' or 'cuda'")
+    need(0 < a.period <= 1.0, "assist.period must be in (0, 1] s")
+    need(a.grasp.pattern.yaw_count > 0, "assist.grasp.pattern.yaw_count must be positive")
     return problems

@@ -15,6 +15,7 @@ import logging
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from pydrake.geometry import (
@@ -36,7 +37,8 @@ from pydrake.multibody.plant import (
 )
 from pydrake.multibody.tree import PdControllerGains, SpatialInertia, UnitInertia
 
-from teleop_drake.scenario import ClutterConfig, Scenario
+if TYPE_CHECKING:  # scenario.py imports the assist config, which needs this module's geometry
+    from teleop_drake.scenario import ClutterConfig, Scenario
 
 ARM_JOINTS = [f"panda_joint{i}" for i in range(1, 8)]
 FINGER_JOINT = "panda_finger_joint1"  # panda_finger_joint2 mimics it (a SAP coupler constraint)

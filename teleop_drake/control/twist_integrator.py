@@ -48,11 +48,14 @@ class TwistIntegrator(LeafSystem):
     toggles which, and the `view` output tells the camera. The goal may run ahead of the measured
     gripper pose by at most `max_lead_distance` / `max_lead_angle`, so it never winds up while the
     arm is blocked. "Home" glides the goal back to `X_WG_home` at `home_speed` until it arrives or
-    the operator moves. Rotations are applied about the gripper origin.
+    the operator moves. While `assist_engaged` is 1 the goal glides toward `assist_target` instead
+    (at the assist speeds) and the twist is ignored; when it drops, the operator's twist moves the
+    goal on from wherever it is, so nothing jumps. Rotations are applied about the gripper origin.
 
     Input ports:
         twist (6), buttons (4): the operator contract.
         X_WG_measured (AbstractValue[RigidTransform]).
+        assist_target (AbstractValue[RigidTransform]), assist_engaged (1): optional.
     Output ports:
         X_WG_goal (AbstractValue[RigidTransform]).
         view (1): 0 workspace view (world frame control), 1 wrist view (gripper frame control).
@@ -72,6 +75,8 @@ class TwistIntegrator(LeafSystem):
         home_speed: float = 0.15,
         start_view: float = WORKSPACE_VIEW,
         R_WD_workspace: RotationMatrix = R_WD_WORKSPACE,
+        assist_linear_speed: float = 0.12,
+        assist_angular_speed: float = 0.8,
     ):
         super().__init__()
         self._period = period
@@ -80,9 +85,12 @@ class TwistIntegrator(LeafSystem):
         self._scale = np.array([max_angular_speed] * 3 + [max_linear_speed] * 3)
         self._max_lead = (max_lead_distance, max_lead_angle)
         self._home_step = (home_speed * period, home_speed / 0.15 * 0.8 * period)
+        self._assist_step = (assist_linear_speed * period, assist_angular_speed * period)
         self.DeclareVectorInputPort("twist", 6)
         self.DeclareVectorInputPort("buttons", NUM_BUTTONS)
         self.DeclareAbstractInputPort("X_WG_measured", AbstractValue.Make(RigidTransform()))
+        self.DeclareAbstractInputPort("assist_target", AbstractValue.Make(RigidTransform()))
+        self.DeclareVectorInputPort("assist_engaged", 1)
         self._goal = self.DeclareDiscreteState(pose_to_vector(X_WG_home))
         self._modes = self.DeclareDiscreteState([start_view, 0.0])
         self._previous = self.DeclareDiscreteState(NUM_BUTTONS)
@@ -119,10 +127,15 @@ class TwistIntegrator(LeafSystem):
             view = WRIST_VIEW if view == WORKSPACE_VIEW else WORKSPACE_VIEW
         if rising(buttons, previous, Button.HOME):
             homing = 1.0
-        if np.any(twist != 0):
-            homing = 0.0  # the operator takes over at once
+        engaged_port = self.GetInputPort("assist_engaged")
+        engaged = engaged_port.HasValue(context) and engaged_port.Eval(context)[0] > 0.5
+        if np.any(twist != 0) or engaged:
+            homing = 0.0  # the operator (or assist) takes over at once
 
-        if homing:
+        if engaged:
+            target = self.GetInputPort("assist_target").Eval(context)
+            X_WG_goal = se3.step_toward(X_WG_goal, target, *self._assist_step)
+        elif homing:
             X_WG_goal = se3.step_toward(X_WG_goal, self._X_WG_home, *self._home_step)
             if se3.pose_distance(X_WG_goal, self._X_WG_home) < 1e-4:
                 homing = 0.0

@@ -1,0 +1,1 @@
+"""Grasp and placement assistance: pure algorithms (no Drake systems) and the Assistance system."""

@@ -1,0 +1,42 @@
+"""Plain-array types that the collision filters share."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Boxes:
+    """Oriented boxes: box i has centre `centers[i]`, rotation `rotations[i]` (columns = box axes,
+    expressed in the parent frame) and half extents `half_extents[i]`. `ids[i]` names what the box
+    belongs to (a block's index, or -1 for the table), so callers can ignore some boxes."""
+
+    centers: np.ndarray  # (m, 3)
+    rotations: np.ndarray  # (m, 3, 3)
+    half_extents: np.ndarray  # (m, 3)
+    ids: np.ndarray  # (m,) int
+
+    def __post_init__(self):
+        m = len(self.centers)
+        assert self.centers.shape == (m, 3) and self.half_extents.shape == (m, 3)
+        assert self.rotations.shape == (m, 3, 3) and self.ids.shape == (m,)
+
+    def __len__(self) -> int:
+        return len(self.centers)
+
+    def select(self, mask) -> Boxes:
+        mask = np.asarray(mask)
+        return Boxes(self.centers[mask], self.rotations[mask], self.half_extents[mask], self.ids[mask])
+
+
+@dataclass(frozen=True)
+class CandidatePoses:
+    """n candidate gripper poses X_WC, as rotations (n, 3, 3) and positions (n, 3)."""
+
+    rotations: np.ndarray
+    positions: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.positions)

@@ -1,0 +1,163 @@
+"""Explicit grasp assistance as plain functions: anchor, candidates, selection and snapping.
+
+    ray hit (p_t, n_t) + current gripper  ->  anchor X_WA (z = -n_t, yaw nearest the gripper)
+    anchor x pattern                      ->  candidates X_WC = X_WA X_AC
+    collision filter                      ->  the free ones; the nearest to the anchor under d wins
+    snap poses of the block that was hit  ->  offered instead when within `snap_distance`
+
+No Drake systems here: `teleop_drake.assist.system` adapts this to the diagram.
+"""
+
+# No `from __future__ import annotations`: yaml_load_typed reads the config field types at run time.
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from teleop_drake.assist.candidates import CandidatePattern, PatternConfig, apply_pattern, make_pattern
+from teleop_drake.assist.collision.hand import panda_hand_boxes, swept_back
+from teleop_drake.assist.collision.types import Boxes, CandidatePoses
+from teleop_drake.assist.pointing import RayHit, cast_ray
+from teleop_drake.se3 import BETA, frame_from_z_and_reference
+
+TABLE_ID = -1
+
+
+@dataclass
+class GraspConfig:
+    grasp_depth: float = 0.015  # m the gripper centre goes inside the face (fingers straddle it)
+    standoff: float = 0.10  # m back along the approach axis where assist starts its straight-in
+    hand_margin: float = 0.002  # m added around the hand boxes in collision checks
+    finger_opening: float = 0.04  # m per finger, the open hand the checks assume
+    snap_distance: float = 0.05  # snap when a snap pose lies within this pose distance
+    table_hysteresis: float = 0.03  # m: a ray hitting the table this close to the last anchor
+    beta: float = BETA
+    max_ray_distance: float = 1.5
+    pattern: PatternConfig = field(default_factory=PatternConfig)
+
+
+@dataclass(frozen=True)
+class Suggestion:
+    """What the assistance offers. `R_WG`, `p_WG` are the suggested gripper pose (None if none)."""
+
+    kind: str  # "none" or "grasp"
+    R_WG: np.ndarray | None = None
+    p_WG: np.ndarray | None = None
+    snapped: bool = False
+    target_id: int = TABLE_ID  # the block the suggestion grasps
+    hit: RayHit | None = None
+    R_WA: np.ndarray | None = None  # the anchor
+    p_WA: np.ndarray | None = None
+    n_candidates: int = 0
+    n_free: int = 0
+    compute_ms: float = 0.0
+
+    @property
+    def valid(self) -> bool:
+        return self.kind != "none"
+
+
+NO_SUGGESTION = Suggestion("none")
+
+
+def grasp_anchor(hit: RayHit, R_WG: np.ndarray, depth: float) -> tuple[np.ndarray, np.ndarray]:
+    """The anchor X_WA: approach axis exactly -n (orthogonal to the surface however obliquely the
+    operator points), the rotation about it nearest the current gripper, `depth` inside the face."""
+    z = -hit.n_W
+    R_WA = frame_from_z_and_reference(z, R_WG[:, 0], R_WG[:, 1])
+    return R_WA, hit.p_WT + depth * z
+
+
+def pattern_distances(pattern: CandidatePattern, beta: float = BETA) -> np.ndarray:
+    """d(X_WC, X_WA) for every candidate. It depends only on X_AC (|p_AC| and tr(R_AC)), so the
+    selection order is a property of the pattern, computed once."""
+    trace = np.trace(pattern.rotations, axis1=1, axis2=2)[pattern.rotation_index]
+    rotation = 2 * beta**2 * np.maximum(0.0, 1 - trace / 3)
+    return np.sqrt(np.sum(pattern.positions**2, axis=1) + rotation)
+
+
+def pose_distances(R_WX, p_WX, R_WY, p_WY, beta: float = BETA) -> np.ndarray:
+    """d between pose arrays X (n, ...) and one pose Y."""
+    trace = np.einsum("nij,ij->n", R_WX, R_WY)
+    return np.sqrt(np.sum((p_WX - p_WY) ** 2, axis=-1) + 2 * beta**2 * np.maximum(0, 1 - trace / 3))
+
+
+def snap_grasps(block: int, scene: Boxes, depth: float) -> CandidatePoses:
+    """The 24 axis-aligned grasps of a cuboid: for each face (approach = -its normal), each of the
+    two other axes as closing axis, in both signs; `depth` inside the face centre."""
+    R_WB, c, h = scene.rotations[block], scene.centers[block], scene.half_extents[block]
+    rotations, positions = [], []
+    for a in range(3):
+        for sign in (1.0, -1.0):
+            z = -sign * R_WB[:, a]  # approach into the face whose outward normal is sign * axis a
+            for f in (b for b in range(3) if b != a):
+                for fsign in (1.0, -1.0):
+                    y = fsign * R_WB[:, f]
+                    rotations.append(np.column_stack([np.cross(y, z), y, z]))
+                    positions.append(c - z * (h[a] - depth))
+    return CandidatePoses(np.array(rotations), np.array(positions))
+
+
+class GraspPlanner:
+    """Holds the pattern, the hand model and a collision filter; `suggest` runs one update."""
+
+    def __init__(self, collision_filter, config: GraspConfig | None = None):
+        self.config = config or GraspConfig()
+        self.filter = collision_filter
+        self.pattern = make_pattern(self.config.pattern)
+        distances = pattern_distances(self.pattern, self.config.beta)
+        self.order = np.argsort(distances, kind="stable")  # nearest first, ties by pattern index
+        hand = panda_hand_boxes(self.config.finger_opening, self.config.hand_margin)
+        # The hand swept back to the standoff contains the hand itself: one set of three boxes
+        # checks both the grasp pose and the straight approach to it.
+        self.hand_with_corridor = swept_back(hand, self.config.standoff)
+
+    def suggest(self, R_WG, p_WG, scene: Boxes, ignore_ids=(), previous: Suggestion = NO_SUGGESTION):
+        start = time.perf_counter()
+        c = self.config
+        hit = cast_ray(p_WG, R_WG[:, 2], scene, ignore_ids, c.max_ray_distance)
+        if hit is None:
+            return NO_SUGGESTION
+        if hit.box_id == TABLE_ID:
+            # Pointing at the table just past a block's edge keeps the block's suggestion, so the
+            # ghost does not flicker off while the operator sweeps the ray across a block.
+            near_last = (previous.valid and previous.p_WA is not None
+                         and np.linalg.norm(hit.p_WT - previous.hit.p_WT) < c.table_hysteresis)
+            return previous if near_last else Suggestion("none", hit=hit)
+        self.filter.set_scene(scene)
+        R_WA, p_WA = grasp_anchor(hit, R_WG, c.grasp_depth)
+        colliding = self.filter.collides_pattern(R_WA, p_WA, self.pattern, self.hand_with_corridor,
+                                                 ignore_ids)
+        free_in_order = self.order[~colliding[self.order]]
+        n_free = len(free_in_order)
+        best = None
+        if n_free:
+            R_WC, p_WC = apply_pattern(R_WA, p_WA, self.pattern)
+            best = (R_WC[free_in_order[0]], p_WC[free_in_order[0]])
+        snapped = self._snap(hit.box, scene, ignore_ids, best or (R_WA, p_WA))
+        if snapped is not None:
+            best = snapped
+        elapsed = (time.perf_counter() - start) * 1000
+        if best is None:
+            return Suggestion("none", hit=hit, R_WA=R_WA, p_WA=p_WA, n_candidates=len(self.pattern),
+                              compute_ms=elapsed)
+        return Suggestion("grasp", best[0], best[1], snapped is not None, hit.box_id, hit, R_WA, p_WA,
+                          len(self.pattern), n_free, elapsed)
+
+    def _snap(self, box: int, scene: Boxes, ignore_ids, reference):
+        """The feasible axis-aligned grasp of the hit block nearest `reference`, if within reach."""
+        c = self.config
+        snaps = snap_grasps(box, scene, c.grasp_depth)
+        d = pose_distances(snaps.rotations, snaps.positions, *reference, c.beta)
+        near = np.flatnonzero(d < c.snap_distance)
+        if len(near) == 0:
+            return None
+        near = near[np.argsort(d[near], kind="stable")]
+        candidates = CandidatePoses(snaps.rotations[near], snaps.positions[near])
+        colliding = self.filter.collides(candidates, self.hand_with_corridor, ignore_ids)
+        if np.all(colliding):
+            return None
+        k = near[int(np.argmin(colliding))]  # the first free one, nearest first
+        return snaps.rotations[k], snaps.positions[k]
+

@@ -1,0 +1,76 @@
+"""AssistDriver: while assist is held, lead the gripper to the suggestion, approaching straight."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.framework import LeafSystem
+
+from teleop_drake import se3
+from teleop_drake.assist.grasp import NO_SUGGESTION
+from teleop_drake.inputs.base import NUM_BUTTONS, Button
+from teleop_drake.se3 import pose_to_vector, vector_to_pose
+
+IDLE, TO_STANDOFF, GOING_IN = 0.0, 1.0, 2.0
+
+
+class AssistDriver(LeafSystem):
+    """Pressing assist latches the current suggestion; the target is first its standoff (the
+    suggestion moved back `standoff` along its approach axis), then, once the gripper is within
+    `arrive_distance` / `arrive_angle` of the standoff, the suggestion itself, so the last part is
+    a straight move along the approach axis. Releasing assist goes back to idle at once.
+
+    Input ports: buttons (4); suggestion (AbstractValue[Suggestion]);
+        X_WG (AbstractValue[RigidTransform]): the measured gripper pose.
+    Output ports: assist_target (AbstractValue[RigidTransform]);
+        assist_engaged (1): 1 while the target is to be followed.
+    State (discrete): [phase, latched suggestion pose (p, quaternion wxyz)].
+    """
+
+    def __init__(self, period: float, standoff: float = 0.10, arrive_distance: float = 0.005,
+                 arrive_angle: float = np.deg2rad(3.0)):
+        super().__init__()
+        self._standoff = standoff
+        self._arrive = (arrive_distance, arrive_angle)
+        self.DeclareVectorInputPort("buttons", NUM_BUTTONS)
+        self.DeclareAbstractInputPort("suggestion", AbstractValue.Make(NO_SUGGESTION))
+        self.DeclareAbstractInputPort("X_WG", AbstractValue.Make(RigidTransform()))
+        self._state = self.DeclareDiscreteState(np.r_[IDLE, pose_to_vector(RigidTransform())])
+        self.DeclareAbstractOutputPort(
+            "assist_target", lambda: AbstractValue.Make(RigidTransform()), self._calc_target,
+            prerequisites_of_calc={self.discrete_state_ticket(self._state)},
+        )
+        self.DeclareVectorOutputPort(
+            "assist_engaged", 1,
+            lambda c, out: out.SetAtIndex(0, float(c.get_discrete_state(self._state)[0] != IDLE)),
+            prerequisites_of_calc={self.discrete_state_ticket(self._state)},
+        )
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+
+    def standoff_pose(self, X_WS: RigidTransform) -> RigidTransform:
+        return RigidTransform(X_WS.rotation(), X_WS @ np.array([0.0, 0.0, -self._standoff]))
+
+    def _calc_target(self, context, output):
+        state = context.get_discrete_state(self._state).get_value()
+        X_WS = vector_to_pose(state[1:])
+        output.set_value(self.standoff_pose(X_WS) if state[0] == TO_STANDOFF else X_WS)
+
+    def _update(self, context, discrete_state):
+        state = context.get_discrete_state(self._state).get_value().copy()
+        held = self.GetInputPort("buttons").Eval(context)[Button.ASSIST] > 0.5
+        if not held:
+            state[0] = IDLE
+        elif state[0] == IDLE:
+            suggestion = self.GetInputPort("suggestion").Eval(context)
+            if suggestion.valid:
+                X_WS = RigidTransform(RotationMatrix(suggestion.R_WG), suggestion.p_WG)
+                state[:] = np.r_[TO_STANDOFF, pose_to_vector(X_WS)]
+        elif state[0] == TO_STANDOFF:
+            X_WG = self.GetInputPort("X_WG").Eval(context)
+            X_WStandoff = self.standoff_pose(vector_to_pose(state[1:]))
+            close = np.linalg.norm(X_WG.translation() - X_WStandoff.translation()) < self._arrive[0]
+            aligned = se3.angle_between(X_WG.rotation(), X_WStandoff.rotation()) < self._arrive[1]
+            if close and aligned:
+                state[0] = GOING_IN
+        discrete_state.set_value(self._state, state)

@@ -1,0 +1,89 @@
+"""Meshcat drawing of the assistance: the pointing ray, target dot and normal tick, and the ghost
+gripper at the suggestion. Everything is created once; each frame only moves, scales and shows or
+hides it (SetTransform / SetProperty), so nothing large crosses the websocket while driving."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import Cylinder, Mesh, Rgba, Sphere
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.framework import LeafSystem
+
+from teleop_drake import se3
+from teleop_drake.assist.collision.hand import Z_HF, Z_HG
+from teleop_drake.assist.grasp import NO_SUGGESTION
+from teleop_drake.assist.system import suggestion_pose
+from teleop_drake.scene import example_robot_data_share
+
+ROOT = "/assist"
+GHOST_COLORS = {"plain": Rgba(0.2, 0.85, 0.3, 0.35), "snapped": Rgba(1.0, 0.75, 0.1, 0.45)}
+RAY_COLORS = {"ok": Rgba(1.0, 0.9, 0.2, 0.9), "nothing": Rgba(0.9, 0.15, 0.1, 0.9)}
+REACHED_DISTANCE = 0.01  # pose distance at which the gripper "is" at the ghost: hide it
+
+
+def _z_frame(z) -> RotationMatrix:
+    """Any rotation whose z axis is `z`."""
+    return RotationMatrix(se3.frame_from_z_and_reference(z, [1.0, 0, 0], [0, 1.0, 0]))
+
+
+class AssistanceVisualizer(LeafSystem):
+    """Draws the suggestion in Meshcat every `period` (a publish event).
+
+    Input ports: suggestion (AbstractValue[Suggestion]); X_WG (AbstractValue[RigidTransform]).
+    """
+
+    def __init__(self, meshcat, period: float = 1.0 / 30.0, finger_opening: float = 0.04):
+        super().__init__()
+        self._meshcat = meshcat
+        self.DeclareAbstractInputPort("suggestion", AbstractValue.Make(NO_SUGGESTION))
+        self.DeclareAbstractInputPort("X_WG", AbstractValue.Make(RigidTransform()))
+        self._create_objects(finger_opening)
+        self.DeclarePeriodicPublishEvent(period, 0.0, self._draw)
+
+    def _create_objects(self, opening: float):
+        m = self._meshcat
+        meshes = example_robot_data_share() / "robots/panda_description/meshes/collision"
+        X_GH = RigidTransform([0.0, 0.0, -Z_HG])
+        X_GL = X_GH @ RigidTransform([0.0, opening, Z_HF])
+        X_GR = X_GH @ RigidTransform(RotationMatrix.MakeZRotation(np.pi), [0.0, -opening, Z_HF])
+        for look, rgba in GHOST_COLORS.items():
+            path = f"{ROOT}/ghost_{look}"
+            m.SetObject(f"{path}/hand", Mesh(str(meshes / "hand.stl")), rgba)
+            m.SetTransform(f"{path}/hand", X_GH)
+            for name, X in (("left", X_GL), ("right", X_GR)):
+                m.SetObject(f"{path}/{name}", Mesh(str(meshes / "finger.stl")), rgba)
+                m.SetTransform(f"{path}/{name}", X)
+            m.SetProperty(path, "visible", False)
+        for look, rgba in RAY_COLORS.items():
+            # A unit cylinder from z = 0 to 1 in the ray's frame, scaled along z to the hit.
+            m.SetObject(f"{ROOT}/ray_{look}/line", Cylinder(0.0015, 1.0), rgba)
+            m.SetTransform(f"{ROOT}/ray_{look}/line", RigidTransform([0, 0, 0.5]))
+            m.SetProperty(f"{ROOT}/ray_{look}", "visible", False)
+        m.SetObject(f"{ROOT}/target/dot", Sphere(0.006), RAY_COLORS["ok"])
+        m.SetObject(f"{ROOT}/target/tick", Cylinder(0.002, 0.03), RAY_COLORS["ok"])
+        m.SetTransform(f"{ROOT}/target/tick", RigidTransform([0, 0, 0.015]))
+        m.SetProperty(f"{ROOT}/target", "visible", False)
+
+    def _draw(self, context):
+        m = self._meshcat
+        suggestion = self.GetInputPort("suggestion").Eval(context)
+        X_WG = self.GetInputPort("X_WG").Eval(context)
+        hit = suggestion.hit
+        look = "ok" if suggestion.valid else "nothing"
+        for name in RAY_COLORS:
+            m.SetProperty(f"{ROOT}/ray_{name}", "visible", hit is not None and name == look)
+        m.SetProperty(f"{ROOT}/target", "visible", hit is not None)
+        if hit is not None:
+            ray = f"{ROOT}/ray_{look}"
+            m.SetTransform(ray, RigidTransform(X_WG.rotation(), X_WG.translation()))
+            m.SetProperty(ray, "scale", [1.0, 1.0, max(hit.distance, 1e-4)])
+            m.SetTransform(f"{ROOT}/target", RigidTransform(_z_frame(hit.n_W), hit.p_WT))
+        shown = None
+        if suggestion.valid:
+            X_WS = suggestion_pose(suggestion)
+            if se3.pose_distance(X_WG, X_WS) > REACHED_DISTANCE:
+                shown = "snapped" if suggestion.snapped else "plain"
+                m.SetTransform(f"{ROOT}/ghost_{shown}", X_WS)
+        for name in GHOST_COLORS:
+            m.SetProperty(f"{ROOT}/ghost_{name}", "visible", name == shown)
