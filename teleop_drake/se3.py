@@ -72,22 +72,25 @@ def vector_to_pose(v) -> RigidTransform:
     return RigidTransform(Quaternion(q / np.linalg.norm(q)), np.asarray(v[:3], dtype=float))
 
 
-def frame_from_z_and_reference(z, reference_x, reference_y) -> np.ndarray:
-    """A rotation whose z axis is exactly `z` (normalised) and whose x axis is the projection of
-    `reference_x` onto the plane normal to z (a Gram-Schmidt step that keeps z exact). When
-    `reference_x` is nearly parallel to z, `reference_y` is projected instead and becomes y.
-    Among all rotations with this z axis, the result is the one nearest a frame with those
-    reference axes (the projection is the closest direction in the plane)."""
+def nearest_frame_with_z(z, R_ref) -> np.ndarray:
+    """The rotation whose z axis is exactly `z` (normalised) that is nearest `R_ref` (smallest
+    angle between them), as a 3x3 matrix.
+
+    Among rotations x = cos(a) e1 + sin(a) e2, y = z x x about the fixed axis z (e1, e2 any basis
+    of the plane normal to z), the angle to R_ref is smallest where tr(R_ref^T R) is largest, at
+    a = atan2(e2.rx - e1.ry, e1.rx + e2.ry) with rx, ry the reference's x and y columns. Projecting
+    only rx onto the plane (the original Gram-Schmidt step) gives the same answer when R_ref's z
+    already points along z, but not in general: pointing obliquely, the exact form is nearer.
+    """
     z = np.asarray(z, dtype=float)
     z = z / np.linalg.norm(z)
-    rx = np.asarray(reference_x, dtype=float)
-    x = rx - (rx @ z) * z
-    if np.linalg.norm(x) > 0.2 * np.linalg.norm(rx):  # x within ~78 degrees of z: use x
-        x /= np.linalg.norm(x)
-        y = np.cross(z, x)
-    else:
-        ry = np.asarray(reference_y, dtype=float)
-        y = ry - (ry @ z) * z
-        y /= np.linalg.norm(y)
-        x = np.cross(y, z)
-    return np.column_stack([x, y, z])
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    e1 = helper - (helper @ z) * z
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(z, e1)
+    R_ref = np.asarray(R_ref, dtype=float)
+    rx, ry = R_ref[:, 0], R_ref[:, 1]
+    a = np.arctan2(e2 @ rx - e1 @ ry, e1 @ rx + e2 @ ry)
+    x = np.cos(a) * e1 + np.sin(a) * e2
+    return np.column_stack([x, np.cross(z, x), z])
+

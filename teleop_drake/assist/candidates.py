@@ -66,8 +66,9 @@ def hexagonal_offsets(ring_radii) -> np.ndarray:
 
 def make_pattern(config: PatternConfig | None = None) -> CandidatePattern:
     config = config or PatternConfig()
+    # Centred on 0 (included when the count is odd), evenly spaced over the half turn.
     yaw_step = 2 * np.deg2rad(config.yaw_range_deg) / config.yaw_count
-    yaws = -np.deg2rad(config.yaw_range_deg) + yaw_step * np.arange(config.yaw_count)
+    yaws = yaw_step * (np.arange(config.yaw_count) - (config.yaw_count - 1) / 2)
     # Yaw 0 first so that ties in selection prefer the anchor's own rotation.
     yaws = yaws[np.argsort(np.abs(yaws), kind="stable")]
     tilts = [np.eye(3)] + [

@@ -19,7 +19,7 @@ from teleop_drake.assist.candidates import CandidatePattern, PatternConfig, appl
 from teleop_drake.assist.collision.hand import panda_hand_boxes, swept_back
 from teleop_drake.assist.collision.types import Boxes, CandidatePoses
 from teleop_drake.assist.pointing import RayHit, cast_ray
-from teleop_drake.se3 import BETA, frame_from_z_and_reference
+from teleop_drake.se3 import BETA, nearest_frame_with_z
 
 TABLE_ID = -1
 
@@ -65,7 +65,7 @@ def grasp_anchor(hit: RayHit, R_WG: np.ndarray, depth: float) -> tuple[np.ndarra
     """The anchor X_WA: approach axis exactly -n (orthogonal to the surface however obliquely the
     operator points), the rotation about it nearest the current gripper, `depth` inside the face."""
     z = -hit.n_W
-    R_WA = frame_from_z_and_reference(z, R_WG[:, 0], R_WG[:, 1])
+    R_WA = nearest_frame_with_z(z, R_WG)
     return R_WA, hit.p_WT + depth * z
 
 

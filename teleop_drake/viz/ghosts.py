@@ -24,7 +24,7 @@ REACHED_DISTANCE = 0.01  # pose distance at which the gripper "is" at the ghost:
 
 def _z_frame(z) -> RotationMatrix:
     """Any rotation whose z axis is `z`."""
-    return RotationMatrix(se3.frame_from_z_and_reference(z, [1.0, 0, 0], [0, 1.0, 0]))
+    return RotationMatrix(se3.nearest_frame_with_z(z, np.eye(3)))
 
 
 class AssistanceVisualizer(LeafSystem):

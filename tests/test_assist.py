@@ -1,0 +1,152 @@
+"""Explicit grasp assistance, the pure parts: pointing, anchor, pattern, selection, snapping."""
+
+import numpy as np
+import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+from pydrake.geometry import (
+    Box,
+    GeometryInstance,
+    ProximityProperties,
+    SceneGraph,
+)
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.framework import DiagramBuilder
+
+from teleop_drake import se3
+from teleop_drake.assist.candidates import PatternConfig, apply_pattern, make_pattern
+from teleop_drake.assist.collision.types import Boxes
+from teleop_drake.assist.grasp import grasp_anchor, pattern_distances, pose_distances, snap_grasps
+from teleop_drake.assist.pointing import RayHit, cast_ray
+
+unit = st.floats(-1.0, 1.0, allow_nan=False)
+vec3 = st.tuples(unit, unit, unit).map(np.array)
+
+
+def random_boxes(rng, m=6) -> Boxes:
+    rotations = np.array([se3.rotation_exp(rng.uniform(-3, 3, 3)).matrix() for _ in range(m)])
+    return Boxes(rng.uniform(-0.3, 0.3, (m, 3)), rotations, rng.uniform(0.01, 0.08, (m, 3)),
+                 np.arange(m))
+
+
+class DrakeBoxes:
+    """The same boxes in a SceneGraph, to ask Drake's own signed-distance queries."""
+
+    def __init__(self, boxes: Boxes):
+        builder = DiagramBuilder()
+        scene_graph = builder.AddSystem(SceneGraph())
+        source = scene_graph.RegisterSource("boxes")
+        self.ids = []
+        for i in range(len(boxes)):
+            X = RigidTransform(RotationMatrix(boxes.rotations[i]), boxes.centers[i])
+            gid = scene_graph.RegisterAnchoredGeometry(
+                source, GeometryInstance(X, Box(*(2 * boxes.half_extents[i])), f"box{i}"))
+            scene_graph.AssignRole(source, gid, ProximityProperties())
+            self.ids.append(gid)
+        self.diagram = builder.Build()
+        context = self.diagram.CreateDefaultContext()
+        self.query = scene_graph.get_query_output_port().Eval(
+            scene_graph.GetMyContextFromRoot(context))
+
+    def distances(self, p):
+        """Signed distance from p to each box, in box order."""
+        by_id = {r.id_G: r for r in self.query.ComputeSignedDistanceToPoint(p, threshold=10.0)}
+        return [by_id[g] for g in self.ids]
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_ray_hits_agree_with_drake_signed_distance(seed):
+    rng = np.random.default_rng(seed)
+    boxes = random_boxes(rng)
+    drake = DrakeBoxes(boxes)
+    hits = 0
+    for _ in range(200):
+        origin = rng.uniform(-0.6, 0.6, 3)
+        target = boxes.centers[rng.integers(len(boxes))] + rng.uniform(-0.05, 0.05, 3)
+        hit = cast_ray(origin, target - origin, boxes)
+        inside = [d.distance < 0 for d in drake.distances(origin)]
+        if hit is None:
+            continue
+        assert not inside[hit.box]
+        hits += 1
+        d = drake.distances(hit.p_WT)[hit.box]
+        assert abs(d.distance) < 1e-9  # on the surface of the box it names
+        # Just before the hit the ray is outside every box it has not started in.
+        direction = (target - origin) / np.linalg.norm(target - origin)
+        before = drake.distances(hit.p_WT - 1e-6 * direction)
+        assert all(b.distance > 0 or inside[i] for i, b in enumerate(before))
+        # The normal is the face's, as Drake's gradient says just outside it.
+        outside = drake.distances(hit.p_WT + 1e-4 * hit.n_W)[hit.box]
+        np.testing.assert_allclose(outside.grad_W, hit.n_W, atol=1e-6)
+    assert hits > 100
+
+
+def test_ray_misses_ignores_and_table():
+    boxes = Boxes(np.array([[0.5, 0, 0.016], [0.4, 0, -0.025]]), np.array([np.eye(3)] * 2),
+                  np.array([[0.016] * 3, [0.6, 0.7, 0.025]]), np.array([0, -1]))
+    down = [0, 0, -1.0]
+    hit = cast_ray([0.5, 0, 0.3], down, boxes)
+    assert hit.box_id == 0 and np.allclose(hit.p_WT, [0.5, 0, 0.032]) and np.allclose(hit.n_W, [0, 0, 1])
+    table = cast_ray([0.5, 0, 0.3], down, boxes, ignore_ids=(0,))
+    assert table.box_id == -1 and np.isclose(table.p_WT[2], 0.0)
+    assert cast_ray([0.5, 0, 0.3], [0, 0, 1.0], boxes) is None  # pointing at the sky
+    assert cast_ray([0.5, 0, 0.3], down, boxes, max_distance=0.1) is None
+
+
+@settings(max_examples=200)
+@given(vec3, vec3, st.floats(0.0, 0.03))
+def test_anchor_approach_is_minus_normal_and_yaw_nearest(w, n, depth):
+    assume(np.linalg.norm(n) > 0.1)
+    n = n / np.linalg.norm(n)
+    R_WG = se3.rotation_exp(3 * w).matrix()
+    hit = RayHit(0.1, np.array([0.1, 0.2, 0.3]), n, 0, 0)
+    R_WA, p_WA = grasp_anchor(hit, R_WG, depth)
+    np.testing.assert_allclose(R_WA.T @ R_WA, np.eye(3), atol=1e-12)
+    assert np.isclose(np.linalg.det(R_WA), 1.0)
+    np.testing.assert_allclose(R_WA[:, 2], -n, atol=1e-12)  # exactly -n
+    np.testing.assert_allclose(p_WA, hit.p_WT - depth * n, atol=1e-12)
+    # No other rotation about the approach axis is nearer the current gripper (sampled, fine).
+    best = se3.angle_between(RotationMatrix(R_WA), RotationMatrix(R_WG))
+    for a in np.linspace(-np.pi, np.pi, 721):
+        R_other = R_WA @ RotationMatrix.MakeZRotation(a).matrix()
+        assert se3.angle_between(RotationMatrix(R_other), RotationMatrix(R_WG)) >= best - 1e-9
+
+
+def test_default_pattern_is_the_papers_disc():
+    pattern = make_pattern()
+    assert len(pattern) == 7125
+    radial = np.linalg.norm(pattern.positions[:, :2], axis=1)
+    assert radial.max() == pytest.approx(0.01)  # 2 cm diameter
+    assert np.ptp(pattern.positions[:, 2]) == pytest.approx(0.01)  # 1 cm thick
+    assert len(pattern.rotations) == 75  # 15 yaws x 5 tilts, shared by all candidates
+    for R in pattern.rotations:
+        np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+    assert len(make_pattern(PatternConfig(yaw_count=13, depths=[0.0, 0.0075]))) == 13 * 5 * 19 * 2
+
+
+def test_pattern_distances_equal_pose_distance_to_the_anchor():
+    pattern = make_pattern()
+    R_WA = se3.rotation_exp([0.3, -1.0, 2.0]).matrix()
+    p_WA = np.array([0.4, -0.1, 0.2])
+    R_WC, p_WC = apply_pattern(R_WA, p_WA, pattern)
+    expected = pose_distances(R_WC, p_WC, R_WA, p_WA)
+    np.testing.assert_allclose(pattern_distances(pattern), expected, atol=1e-9)
+    assert pattern_distances(pattern)[0] == 0.0  # the anchor itself is candidate 0
+
+
+def test_snap_grasps_are_the_24_axis_aligned_grasps():
+    R_WB = se3.rotation_exp([0.2, 0.1, 0.7]).matrix()
+    boxes = Boxes(np.array([[0.5, 0.0, 0.05]]), R_WB[None], np.array([[0.016, 0.032, 0.064]]),
+                  np.array([0]))
+    snaps = snap_grasps(0, boxes, depth=0.015)
+    assert len(snaps) == 24
+    for R, p in zip(snaps.rotations, snaps.positions):
+        np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+        assert np.isclose(np.linalg.det(R), 1)
+        R_BG = R_WB.T @ R
+        assert np.allclose(np.abs(R_BG).max(axis=0), 1)  # axis aligned with the block
+        p_B = R_WB.T @ (p - boxes.centers[0])
+        a = int(np.argmax(np.abs(R_BG[:, 2])))
+        assert np.isclose(abs(p_B[a]), boxes.half_extents[0, a] - 0.015)  # 1.5 cm inside a face
+        assert np.allclose(np.delete(p_B, a), 0)  # on the face's centre line
+    assert len({tuple(np.round(R.ravel(), 6)) for R in snaps.rotations}) == 24
