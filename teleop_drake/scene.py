@@ -223,7 +223,8 @@ def add_scene(builder, scenario: Scenario, blocks: list[BlockSpec]) -> Scene:
     )
     plant, scene_graph = AddMultibodyPlant(config, builder)
     panda = add_panda(plant)
-    _add_hand_contact_geometry(plant, scene_graph, panda, scenario.robot.pad_friction)
+    urdf_hand_shapes = _add_hand_contact_geometry(plant, scene_graph, panda,
+                                                  scenario.robot.pad_friction)
     _add_actuators(plant, panda, scenario)
     # The real Panda compensates its own gravity; blocks it holds still weigh on the fingers.
     plant.set_gravity_enabled(panda, False)
@@ -252,7 +253,7 @@ def add_scene(builder, scenario: Scenario, blocks: list[BlockSpec]) -> Scene:
         bodies.append(body)
 
     plant.Finalize()
-    _filter_robot_collisions(plant, scene_graph, panda)
+    _filter_robot_collisions(plant, scene_graph, panda, urdf_hand_shapes)
     q0 = np.array(scenario.robot.q0)
     plant.SetDefaultPositions(panda, np.concatenate([q0, [scenario.robot.finger_open] * 2]))
     return Scene(plant, scene_graph, panda, blocks, bodies, table_size)
@@ -290,8 +291,9 @@ def _contact_properties(friction: float) -> ProximityProperties:
     return props
 
 
-def _add_hand_contact_geometry(plant, scene_graph, panda, pad_friction: float) -> None:
-    """Replaces the hand's and fingers' URDF collision shapes with boxes and finger-pad spheres."""
+def _add_hand_contact_geometry(plant, scene_graph, panda, pad_friction: float) -> list:
+    """Adds boxes and finger-pad spheres to the hand and fingers; returns the URDF's collision
+    shapes there, which `_filter_robot_collisions` then takes out of contact with everything."""
     inspector = scene_graph.model_inspector()
     hand = plant.GetBodyByName("panda_hand", panda)
     fingers = [(plant.GetBodyByName("panda_leftfinger", panda), 1.0),
@@ -317,18 +319,14 @@ def _add_hand_contact_geometry(plant, scene_graph, panda, pad_friction: float) -
             body, RigidTransform([x, side * y, z]), Box(*FINGER_BOX_SIZE), "finger_box",
             _contact_properties(0.5),
         )
-    all_ids = GeometrySet(inspector.GetAllGeometryIds())
-    scene_graph.collision_filter_manager().Apply(
-        CollisionFilterDeclaration()
-        .ExcludeWithin(GeometrySet(urdf_shapes))
-        .ExcludeBetween(GeometrySet(urdf_shapes), all_ids)
-    )
+    return urdf_shapes
 
 
-def _filter_robot_collisions(plant, scene_graph, panda) -> None:
+def _filter_robot_collisions(plant, scene_graph, panda, urdf_hand_shapes) -> None:
     """The arm's links never touch each other in teleoperation (joint limits and differential IK
     keep them apart), and the URDF's avoidance spheres overlap between non-adjacent links and around
-    the base; without this filter SAP would push them apart with kilonewtons."""
+    the base; without this filter SAP would push them apart with kilonewtons. The URDF's hand and
+    finger shapes, replaced by fitted boxes, touch nothing. Called once every geometry exists."""
     inspector = scene_graph.model_inspector()
 
     def geometries(bodies):
@@ -340,8 +338,12 @@ def _filter_robot_collisions(plant, scene_graph, panda) -> None:
     robot = geometries([plant.get_body(i) for i in plant.GetBodyIndices(panda)])
     base = geometries([plant.GetBodyByName(n, panda) for n in ("panda_link0", "panda_link1")])
     world = geometries([plant.world_body()])
+    everything = GeometrySet(inspector.GetAllGeometryIds())
     scene_graph.collision_filter_manager().Apply(
-        CollisionFilterDeclaration().ExcludeWithin(robot).ExcludeBetween(base, world)
+        CollisionFilterDeclaration()
+        .ExcludeWithin(robot)
+        .ExcludeBetween(base, world)
+        .ExcludeBetween(GeometrySet(urdf_hand_shapes), everything)
     )
 
 

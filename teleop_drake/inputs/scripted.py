@@ -43,11 +43,13 @@ class ScriptedSource(OperatorSource):
 
 @dataclass
 class Waypoint:
-    """From time `start` on, servo the gripper to `X_WG` with the gripper `closed` or open."""
+    """From time `start` on, servo the gripper to `X_WG` (or hold still when None) with the gripper
+    `closed` or open; with `assist` the assist button is held instead of servoing."""
 
     start: float
-    X_WG: RigidTransform
+    X_WG: RigidTransform | None
     closed: bool = False
+    assist: bool = False
 
 
 def waypoint_script(
@@ -72,6 +74,10 @@ def waypoint_script(
         previous_closed = active[-2].closed if len(active) > 1 else False
         if target.closed != previous_closed and t < target.start + press_time:
             buttons[Button.GRIPPER] = 1.0
+        if target.assist:
+            buttons[Button.ASSIST] = 1.0
+        if target.assist or target.X_WG is None:
+            return np.zeros(6), buttons
         dp_W = target.X_WG.translation() - X_WG.translation()
         dtheta_W = rotation_log(target.X_WG.rotation() @ X_WG.rotation().inverse())
         twist = np.concatenate([R_DW @ (gain * dtheta_W), R_DW @ (gain * dp_W)])
