@@ -126,7 +126,7 @@ class MeshcatConfig:
 class AssistConfig:
     """Assistance: which condition runs, how often, on which device, and the grasp search."""
 
-    condition: str = "con"  # "con": none; "exp": explicit pointing
+    condition: str = "exp"  # "con": none; "exp": explicit pointing
     period: float = 1.0 / 30.0
     device: str = "auto"  # collision kernels on "cpu", "cuda", or "auto" (cuda when available)
     linear_speed: float = 0.12  # m/s while assist drives

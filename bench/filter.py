@@ -1,0 +1,205 @@
+"""The collision filter and the full assistance update, method by method, as in the paper's
+Appendix A figure: time per update against the number of candidates.
+
+    .venv/bin/python bench/filter.py [--device cpu|cuda|all] [--json out/filter.json]
+        [--png out/filter.png] [--max-n 1000000] [--methods warp,original_trimesh,reference_numpy]
+    (also: teleop-drake bench filter ...)
+
+Stages, each on the default scenario's real block layout (configuration 1) with anchors on real
+block faces (see filter_stage.py):
+  filter      one `collides` call on N candidate poses (upload, launch, read-back)
+  update      one full `GraspPlanner.suggest`: ray, anchor, N candidates, filter, selection, snap
+  smoothness  sweeping the ray across a block in 0.5 mm steps: the suggestion's jump per mm
+Methods: `warp` (our oriented-box kernels), `original_trimesh` (the paper's method: 36 hand
+triangles against a Warp mesh BVH), `reference_numpy` (float64, single thread). Writes a JSON
+list of records with `stage`, `method`, `device`, `n`, `median_ms` and the machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import filter_stage  # noqa: E402
+
+from teleop_drake.assist.candidates import PatternConfig, apply_pattern  # noqa: E402
+from teleop_drake.assist.collision.types import CandidatePoses  # noqa: E402
+from teleop_drake.assist.grasp import NO_SUGGESTION, GraspConfig, GraspPlanner  # noqa: E402
+
+# Patterns for the update stage, about 10^3.85 ... 10^6 candidates (the default is the paper's).
+UPDATE_PATTERNS = {
+    7125: PatternConfig(),
+    9975: PatternConfig(yaw_count=21),
+    99900: PatternConfig(yaw_count=45, ring_radii=[0.005, 0.010, 0.015],
+                         depths=list(np.linspace(-0.005, 0.005, 12))),
+    988200: PatternConfig(yaw_count=90, tilt_cones_deg=[6.0, 12.0],
+                          ring_radii=[0.0025, 0.005, 0.0075, 0.010],
+                          depths=list(np.linspace(-0.005, 0.005, 20))),
+}
+
+
+class PatternAdapter:
+    """Gives a plain `collides` filter the `collides_pattern` the planner calls."""
+
+    def __init__(self, inner):
+        self.inner = inner
+
+    def set_scene(self, scene):
+        self.inner.set_scene(scene)
+
+    def collides(self, candidates, hand, ignore_ids=()):
+        return self.inner.collides(candidates, hand)
+
+    def collides_pattern(self, R_WA, p_WA, pattern, hand, ignore_ids=()):
+        return self.inner.collides(CandidatePoses(*apply_pattern(R_WA, p_WA, pattern)), hand)
+
+
+def make_filter(method: str, device: str):
+    inner = filter_stage.METHODS[method](device)
+    if inner is None or hasattr(inner, "collides_pattern"):
+        return inner
+    return PatternAdapter(inner)
+
+
+def pointing_poses(anchors, back: float = 0.2):
+    """Gripper poses `back` metres behind each anchor along its approach axis, pointing at it."""
+    return [(R, p - back * R[:, 2]) for R, p in anchors]
+
+
+def time_updates(planner, scene, poses, budget_s: float = 4.0, max_repeats: int = 30):
+    planner.suggest(*poses[0], scene)  # warm-up (kernel load, buffers)
+    times, suggestions = [], []
+    start = time.perf_counter()
+    while len(times) < max_repeats and (time.perf_counter() - start < budget_s or len(times) < 3):
+        R, p = poses[len(times) % len(poses)]
+        t = time.perf_counter()
+        suggestions.append(planner.suggest(R, p, scene))
+        times.append(time.perf_counter() - t)
+    return statistics.median(times) * 1000, len(times), suggestions
+
+
+def run_update_benchmarks(methods, devices, max_n):
+    scene, blocks = filter_stage.default_scene()
+    poses = pointing_poses(filter_stage.block_anchors(blocks))
+    records = []
+    for device in devices:
+        for method in methods:
+            last_ms = 0.0
+            for n, pattern in UPDATE_PATTERNS.items():
+                if n > max_n or last_ms * n / 7125 > 20_000:  # would take far too long
+                    continue
+                collision_filter = make_filter(method, device)
+                if collision_filter is None:
+                    break
+                planner = GraspPlanner(collision_filter, GraspConfig(pattern=pattern))
+                median_ms, repeats, suggestions = time_updates(planner, scene, poses)
+                last_ms = median_ms
+                records.append({
+                    "stage": "update", "method": method, "device": device, "n": len(planner.pattern),
+                    "median_ms": median_ms, "candidates_per_s": len(planner.pattern) / median_ms * 1e3,
+                    "repeats": repeats,
+                    "offered": sum(s.valid for s in suggestions) / len(suggestions),
+                })
+                print(f"update {method:>16} {device:>4} n={len(planner.pattern):>7} "
+                      f"{median_ms:9.2f} ms", flush=True)
+    return records
+
+
+def run_smoothness(device: str, step: float = 0.0005):
+    """Sweep the gripper sideways 20 cm above a task block, across it, and measure the suggestion's
+    jumps (pose distance d) per millimetre of cursor motion where consecutive suggestions exist."""
+    scene, blocks = filter_stage.default_scene()
+    planner = GraspPlanner(make_filter("warp", device))
+    block = next(b for b in blocks if b.color == "blue")
+    half_height = (np.abs(block.X_WB.rotation().matrix()) @ block.size)[2] / 2
+    top = block.X_WB.translation() + [0.0, 0.0, half_height]
+    R_WG = np.diag([1.0, -1.0, -1.0])
+    jumps, previous = [], NO_SUGGESTION
+    for dy in np.arange(-0.03, 0.03 + 1e-9, step):
+        p = top + [0.0, dy, 0.2]
+        s = planner.suggest(R_WG, p, scene, previous=previous)
+        if s.valid and previous.valid:
+            dp = s.p_WG - previous.p_WG
+            trace = np.trace(previous.R_WG.T @ s.R_WG)
+            d = np.sqrt(dp @ dp + 2 * 0.15**2 * max(0.0, 1 - trace / 3))
+            jumps.append(d / (step * 1000))
+        previous = s
+    jumps = np.array(jumps) if jumps else np.zeros(1)
+    return {"stage": "smoothness", "method": "warp", "device": device, "n": len(planner.pattern),
+            "block": block.name, "steps": len(jumps), "mean_jump_per_mm": float(jumps.mean()),
+            "max_jump_per_mm": float(jumps.max()), "median_ms": float("nan")}
+
+
+def plot(records, png: Path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharey=True)
+    for ax, stage in zip(axes, ("update", "filter")):
+        keys = sorted({(r["method"], r["device"]) for r in records if r["stage"] == stage})
+        for method, device in keys:
+            rows = sorted((r["n"], r["median_ms"]) for r in records
+                          if (r["stage"], r["method"], r["device"]) == (stage, method, device))
+            ax.plot(*zip(*rows), marker="o", label=f"{method} ({device})")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("candidates")
+        ax.set_title("full assistance update" if stage == "update" else "collision filter alone")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    axes[0].set_ylabel("median time per call (ms)")
+    fig.tight_layout()
+    png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(png, dpi=120)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--device", default="cpu", choices=("cpu", "cuda", "all"))
+    parser.add_argument("--json", default="out/filter.json")
+    parser.add_argument("--png", default="out/filter.png")
+    parser.add_argument("--max-n", type=int, default=1_000_000)
+    parser.add_argument("--methods", default="warp,original_trimesh,reference_numpy")
+    args = parser.parse_args(argv)
+    devices = ["cpu", "cuda"] if args.device == "all" else [args.device]
+    methods = args.methods.split(",")
+    info = filter_stage.machine(devices)
+    ns = [n for n in (7125, 10_000, 100_000, 1_000_000) if n <= args.max_n]
+    records = filter_stage.run_filter_benchmarks(
+        {m: filter_stage.METHODS[m] for m in methods}, devices, ns)
+    records += run_update_benchmarks(methods, devices, args.max_n)
+    if "warp" in methods:
+        records += [run_smoothness(d) for d in devices]
+    for r in records:
+        r["machine"] = info
+    print(f"\nmachine: {info}")
+    print(f"{'stage':>10} {'method':>16} {'device':>6} {'n':>8} {'median ms':>10}")
+    for r in records:
+        if r["stage"] != "smoothness":
+            print(f"{r['stage']:>10} {r['method']:>16} {r['device']:>6} {r['n']:>8} "
+                  f"{r['median_ms']:>10.3f}")
+        else:
+            print(f"smoothness on {r['block']}: mean {r['mean_jump_per_mm']:.4f}, "
+                  f"max {r['max_jump_per_mm']:.4f} (pose distance per mm of cursor motion)")
+    by = {(r["stage"], r["method"], r["device"], r["n"]): r["median_ms"] for r in records}
+    for device in devices:
+        if ("filter", "warp", device, 7125) in by and ("filter", "original_trimesh", device, 7125) in by:
+            ratio = by[("filter", "original_trimesh", device, 7125)] / by[("filter", "warp", device, 7125)]
+            print(f"original_trimesh / warp, filter, {device}, n=7125: {ratio:.1f}x")
+    Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.json).write_text(json.dumps(records, indent=1))
+    plot(records, Path(args.png))
+    print(f"wrote {args.json} and {args.png}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,95 @@
+"""The collision filter's specification: numpy float64, single thread, exact oriented-box tests.
+
+Two closed oriented boxes are disjoint iff one of 15 axes separates their projections (separating
+axis theorem): the 3 face normals of each box and the 9 cross products of an edge of one with an
+edge of the other. Unlike the paper's triangle-triangle test this also reports full containment.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from teleop_drake.assist.collision.types import Boxes, CandidatePoses
+
+# Closed boxes: a pair counts as overlapping unless some axis shows a gap wider than this.
+TOUCH_GAP = 1e-12
+# Cross products of (nearly) parallel edges are skipped: for exactly parallel edges the face axes
+# already cover every separating direction, and skipping an axis can only turn "separated" into
+# "overlap". For edges within 1e-9 rad of parallel the answer is exact to ~1e-9 x the box size.
+PARALLEL_SIN = 1e-9
+
+
+def _obb_overlap(c1, R1, h1, c2, R2, h2, gap: float = TOUCH_GAP) -> np.ndarray:
+    """Vectorised SAT over any broadcastable leading dimensions. R's columns are the box axes
+    (in the common frame), h the half extents. Returns a bool array of the leading shape."""
+    R1, R2 = np.broadcast_arrays(R1, R2)
+    axes1, axes2 = np.swapaxes(R1, -1, -2), np.swapaxes(R2, -1, -2)  # rows = box axes
+    cross = np.cross(axes1[..., :, None, :], axes2[..., None, :, :]).reshape(*R1.shape[:-2], 9, 3)
+    L = np.concatenate([axes1, axes2, cross], axis=-2)  # (..., 15, 3) candidate axes
+    norm = np.linalg.norm(L, axis=-1)
+    valid = norm > PARALLEL_SIN
+    L = L / np.where(valid, norm, 1.0)[..., None]
+    # Half length of a box's projection on L: sum_k h_k |axis_k . L| (L @ R = the dots).
+    r1 = (np.abs(L @ R1) @ np.asarray(h1)[..., None])[..., 0]
+    r2 = (np.abs(L @ R2) @ np.asarray(h2)[..., None])[..., 0]
+    distance = np.abs(L @ (np.asarray(c2) - np.asarray(c1))[..., None])[..., 0]
+    separated = valid & (distance > r1 + r2 + gap)
+    return ~separated.any(axis=-1)
+
+
+def obb_overlap(c1, R1, h1, c2, R2, h2) -> bool:
+    """Whether two closed oriented boxes intersect (touching counts, within 1e-12 m).
+
+    c: centre (3,), R: rotation (3, 3) whose columns are the box axes, h: half extents (3,), both
+    boxes expressed in the same frame."""
+    return bool(_obb_overlap(c1, R1, h1, c2, R2, h2))
+
+
+def hand_in_world(candidates: CandidatePoses, hand: Boxes) -> tuple[np.ndarray, np.ndarray]:
+    """World centres (n, H, 3) and rotations (n, H, 3, 3) of the hand boxes at every candidate."""
+    R_WC, p_WC = candidates.rotations, candidates.positions
+    centers = p_WC[:, None, :] + np.einsum("nij,hj->nhi", R_WC, hand.centers)
+    rotations = np.einsum("nij,hjk->nhik", R_WC, hand.rotations)
+    return centers, rotations
+
+
+def candidates_collide_reference(
+    candidates: CandidatePoses, hand: Boxes, scene: Boxes, ignore_ids=(), chunk: int = 2048
+) -> np.ndarray:
+    """(n,) bool: True where the hand (boxes in the gripper frame) at candidate pose X_WC
+    intersects a scene box whose id is not in `ignore_ids`. Each (candidate, hand box, scene box)
+    triple whose circumscribed spheres meet gets the exact test (spheres apart: boxes apart);
+    `chunk` candidates at a time bound the memory."""
+    scene = scene.select(~np.isin(scene.ids, list(ignore_ids)))
+    n = len(candidates)
+    out = np.zeros(n, dtype=bool)
+    if len(scene) == 0 or len(hand) == 0:
+        return out
+    centers, rotations = hand_in_world(candidates, hand)
+    reach = np.linalg.norm(hand.half_extents, axis=1)[:, None] + np.linalg.norm(scene.half_extents, axis=1)
+    for start in range(0, n, chunk):
+        c = centers[start : start + chunk]
+        distance = np.linalg.norm(c[:, :, None] - scene.centers[None, None], axis=-1)  # (chunk, H, m)
+        i, h, s = np.nonzero(distance <= reach + 1e-9)
+        hit = _obb_overlap(
+            c[i, h], rotations[start + i, h], hand.half_extents[h],
+            scene.centers[s], scene.rotations[s], scene.half_extents[s],
+        )  # fmt: skip
+        out[start + i[hit]] = True
+    return out
+
+
+def scene_boxes(blocks, table_size, table_center_xy) -> Boxes:
+    """Scene boxes from `teleop_drake.scene.BlockSpec`s (id = block index) and the table (id -1),
+    a box of full extents `table_size` with its top face at z = 0."""
+    size_z = table_size[2]
+    centers = [np.asarray(b.X_WB.translation()) for b in blocks] + [[*table_center_xy, -size_z / 2]]
+    rotations = [b.X_WB.rotation().matrix() for b in blocks] + [np.eye(3)]
+    half = [np.asarray(b.size) / 2 for b in blocks] + [np.asarray(table_size) / 2]
+    ids = list(range(len(blocks))) + [-1]
+    return Boxes(
+        np.array(centers, dtype=float),
+        np.array(rotations, dtype=float),
+        np.array(half, dtype=float),
+        np.array(ids, dtype=int),
+    )
