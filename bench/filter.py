@@ -85,9 +85,9 @@ def time_updates(planner, scene, poses, budget_s: float = 4.0, max_repeats: int 
     return statistics.median(times) * 1000, len(times), suggestions
 
 
-def run_update_benchmarks(methods, devices, max_n):
-    scene, blocks = filter_stage.default_scene()
-    poses = pointing_poses(filter_stage.block_anchors(blocks))
+def run_update_benchmarks(methods, devices, max_n, bench_scene):
+    scene = bench_scene.boxes
+    poses = pointing_poses(bench_scene.anchors)
     records = []
     for device in devices:
         for method in methods:
@@ -112,14 +112,14 @@ def run_update_benchmarks(methods, devices, max_n):
     return records
 
 
-def run_smoothness(device: str, step: float = 0.0005):
+def run_smoothness(device: str, bench_scene, step: float = 0.0005):
     """Sweep the gripper sideways 20 cm above a task block, across it, and measure the suggestion's
     jumps (pose distance d) per millimetre of cursor motion where consecutive suggestions exist."""
-    scene, blocks = filter_stage.default_scene()
+    scene = bench_scene.boxes
     planner = GraspPlanner(make_filter("warp", device))
-    block = next(b for b in blocks if b.color == "blue")
-    half_height = (np.abs(block.X_WB.rotation().matrix()) @ block.size)[2] / 2
-    top = block.X_WB.translation() + [0.0, 0.0, half_height]
+    k = bench_scene.colors.index("blue")
+    half_height = (np.abs(scene.rotations[k]) @ scene.half_extents[k])[2]
+    top = scene.centers[k] + [0.0, 0.0, half_height]
     R_WG = np.diag([1.0, -1.0, -1.0])
     jumps, previous = [], NO_SUGGESTION
     for dy in np.arange(-0.03, 0.03 + 1e-9, step):
@@ -133,7 +133,7 @@ def run_smoothness(device: str, step: float = 0.0005):
         previous = s
     jumps = np.array(jumps) if jumps else np.zeros(1)
     return {"stage": "smoothness", "method": "warp", "device": device, "n": len(planner.pattern),
-            "block": block.name, "steps": len(jumps), "mean_jump_per_mm": float(jumps.mean()),
+            "block": f"blue block {k}", "steps": len(jumps), "mean_jump_per_mm": float(jumps.mean()),
             "max_jump_per_mm": float(jumps.max()), "median_ms": float("nan")}
 
 
@@ -169,16 +169,22 @@ def main(argv=None):
     parser.add_argument("--png", default="out/filter.png")
     parser.add_argument("--max-n", type=int, default=1_000_000)
     parser.add_argument("--methods", default="warp,original_trimesh,reference_numpy")
+    parser.add_argument("--scene", default=None, help="a scene .npz (for machines without Drake)")
+    parser.add_argument("--save-scene", default=None, help="write the scene .npz and exit")
     args = parser.parse_args(argv)
+    bench_scene = filter_stage.default_scene(args.scene)
+    if args.save_scene:
+        filter_stage.save_scene(bench_scene, args.save_scene)
+        return
     devices = ["cpu", "cuda"] if args.device == "all" else [args.device]
     methods = args.methods.split(",")
     info = filter_stage.machine(devices)
     ns = [n for n in (7125, 10_000, 100_000, 1_000_000) if n <= args.max_n]
     records = filter_stage.run_filter_benchmarks(
-        {m: filter_stage.METHODS[m] for m in methods}, devices, ns)
-    records += run_update_benchmarks(methods, devices, args.max_n)
+        {m: filter_stage.METHODS[m] for m in methods}, devices, ns, bench_scene)
+    records += run_update_benchmarks(methods, devices, args.max_n, bench_scene)
     if "warp" in methods:
-        records += [run_smoothness(d) for d in devices]
+        records += [run_smoothness(d, bench_scene) for d in devices]
     for r in records:
         r["machine"] = info
     print(f"\nmachine: {info}")

@@ -21,6 +21,7 @@ import os
 import platform
 import statistics
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -30,8 +31,6 @@ os.environ.setdefault("WARP_CACHE_PATH", str(Path(__file__).resolve().parent.par
 from teleop_drake.assist.candidates import apply_pattern, make_pattern  # noqa: E402
 from teleop_drake.assist.collision.hand import panda_hand_boxes  # noqa: E402
 from teleop_drake.assist.collision.types import Boxes, CandidatePoses  # noqa: E402
-from teleop_drake.scenario import Scenario  # noqa: E402
-from teleop_drake.scene import clutter_seed, generate_blocks  # noqa: E402
 
 NS = (7125, 10**4, 10**5, 10**6)
 FINGER_OPENING = 0.04  # open hand
@@ -86,36 +85,64 @@ METHODS = {"original_trimesh": _original_trimesh, "warp": _warp, "reference_nump
 
 # ---- scene and candidates -----------------------------------------------------------------------
 
-def default_scene() -> tuple[Boxes, list]:
-    """Boxes of the blocks of clutter configuration "1" (ids = block index) and the table (id -1)."""
+@dataclass(frozen=True)
+class BenchScene:
+    """The scene boxes, the anchors on block faces, and each block's colour."""
+
+    boxes: Boxes
+    anchors: list  # [(R_WA, p_WA)]
+    colors: list  # per block (the table, last in `boxes`, has none)
+
+
+def default_scene(npz: str | None = None) -> BenchScene:
+    """Clutter configuration "1" of the default scenario: blocks (ids = block index) and the table
+    (id -1), with anchors on block faces. Built with Drake, or read from `npz` (written by
+    `save_scene`) where Drake is not installed, as on the GPU machine."""
+    if npz:
+        data = np.load(npz)
+        boxes = Boxes(data["centers"], data["rotations"], data["half_extents"], data["ids"])
+        return BenchScene(boxes, list(zip(data["anchor_R"], data["anchor_p"])), list(data["colors"]))
+    from teleop_drake.scenario import Scenario
+    from teleop_drake.scene import clutter_seed, generate_blocks
+
     s = Scenario()
     blocks = generate_blocks(s.clutter, clutter_seed(s.clutter, "1"))
     table_center = [*s.table.center_xy, -s.table.size[2] / 2]
     centers = np.array([b.X_WB.translation() for b in blocks] + [table_center])
     rotations = np.array([b.X_WB.rotation().matrix() for b in blocks] + [np.eye(3)])
     half = np.array([b.size / 2 for b in blocks] + [np.array(s.table.size) / 2])
-    return Boxes(centers, rotations, half, np.array([*range(len(blocks)), -1])), blocks
+    boxes = Boxes(centers, rotations, half, np.array([*range(len(blocks)), -1]))
+    return BenchScene(boxes, block_anchors(boxes, [b.color for b in blocks]),
+                      [b.color for b in blocks])
 
 
-def face_anchor(block, axis: int, sign: float, finger_axis: int) -> tuple[np.ndarray, np.ndarray]:
-    """Anchor (R_WA, p_WA) on the face of `block` with outward normal sign * (block axis `axis`):
-    z_A = -normal, the closing axis y_A along block axis `finger_axis`, p_WA the face centre."""
-    R_WB, p_WB = block.X_WB.rotation().matrix(), block.X_WB.translation()
+def save_scene(scene: BenchScene, path) -> None:
+    b = scene.boxes
+    np.savez(path, centers=b.centers, rotations=b.rotations, half_extents=b.half_extents, ids=b.ids,
+             anchor_R=np.array([R for R, _ in scene.anchors]),
+             anchor_p=np.array([p for _, p in scene.anchors]), colors=np.array(scene.colors))
+
+
+def face_anchor(boxes: Boxes, k: int, axis: int, sign: float, finger_axis: int):
+    """Anchor (R_WA, p_WA) on the face of box k with outward normal sign * (box axis `axis`):
+    z_A = -normal, the closing axis y_A along box axis `finger_axis`, p_WA the face centre."""
+    R_WB, p_WB = boxes.rotations[k], boxes.centers[k]
     normal = sign * R_WB[:, axis]
     z, y = -normal, R_WB[:, finger_axis]
-    return np.column_stack([np.cross(y, z), y, z]), p_WB + normal * block.size[axis] / 2
+    return np.column_stack([np.cross(y, z), y, z]), p_WB + normal * boxes.half_extents[k, axis]
 
 
-def block_anchors(blocks, side_faces: int = 3) -> list[tuple[np.ndarray, np.ndarray]]:
+def block_anchors(boxes: Boxes, colors, side_faces: int = 3) -> list[tuple[np.ndarray, np.ndarray]]:
     """Top-face anchors of every task block, then side-face anchors of the first `side_faces`."""
-    task = [b for b in blocks if b.is_task_block]
     anchors, sides = [], []
-    for b in task:
-        R_WB = b.X_WB.rotation().matrix()
+    for k, color in enumerate(colors):
+        if color == "grey":
+            continue
+        R_WB = boxes.rotations[k]
         up = int(np.argmax(np.abs(R_WB[2])))  # the block axis closest to world z
         a, c = (up + 1) % 3, (up + 2) % 3
-        anchors.append(face_anchor(b, up, np.sign(R_WB[2, up]), a))
-        sides.append(face_anchor(b, a, 1.0, c))  # horizontal approach, closing across the block
+        anchors.append(face_anchor(boxes, k, up, np.sign(R_WB[2, up]), a))
+        sides.append(face_anchor(boxes, k, a, 1.0, c))  # horizontal approach, across the block
     return anchors + sides[:side_faces]
 
 
@@ -162,11 +189,11 @@ def _timed(f, candidates, hand) -> tuple[float, np.ndarray]:
     return time.perf_counter() - start, result
 
 
-def run_filter_benchmarks(methods: dict, devices, ns) -> list[dict]:
+def run_filter_benchmarks(methods: dict, devices, ns, bench_scene: BenchScene | None = None):
     """One record per (method, device, n) that is available and fits the time limit."""
-    scene, blocks = default_scene()
+    bench_scene = bench_scene or default_scene()
+    scene, anchors = bench_scene.boxes, bench_scene.anchors
     hand = panda_hand_boxes(FINGER_OPENING)
-    anchors = block_anchors(blocks)
     candidates = {n: make_candidates(anchors, n) for n in ns}
     records = []
     for name, factory in methods.items():

@@ -37,6 +37,8 @@ from pydrake.multibody.plant import (
 )
 from pydrake.multibody.tree import PdControllerGains, SpatialInertia, UnitInertia
 
+from teleop_drake.panda_geometry import FINGER_BOX_SIZE, HAND_BOX_SIZE, P_FINGER_BOX, P_HAND_BOX
+
 if TYPE_CHECKING:  # scenario.py imports the assist config, which needs this module's geometry
     from teleop_drake.scenario import ClutterConfig, Scenario
 
@@ -50,13 +52,7 @@ COLORS = {
     "grey": [0.6, 0.6, 0.6, 1.0],
 }
 
-# The URDF's hand and finger collision shapes are coarse avoidance spheres and cylinders (the hand's
-# reaches 8 mm below the top of the finger pads, so no block could be grasped near its top). For
-# contact we use boxes fitted to the model's collision meshes (hand.stl, finger.stl) instead:
-HAND_BOX_SIZE = (0.063, 0.204, 0.066)  # in the hand frame, z from 0 to 0.066
-P_HAND_BOX = (0.0, -0.0018, 0.033)
-FINGER_BOX_SIZE = (0.021, 0.022, 0.054)  # behind the pad: y from 0.0045 to 0.0265, z 0 to 0.054
-P_FINGER_BOX = (0.0, 0.0155, 0.027)
+# The hand and finger contact boxes: see teleop_drake/panda_geometry.py.
 # Finger pad contact spheres, in the finger frame (the pad's inner surface is the plane y = 0 when
 # the finger joint is at its zero): a 3 x 3 grid over the pad near the fingertip.
 PAD_SPHERE_RADIUS = 0.0022

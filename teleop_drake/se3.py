@@ -7,7 +7,7 @@ import numpy as np
 from pydrake.common.eigen_geometry import AngleAxis, Quaternion
 from pydrake.math import RigidTransform, RotationMatrix
 
-BETA = 0.15  # m; weight of rotation against translation in `pose_distance` (the paper's code)
+from teleop_drake.frames import BETA, nearest_frame_with_z  # noqa: F401  (re-exported)
 
 
 def rotation_exp(w) -> RotationMatrix:
@@ -70,27 +70,3 @@ def pose_to_vector(X: RigidTransform) -> np.ndarray:
 def vector_to_pose(v) -> RigidTransform:
     q = np.asarray(v[3:7], dtype=float)
     return RigidTransform(Quaternion(q / np.linalg.norm(q)), np.asarray(v[:3], dtype=float))
-
-
-def nearest_frame_with_z(z, R_ref) -> np.ndarray:
-    """The rotation whose z axis is exactly `z` (normalised) that is nearest `R_ref` (smallest
-    angle between them), as a 3x3 matrix.
-
-    Among rotations x = cos(a) e1 + sin(a) e2, y = z x x about the fixed axis z (e1, e2 any basis
-    of the plane normal to z), the angle to R_ref is smallest where tr(R_ref^T R) is largest, at
-    a = atan2(e2.rx - e1.ry, e1.rx + e2.ry) with rx, ry the reference's x and y columns. Projecting
-    only rx onto the plane (the original Gram-Schmidt step) gives the same answer when R_ref's z
-    already points along z, but not in general: pointing obliquely, the exact form is nearer.
-    """
-    z = np.asarray(z, dtype=float)
-    z = z / np.linalg.norm(z)
-    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    e1 = helper - (helper @ z) * z
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(z, e1)
-    R_ref = np.asarray(R_ref, dtype=float)
-    rx, ry = R_ref[:, 0], R_ref[:, 1]
-    a = np.arctan2(e2 @ rx - e1 @ ry, e1 @ rx + e2 @ ry)
-    x = np.cos(a) * e1 + np.sin(a) * e2
-    return np.column_stack([x, np.cross(z, x), z])
-

@@ -19,7 +19,7 @@ from teleop_drake.assist.candidates import CandidatePattern, PatternConfig, appl
 from teleop_drake.assist.collision.hand import panda_hand_boxes, swept_back
 from teleop_drake.assist.collision.types import Boxes, CandidatePoses
 from teleop_drake.assist.pointing import RayHit, cast_ray
-from teleop_drake.se3 import BETA, nearest_frame_with_z
+from teleop_drake.frames import BETA, nearest_frame_with_z
 
 TABLE_ID = -1
 

@@ -1,0 +1,10 @@
+"""Dimensions of the Panda hand, shared by the simulation (scene.py) and the collision filter
+(assist/collision/hand.py). Plain numbers, no Drake: the filter also runs where Drake is absent."""
+
+# The URDF's hand and finger collision shapes are coarse avoidance spheres and cylinders (the hand's
+# reaches 8 mm below the top of the finger pads, so no block could be grasped near its top). For
+# contact we use boxes fitted to the model's collision meshes (hand.stl, finger.stl) instead:
+HAND_BOX_SIZE = (0.063, 0.204, 0.066)  # in the hand frame, z from 0 to 0.066
+P_HAND_BOX = (0.0, -0.0018, 0.033)
+FINGER_BOX_SIZE = (0.021, 0.022, 0.054)  # behind the pad: y from 0.0045 to 0.0265, z 0 to 0.054
+P_FINGER_BOX = (0.0, 0.0155, 0.027)
