@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from teleop_drake.assist.candidates import CandidatePattern, PatternConfig, apply_pattern, make_pattern
+from teleop_drake.assist.candidates import CandidatePattern, PatternConfig, make_pattern
 from teleop_drake.assist.collision.hand import panda_hand_boxes, swept_back
 from teleop_drake.assist.collision.types import Boxes, CandidatePoses
 from teleop_drake.assist.pointing import RayHit, cast_ray
@@ -83,20 +83,32 @@ def pose_distances(R_WX, p_WX, R_WY, p_WY, beta: float = BETA) -> np.ndarray:
     return np.sqrt(np.sum((p_WX - p_WY) ** 2, axis=-1) + 2 * beta**2 * np.maximum(0, 1 - trace / 3))
 
 
+def _axis_aligned_grasp_frames():
+    """The 24 rotations R_BG of the axis-aligned grasps of a cuboid, with the face axis of each:
+    approach z_G = -(outward normal of a face), closing axis y_G along another box axis, both signs.
+    Constant: computed once."""
+    frames, face_axes = [], []
+    for a in range(3):
+        for sign in (1.0, -1.0):
+            z = -sign * np.eye(3)[a]  # approach into the face whose outward normal is sign * e_a
+            for f in (b for b in range(3) if b != a):
+                for fsign in (1.0, -1.0):
+                    y = fsign * np.eye(3)[f]
+                    frames.append(np.column_stack([np.cross(y, z), y, z]))
+                    face_axes.append(a)
+    return np.array(frames), np.array(face_axes)
+
+
+R_BG_SNAP, SNAP_FACE_AXIS = _axis_aligned_grasp_frames()
+
+
 def snap_grasps(block: int, scene: Boxes, depth: float) -> CandidatePoses:
     """The 24 axis-aligned grasps of a cuboid: for each face (approach = -its normal), each of the
     two other axes as closing axis, in both signs; `depth` inside the face centre."""
     R_WB, c, h = scene.rotations[block], scene.centers[block], scene.half_extents[block]
-    rotations, positions = [], []
-    for a in range(3):
-        for sign in (1.0, -1.0):
-            z = -sign * R_WB[:, a]  # approach into the face whose outward normal is sign * axis a
-            for f in (b for b in range(3) if b != a):
-                for fsign in (1.0, -1.0):
-                    y = fsign * R_WB[:, f]
-                    rotations.append(np.column_stack([np.cross(y, z), y, z]))
-                    positions.append(c - z * (h[a] - depth))
-    return CandidatePoses(np.array(rotations), np.array(positions))
+    # The gripper centre sits on the approach axis, `depth` inside the face: p_B = -z_B (h_a - d).
+    p_BG = -R_BG_SNAP[:, :, 2] * (h[SNAP_FACE_AXIS] - depth)[:, None]
+    return CandidatePoses(np.einsum("ij,kjl->kil", R_WB, R_BG_SNAP), c + p_BG @ R_WB.T)
 
 
 class GraspPlanner:
@@ -129,12 +141,13 @@ class GraspPlanner:
         R_WA, p_WA = grasp_anchor(hit, R_WG, c.grasp_depth)
         colliding = self.filter.collides_pattern(R_WA, p_WA, self.pattern, self.hand_with_corridor,
                                                  ignore_ids)
-        free_in_order = self.order[~colliding[self.order]]
-        n_free = len(free_in_order)
+        free_in_order = ~colliding[self.order]
+        n_free = int(np.count_nonzero(free_in_order))
         best = None
         if n_free:
-            R_WC, p_WC = apply_pattern(R_WA, p_WA, self.pattern)
-            best = (R_WC[free_in_order[0]], p_WC[free_in_order[0]])
+            i = self.order[int(np.argmax(free_in_order))]  # the nearest free candidate
+            best = (R_WA @ self.pattern.rotations[self.pattern.rotation_index[i]],
+                    p_WA + R_WA @ self.pattern.positions[i])
         snapped = self._snap(hit.box, scene, ignore_ids, best or (R_WA, p_WA))
         if snapped is not None:
             best = snapped

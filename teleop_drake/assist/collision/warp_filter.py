@@ -187,7 +187,7 @@ class _Staged:
         self.dtype, self.device, self.capacity = dtype, device, 0
 
     def reserve(self, n: int) -> wp.array:
-        if n > self.capacity:
+        if n > self.capacity or self.capacity == 0:
             self.capacity = max(n, 2 * self.capacity, 64)
             self.dev = wp.empty(self.capacity, dtype=self.dtype, device=self.device)
             cpu = self.device.is_cpu
@@ -229,6 +229,7 @@ class WarpCollisionFilter:
         staged = {
             "hand_c": wp.vec3, "hand_Rt": wp.mat33, "hand_e": wp.vec3, "near": wp.int32,
             "out": wp.int32, "R_WC": wp.mat33, "p_WC": wp.vec3, "counts": wp.int32, "axes": wp.vec4,
+            "scene_c": wp.vec3, "scene_Rt": wp.mat33, "scene_e": wp.vec3, "scene_r": float,
         }  # fmt: skip
         self._buf = {name: _Staged(dtype, self._device) for name, dtype in staged.items()}
         self._pattern = None
@@ -240,19 +241,14 @@ class WarpCollisionFilter:
         self._scene_centers = np.asarray(scene.centers, dtype=float)
         self._scene_radius = np.linalg.norm(scene.half_extents, axis=1)
         self._scene_ids = np.asarray(scene.ids)
-        m = max(len(scene), 1)  # (an empty scene is never read: the broad phase returns first)
-
-        def put(values, dtype):
-            array = wp.empty(m, dtype=dtype, device=self._device)
-            if len(scene):
-                array.assign(np.ascontiguousarray(values, dtype=np.float32))
-            return array
-
+        # Reused staged buffers: allocating device arrays on every update costs more than the
+        # kernels on CUDA. (An empty scene is never read: the broad phase returns first.)
+        b = self._buf
         self._scene = (
-            put(scene.centers, wp.vec3),
-            put(np.swapaxes(scene.rotations, 1, 2), wp.mat33),  # rows = box axes
-            put(scene.half_extents, wp.vec3),
-            put(self._scene_radius, float),
+            b["scene_c"].upload(scene.centers),
+            b["scene_Rt"].upload(np.swapaxes(scene.rotations, 1, 2)),  # rows = box axes
+            b["scene_e"].upload(scene.half_extents),
+            b["scene_r"].upload(self._scene_radius),
         )
 
     def _near(self, centers: np.ndarray, radii: np.ndarray, ignore_ids) -> np.ndarray:
