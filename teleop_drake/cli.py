@@ -54,7 +54,26 @@ def make_parser() -> argparse.ArgumentParser:
     run.add_argument("--port", type=int, default=None, help="Meshcat port (default from scenario)")
     run.add_argument("--record", default=None, metavar="FILE", help="record operator input")
     run.set_defaults(func=run_command)
+
+    bench = commands.add_parser("bench", help="benchmarks (see bench/ and BENCHMARKS.md)")
+    bench.add_argument("name", choices=("filter", "realtime"))
+    bench.add_argument("rest", nargs=argparse.REMAINDER,
+                       help="arguments for the benchmark, e.g. --device cpu --json OUT")
+    bench.set_defaults(func=bench_command)
     return parser
+
+
+def bench_command(args) -> int:
+    """Runs bench/<name>.py from the checkout (benchmarks are scripts, not part of the package)."""
+    import runpy
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parent.parent / "bench" / f"{args.name}.py"
+    if not script.is_file():
+        raise UsageError(f"{script} not found: benchmarks run from a checkout of teleop_drake.")
+    sys.argv = [str(script), *args.rest]
+    runpy.run_path(str(script), run_name="__main__")
+    return 0
 
 
 @dataclass
