@@ -15,6 +15,7 @@ from teleop_drake.assist.collision.hand import Z_HF, Z_HG
 from teleop_drake.assist.grasp import NO_SUGGESTION
 from teleop_drake.assist.system import suggestion_pose
 from teleop_drake.scene import example_robot_data_share
+from teleop_drake.viz.meshes import stl_as_obj
 
 ROOT = "/assist"
 GHOST_COLORS = {"plain": Rgba(0.2, 0.85, 0.3, 0.35), "snapped": Rgba(1.0, 0.75, 0.1, 0.45)}
@@ -49,10 +50,10 @@ class AssistanceVisualizer(LeafSystem):
         X_GR = X_GH @ RigidTransform(RotationMatrix.MakeZRotation(np.pi), [0.0, -opening, Z_HF])
         for look, rgba in GHOST_COLORS.items():
             path = f"{ROOT}/ghost_{look}"
-            m.SetObject(f"{path}/hand", Mesh(str(meshes / "hand.stl")), rgba)
+            m.SetObject(f"{path}/hand", Mesh(str(stl_as_obj(meshes / "hand.stl"))), rgba)
             m.SetTransform(f"{path}/hand", X_GH)
             for name, X in (("left", X_GL), ("right", X_GR)):
-                m.SetObject(f"{path}/{name}", Mesh(str(meshes / "finger.stl")), rgba)
+                m.SetObject(f"{path}/{name}", Mesh(str(stl_as_obj(meshes / "finger.stl"))), rgba)
                 m.SetTransform(f"{path}/{name}", X)
             m.SetProperty(path, "visible", False)
         for look, rgba in RAY_COLORS.items():
