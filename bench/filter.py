@@ -171,7 +171,14 @@ def main(argv=None):
     parser.add_argument("--methods", default="warp,original_trimesh,reference_numpy")
     parser.add_argument("--scene", default=None, help="a scene .npz (for machines without Drake)")
     parser.add_argument("--save-scene", default=None, help="write the scene .npz and exit")
+    parser.add_argument("--plot", nargs="+", default=None, metavar="JSON",
+                        help="only draw --png from earlier runs' JSON (e.g. a CPU and a GPU run)")
     args = parser.parse_args(argv)
+    if args.plot:
+        records = [r for path in args.plot for r in json.loads(Path(path).read_text())]
+        plot(records, Path(args.png))
+        print(f"wrote {args.png}")
+        return
     bench_scene = filter_stage.default_scene(args.scene)
     if args.save_scene:
         filter_stage.save_scene(bench_scene, args.save_scene)

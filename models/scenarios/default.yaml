@@ -11,3 +11,11 @@ control:
   filter_time_constant: 0.05
 meshcat:
   port: 7000
+assist:
+  condition: exp     # con: no assistance; exp: explicit pointing (ray, ghost, assist button)
+  device: auto       # collision kernels on cuda when a GPU is there, else cpu
+  period: 0.0333333  # 30 Hz
+  grasp:
+    grasp_depth: 0.015
+    standoff: 0.10
+    snap_distance: 0.05

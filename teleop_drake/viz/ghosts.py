@@ -29,7 +29,7 @@ def _z_frame(z) -> RotationMatrix:
 
 
 class AssistanceVisualizer(LeafSystem):
-    """Draws the suggestion in Meshcat every `period` (a publish event).
+    """Draws the suggestion in Meshcat every `period` (a publish event) and on ForcedPublish.
 
     Input ports: suggestion (AbstractValue[Suggestion]); X_WG (AbstractValue[RigidTransform]).
     """
@@ -41,6 +41,7 @@ class AssistanceVisualizer(LeafSystem):
         self.DeclareAbstractInputPort("X_WG", AbstractValue.Make(RigidTransform()))
         self._create_objects(finger_opening)
         self.DeclarePeriodicPublishEvent(period, 0.0, self._draw)
+        self.DeclareForcedPublishEvent(self._draw)  # ForcedPublish draws at once
 
     def _create_objects(self, opening: float):
         m = self._meshcat
