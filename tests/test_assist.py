@@ -150,3 +150,62 @@ def test_snap_grasps_are_the_24_axis_aligned_grasps():
         assert np.isclose(abs(p_B[a]), boxes.half_extents[0, a] - 0.015)  # 1.5 cm inside a face
         assert np.allclose(np.delete(p_B, a), 0)  # on the face's centre line
     assert len({tuple(np.round(R.ravel(), 6)) for R in snaps.rotations}) == 24
+
+
+class ReferenceFilter:
+    """The float64 reference behind the filter API the planner uses (slow, exact)."""
+
+    def set_scene(self, scene):
+        self.scene = scene
+
+    def collides(self, candidates, hand, ignore_ids=()):
+        from teleop_drake.assist.collision.reference import candidates_collide_reference
+
+        return candidates_collide_reference(candidates, hand, self.scene, ignore_ids)
+
+    def collides_pattern(self, R_WA, p_WA, pattern, hand, ignore_ids=()):
+        from teleop_drake.assist.collision.types import CandidatePoses
+
+        return self.collides(CandidatePoses(*apply_pattern(R_WA, p_WA, pattern)), hand, ignore_ids)
+
+
+def clutter_scene():
+    from teleop_drake.scenario import Scenario
+    from teleop_drake.scene import clutter_seed, generate_blocks
+
+    s = Scenario()
+    blocks = generate_blocks(s.clutter, clutter_seed(s.clutter, "1"))
+    table = np.array(s.table.size)
+    return Boxes(
+        np.array([b.X_WB.translation() for b in blocks] + [[*s.table.center_xy, -table[2] / 2]]),
+        np.array([b.X_WB.rotation().matrix() for b in blocks] + [np.eye(3)]),
+        np.array([b.size / 2 for b in blocks] + [table / 2]), np.append(np.arange(len(blocks)), -1))
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(0, 33), st.floats(-0.012, 0.012), st.floats(-0.012, 0.012), st.floats(-0.4, 0.4))
+def test_offered_grasp_is_free_and_nearest(block, dx, dy, yaw):
+    """Against the exact reference: the offered candidate is collision-free, and no free candidate
+    is nearer the anchor (snapping off, so the choice is the search's own)."""
+    from teleop_drake.assist.grasp import GraspConfig, GraspPlanner
+
+    scene = clutter_scene()
+    config = GraspConfig(snap_distance=0.0, pattern=PatternConfig(yaw_count=7, depths=[0.0, 0.004]))
+    planner = GraspPlanner(ReferenceFilter(), config)
+    R_WG = RotationMatrix.MakeZRotation(yaw).matrix() @ np.diag([1.0, -1.0, -1.0])
+    top = scene.centers[block] + [dx, dy, (np.abs(scene.rotations[block]) @ scene.half_extents[block])[2]]
+    suggestion = planner.suggest(R_WG, top + [0, 0, 0.2], scene)
+    assume(suggestion.hit is not None and suggestion.hit.box_id >= 0)
+    planner.filter.set_scene(scene)
+    colliding = planner.filter.collides_pattern(suggestion.R_WA, suggestion.p_WA, planner.pattern,
+                                                planner.hand_with_corridor)
+    d = pattern_distances(planner.pattern)
+    if not suggestion.valid:
+        assert colliding.all()
+        return
+    R_WC, p_WC = apply_pattern(suggestion.R_WA, suggestion.p_WA, planner.pattern)
+    chosen = np.flatnonzero(np.all(np.isclose(p_WC, suggestion.p_WG), axis=1)
+                            & np.all(np.isclose(R_WC, suggestion.R_WG), axis=(1, 2)))
+    assert len(chosen) == 1 and not colliding[chosen[0]]
+    assert d[chosen[0]] <= d[~colliding].min() + 1e-12
+    assert suggestion.n_free == np.count_nonzero(~colliding)

@@ -209,3 +209,65 @@ def test_twist_integrator_rejects_nothing_silently_with_constant_source():
     simulator = Simulator(builder.Build())
     simulator.AdvanceTo(1.0)
     assert goal(simulator, integrator).IsNearlyEqualTo(X_WG_START, 1e-12)
+
+
+def test_assist_driver_goes_to_standoff_then_straight_in_and_releases_at_once():
+    from teleop_drake.assist.grasp import Suggestion
+    from teleop_drake.control.assist_driver import GOING_IN, IDLE, TO_STANDOFF, AssistDriver
+
+    driver = AssistDriver(PERIOD, standoff=0.1)
+    context = driver.CreateDefaultContext()
+    R = np.diag([1.0, -1.0, -1.0])
+    suggestion = Suggestion("grasp", R, np.array([0.5, 0.0, 0.02]))
+    driver.GetInputPort("suggestion").FixValue(context, suggestion)
+    buttons = np.zeros(NUM_BUTTONS)
+    buttons[Button.ASSIST] = 1
+    driver.GetInputPort("buttons").FixValue(context, buttons)
+    driver.GetInputPort("X_WG").FixValue(context, X_WG_START)
+
+    def step():
+        context.SetDiscreteState(driver.EvalUniquePeriodicDiscreteUpdate(context).value())
+        phase = context.get_discrete_state(0).get_value()[0]
+        return phase, driver.GetOutputPort("assist_target").Eval(context)
+
+    phase, target = step()
+    assert phase == TO_STANDOFF  # standoff: 10 cm back along the approach axis (up, here)
+    np.testing.assert_allclose(target.translation(), [0.5, 0.0, 0.12], atol=1e-12)
+    driver.GetInputPort("X_WG").FixValue(context, RigidTransform(RotationMatrix(R), [0.5, 0, 0.121]))
+    phase, target = step()
+    assert phase == GOING_IN
+    np.testing.assert_allclose(target.translation(), [0.5, 0.0, 0.02], atol=1e-12)
+    driver.GetInputPort("buttons").FixValue(context, np.zeros(NUM_BUTTONS))
+    phase, _ = step()
+    assert phase == IDLE
+    assert driver.GetOutputPort("assist_engaged").Eval(context)[0] == 0.0
+
+
+def test_integrator_follows_assist_at_bounded_speed_and_resumes_without_a_jump():
+    target = RigidTransform(X_WG_START.rotation(), X_WG_START.translation() + [0.0, 0.0, -0.2])
+
+    def script(t):
+        return np.zeros(6), np.zeros(NUM_BUTTONS)
+
+    builder = DiagramBuilder()
+    source = builder.AddSystem(ScriptedSource(script, PERIOD))
+    integrator = builder.AddSystem(TwistIntegrator(PERIOD, X_WG_START, max_lead_distance=10.0,
+                                                   assist_linear_speed=0.1))
+    measured = builder.AddSystem(ConstantValueSource(AbstractValue.Make(X_WG_START)))
+    assist_target = builder.AddSystem(ConstantValueSource(AbstractValue.Make(target)))
+    builder.Connect(source.GetOutputPort("twist"), integrator.GetInputPort("twist"))
+    builder.Connect(source.GetOutputPort("buttons"), integrator.GetInputPort("buttons"))
+    builder.Connect(measured.get_output_port(), integrator.GetInputPort("X_WG_measured"))
+    builder.Connect(assist_target.get_output_port(), integrator.GetInputPort("assist_target"))
+    builder.ExportInput(integrator.GetInputPort("assist_engaged"), "engaged")
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    root = simulator.get_mutable_context()
+    diagram.get_input_port(0).FixValue(root, [1.0])
+    simulator.AdvanceTo(0.505)  # 51 updates of 1 mm toward the target
+    moved = X_WG_START.translation()[2] - goal(simulator, integrator).translation()[2]
+    assert moved == pytest.approx(0.051, abs=1e-9)
+    diagram.get_input_port(0).FixValue(root, [0.0])  # released: the goal stays where it is
+    simulator.AdvanceTo(1.0)
+    assert X_WG_START.translation()[2] - goal(simulator, integrator).translation()[2] == pytest.approx(
+        moved, abs=1e-12)
