@@ -18,6 +18,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import StateInterpolatorWithDiscreteDerivative
 
 from teleop_drake.assist.grasp import GraspPlanner
+from teleop_drake.assist.place import PlacementPlanner
 from teleop_drake.assist.system import Assistance
 from teleop_drake.control.assist_driver import AssistDriver
 from teleop_drake.control.diff_ik import make_arm_plant, make_diff_ik
@@ -233,16 +234,20 @@ def _add_explicit_assistance(builder, scenario, scene, source, integrator, gripp
     """The exp condition: Assistance (ray, anchor, candidates, filter, snap) -> AssistDriver ->
     TwistIntegrator, and the ray and ghost in Meshcat."""
     a = scenario.assist
-    planner = GraspPlanner(make_collision_filter(a.device), a.grasp)
+    collision_filter = make_collision_filter(a.device)
+    plant = scene.plant
+    fingers = [plant.GetBodyByName(name, scene.panda).index()
+               for name in ("panda_leftfinger", "panda_rightfinger")]
     assistance = builder.AddNamedSystem(
         "assistance",
-        Assistance(planner, [b.index() for b in scene.block_bodies], [b.size for b in scene.blocks],
-                   scenario.table.size, scenario.table.center_xy, a.period),
+        Assistance(GraspPlanner(collision_filter, a.grasp),
+                   PlacementPlanner(collision_filter, a.place),
+                   [b.index() for b in scene.block_bodies], [b.size for b in scene.blocks],
+                   scenario.table.size, scenario.table.center_xy, fingers, a.period),
     )
     driver = builder.AddNamedSystem(
-        "assist_driver", AssistDriver(scenario.control.period, standoff=a.grasp.standoff)
+        "assist_driver", AssistDriver(scenario.control.period)
     )
-    plant = scene.plant
     builder.Connect(sensor.GetOutputPort("X_WG"), assistance.GetInputPort("X_WG"))
     builder.Connect(plant.get_body_poses_output_port(), assistance.GetInputPort("body_poses"))
     builder.Connect(gripper.GetOutputPort("closed"), assistance.GetInputPort("gripper_closed"))
@@ -256,7 +261,7 @@ def _add_explicit_assistance(builder, scenario, scene, source, integrator, gripp
         visualizer = builder.AddNamedSystem(
             "assistance_visualizer",
             AssistanceVisualizer(meshcat, scenario.meshcat.publish_period,
-                                 a.grasp.finger_opening),
+                                 a.grasp.finger_opening, scene.blocks),
         )
         builder.Connect(assistance.GetOutputPort("suggestion"),
                         visualizer.GetInputPort("suggestion"))

@@ -18,6 +18,7 @@ import yaml
 from pydrake.common.yaml import yaml_load_typed
 
 from teleop_drake.assist.grasp import GraspConfig
+from teleop_drake.assist.place import PlaceConfig
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "models" / "scenarios"
 CLUTTER_CONFIGS = ("1", "2", "3", "random")
@@ -132,6 +133,7 @@ class AssistConfig:
     linear_speed: float = 0.12  # m/s while assist drives
     angular_speed: float = 0.8  # rad/s
     grasp: GraspConfig = field(default_factory=GraspConfig)
+    place: PlaceConfig = field(default_factory=PlaceConfig)
 
 
 @dataclass

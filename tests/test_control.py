@@ -215,10 +215,10 @@ def test_assist_driver_goes_to_standoff_then_straight_in_and_releases_at_once():
     from teleop_drake.assist.grasp import Suggestion
     from teleop_drake.control.assist_driver import GOING_IN, IDLE, TO_STANDOFF, AssistDriver
 
-    driver = AssistDriver(PERIOD, standoff=0.1)
+    driver = AssistDriver(PERIOD)
     context = driver.CreateDefaultContext()
     R = np.diag([1.0, -1.0, -1.0])
-    suggestion = Suggestion("grasp", R, np.array([0.5, 0.0, 0.02]))
+    suggestion = Suggestion("grasp", R, np.array([0.5, 0.0, 0.02]), standoff=0.1)
     driver.GetInputPort("suggestion").FixValue(context, suggestion)
     buttons = np.zeros(NUM_BUTTONS)
     buttons[Button.ASSIST] = 1

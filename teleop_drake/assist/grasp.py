@@ -41,7 +41,7 @@ class GraspConfig:
 class Suggestion:
     """What the assistance offers. `R_WG`, `p_WG` are the suggested gripper pose (None if none)."""
 
-    kind: str  # "none" or "grasp"
+    kind: str  # "none", "grasp" or "place"
     R_WG: np.ndarray | None = None
     p_WG: np.ndarray | None = None
     snapped: bool = False
@@ -52,6 +52,12 @@ class Suggestion:
     n_candidates: int = 0
     n_free: int = 0
     compute_ms: float = 0.0
+    approach_W: np.ndarray | None = None  # direction of the final straight move (default: z_G)
+    standoff: float = 0.10  # m before the suggestion along the approach, where the straight move starts
+    R_WO: np.ndarray | None = None  # placements: the held object's pose there (for its ghost)
+    p_WO: np.ndarray | None = None
+    held_id: int = TABLE_ID  # placements: the block being placed
+    q: np.ndarray | None = None  # the arm configuration found for it (reachability)
 
     @property
     def valid(self) -> bool:
@@ -156,7 +162,7 @@ class GraspPlanner:
             return Suggestion("none", hit=hit, R_WA=R_WA, p_WA=p_WA, n_candidates=len(self.pattern),
                               compute_ms=elapsed)
         return Suggestion("grasp", best[0], best[1], snapped is not None, hit.box_id, hit, R_WA, p_WA,
-                          len(self.pattern), n_free, elapsed)
+                          len(self.pattern), n_free, elapsed, standoff=c.standoff)
 
     def _snap(self, box: int, scene: Boxes, ignore_ids, reference):
         """The feasible axis-aligned grasp of the hit block nearest `reference`, if within reach."""

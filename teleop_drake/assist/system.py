@@ -1,33 +1,47 @@
-"""The Assistance LeafSystem: a thin adapter from the diagram to `GraspPlanner`."""
+"""The Assistance LeafSystem: a thin adapter from the diagram to the grasp and placement planners."""
 
 from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
 from teleop_drake.assist.collision.types import Boxes
 from teleop_drake.assist.grasp import NO_SUGGESTION, TABLE_ID, GraspPlanner, Suggestion
+from teleop_drake.assist.place import Held, PlacementPlanner, support_facet
+
+# A block counts as held when the fingers, commanded closed, stopped on something (neither shut
+# nor open) and the block's centre lies between the pads.
+HELD_OPENING = (0.004, 0.039)  # m per finger
+PAD_REGION = np.array([0.03, 0.06, 0.07])  # |x|, |y|, |z| of the block centre in G
 
 
 class Assistance(LeafSystem):
-    """Offers a grasp where the gripper points, `period` seconds apart (default 30 Hz).
+    """Offers a grasp where the gripper points, or, while it holds a block, a placement for it;
+    `period` seconds apart (default 30 Hz).
 
     Input ports:
         X_WG (AbstractValue[RigidTransform]): the measured gripper pose.
         body_poses (AbstractValue[list[RigidTransform]]): from the plant.
-        gripper_closed (1): 1 while the gripper is commanded closed (no grasp is offered then).
+        gripper_closed (1): 1 while the gripper is commanded closed.
     Output ports:
         suggestion (AbstractValue[Suggestion]): pose, kind, snapped, target, counts, timing.
-    State (abstract): the current Suggestion, recomputed by a periodic unrestricted update.
+        held (AbstractValue[object]): the Held record of the block in the gripper, or None.
+    State (abstract): the current Suggestion and the Held record, both recomputed by a periodic
+        unrestricted update. The Held record is taken when the fingers close on a block (its
+        support facet is the face that rests on the support then); its pose in the gripper is
+        refreshed every update, so a block that slips is placed from where it now sits.
     """
 
-    def __init__(self, planner: GraspPlanner, block_body_indices, block_sizes, table_size,
-                 table_center_xy, period: float = 1.0 / 30.0):
+    def __init__(self, grasp_planner: GraspPlanner, place_planner: PlacementPlanner | None,
+                 block_body_indices, block_sizes, table_size, table_center_xy, finger_body_indices,
+                 period: float = 1.0 / 30.0):
         super().__init__()
-        self._planner = planner
+        self._grasp = grasp_planner
+        self._place = place_planner
         self._block_bodies = np.asarray(block_body_indices, dtype=int)
+        self._fingers = tuple(int(i) for i in finger_body_indices)
         n = len(self._block_bodies)
         table_half = np.asarray(table_size, float) / 2
         self._half_extents = np.vstack([np.asarray(block_sizes, float).reshape(n, 3) / 2, table_half])
@@ -37,7 +51,9 @@ class Assistance(LeafSystem):
         self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
         self.DeclareVectorInputPort("gripper_closed", 1)
         self._suggestion = self.DeclareAbstractState(AbstractValue.Make(NO_SUGGESTION))
+        self._held = self.DeclareAbstractState(AbstractValue.Make(None))
         self.DeclareStateOutputPort("suggestion", self._suggestion)
+        self.DeclareStateOutputPort("held", self._held)
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._update)
 
     def scene_boxes(self, body_poses) -> Boxes:
@@ -47,19 +63,41 @@ class Assistance(LeafSystem):
         centers = np.array([X.translation() for X in poses] + [self._table_center])
         return Boxes(centers, rotations, self._half_extents, self._ids)
 
+    def _held_block(self, X_WG: RigidTransform, body_poses, scene: Boxes, previous: Held | None):
+        """The block between the closed fingers, or None."""
+        X_GW = X_WG.inverse()
+        left, right = (X_GW @ body_poses[i].translation() for i in self._fingers)
+        opening = (left[1] - right[1]) / 2
+        if not HELD_OPENING[0] < opening < HELD_OPENING[1]:
+            return None
+        p_GO = (scene.centers[:-1] - X_WG.translation()) @ X_WG.rotation().matrix()
+        between = np.flatnonzero(np.all(np.abs(p_GO) < PAD_REGION, axis=1))
+        if len(between) == 0:
+            return None
+        box = int(between[np.argmin(np.linalg.norm(p_GO[between], axis=1))])
+        R_GO = X_WG.rotation().matrix().T @ scene.rotations[box]
+        if previous is not None and previous.box == box:  # keep the facet; refresh X_GO
+            return Held(box, R_GO, p_GO[box], previous.facet_axis, previous.facet_sign)
+        return Held(box, R_GO, p_GO[box], *support_facet(scene.rotations[box]))
+
     def _update(self, context, state):
         previous = context.get_abstract_state(self._suggestion).get_value()
-        if self.GetInputPort("gripper_closed").Eval(context)[0] > 0.5:
+        held = context.get_abstract_state(self._held).get_value()
+        X_WG = self.GetInputPort("X_WG").Eval(context)
+        R_WG, p_WG = X_WG.rotation().matrix(), X_WG.translation()
+        body_poses = self.GetInputPort("body_poses").Eval(context)
+        scene = self.scene_boxes(body_poses)
+        closed = self.GetInputPort("gripper_closed").Eval(context)[0] > 0.5
+        held = self._held_block(X_WG, body_poses, scene, held) if closed else None
+        if held is not None and self._place is not None:
+            suggestion = self._place.suggest(held, R_WG, p_WG, scene)
+        elif closed:
             suggestion = NO_SUGGESTION
         else:
-            X_WG = self.GetInputPort("X_WG").Eval(context)
-            scene = self.scene_boxes(self.GetInputPort("body_poses").Eval(context))
-            suggestion = self._planner.suggest(X_WG.rotation().matrix(), X_WG.translation(), scene,
-                                               previous=previous)
+            suggestion = self._grasp.suggest(R_WG, p_WG, scene, previous=previous)
         state.get_mutable_abstract_state(self._suggestion).set_value(suggestion)
+        state.get_mutable_abstract_state(self._held).set_value(held)
 
 
 def suggestion_pose(suggestion: Suggestion) -> RigidTransform:
-    from pydrake.math import RotationMatrix
-
     return RigidTransform(RotationMatrix(suggestion.R_WG), suggestion.p_WG)

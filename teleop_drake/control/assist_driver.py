@@ -17,7 +17,7 @@ IDLE, TO_STANDOFF, GOING_IN = 0.0, 1.0, 2.0
 
 class AssistDriver(LeafSystem):
     """Pressing assist latches the current suggestion; the target is first its standoff (the
-    suggestion moved back `standoff` along its approach axis), then, once the gripper is within
+    suggestion moved back its `standoff` along its approach direction), then, once the gripper is within
     `arrive_distance` / `arrive_angle` of the standoff, the suggestion itself, so the last part is
     a straight move along the approach axis. Releasing assist goes back to idle at once.
 
@@ -25,18 +25,21 @@ class AssistDriver(LeafSystem):
         X_WG (AbstractValue[RigidTransform]): the measured gripper pose.
     Output ports: assist_target (AbstractValue[RigidTransform]);
         assist_engaged (1): 1 while the target is to be followed.
-    State (discrete): [phase, latched suggestion pose (p, quaternion wxyz)].
+    State (discrete): [phase, latched suggestion pose (p, quaternion wxyz), approach direction
+        scaled by the standoff distance].
+    The approach direction is the suggestion's `approach_W` (placements come down along the
+    support normal) or else its z axis (grasps come in along the gripper's approach axis).
     """
 
-    def __init__(self, period: float, standoff: float = 0.10, arrive_distance: float = 0.005,
+    def __init__(self, period: float, arrive_distance: float = 0.005,
                  arrive_angle: float = np.deg2rad(3.0)):
         super().__init__()
-        self._standoff = standoff
         self._arrive = (arrive_distance, arrive_angle)
         self.DeclareVectorInputPort("buttons", NUM_BUTTONS)
         self.DeclareAbstractInputPort("suggestion", AbstractValue.Make(NO_SUGGESTION))
         self.DeclareAbstractInputPort("X_WG", AbstractValue.Make(RigidTransform()))
-        self._state = self.DeclareDiscreteState(np.r_[IDLE, pose_to_vector(RigidTransform())])
+        self._state = self.DeclareDiscreteState(
+            np.r_[IDLE, pose_to_vector(RigidTransform()), 0.0, 0.0, 0.1])
         self.DeclareAbstractOutputPort(
             "assist_target", lambda: AbstractValue.Make(RigidTransform()), self._calc_target,
             prerequisites_of_calc={self.discrete_state_ticket(self._state)},
@@ -48,13 +51,15 @@ class AssistDriver(LeafSystem):
         )
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
 
-    def standoff_pose(self, X_WS: RigidTransform) -> RigidTransform:
-        return RigidTransform(X_WS.rotation(), X_WS @ np.array([0.0, 0.0, -self._standoff]))
+    @staticmethod
+    def standoff_pose(X_WS: RigidTransform, standoff_W) -> RigidTransform:
+        """X_WS moved back by the vector `standoff_W` (approach direction times distance)."""
+        return RigidTransform(X_WS.rotation(), X_WS.translation() - standoff_W)
 
     def _calc_target(self, context, output):
         state = context.get_discrete_state(self._state).get_value()
-        X_WS = vector_to_pose(state[1:])
-        output.set_value(self.standoff_pose(X_WS) if state[0] == TO_STANDOFF else X_WS)
+        X_WS = vector_to_pose(state[1:8])
+        output.set_value(self.standoff_pose(X_WS, state[8:]) if state[0] == TO_STANDOFF else X_WS)
 
     def _update(self, context, discrete_state):
         state = context.get_discrete_state(self._state).get_value().copy()
@@ -65,10 +70,12 @@ class AssistDriver(LeafSystem):
             suggestion = self.GetInputPort("suggestion").Eval(context)
             if suggestion.valid:
                 X_WS = RigidTransform(RotationMatrix(suggestion.R_WG), suggestion.p_WG)
-                state[:] = np.r_[TO_STANDOFF, pose_to_vector(X_WS)]
+                approach = (suggestion.R_WG[:, 2] if suggestion.approach_W is None
+                            else suggestion.approach_W)
+                state[:] = np.r_[TO_STANDOFF, pose_to_vector(X_WS), suggestion.standoff * approach]
         elif state[0] == TO_STANDOFF:
             X_WG = self.GetInputPort("X_WG").Eval(context)
-            X_WStandoff = self.standoff_pose(vector_to_pose(state[1:]))
+            X_WStandoff = self.standoff_pose(vector_to_pose(state[1:8]), state[8:])
             close = np.linalg.norm(X_WG.translation() - X_WStandoff.translation()) < self._arrive[0]
             aligned = se3.angle_between(X_WG.rotation(), X_WStandoff.rotation()) < self._arrive[1]
             if close and aligned:

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.geometry import Cylinder, Mesh, Rgba, Sphere
+from pydrake.geometry import Box, Cylinder, Mesh, Rgba, Sphere
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
@@ -14,7 +14,7 @@ from teleop_drake import se3
 from teleop_drake.assist.collision.hand import Z_HF, Z_HG
 from teleop_drake.assist.grasp import NO_SUGGESTION
 from teleop_drake.assist.system import suggestion_pose
-from teleop_drake.scene import example_robot_data_share
+from teleop_drake.scene import COLORS, example_robot_data_share
 from teleop_drake.viz.meshes import stl_as_obj
 
 ROOT = "/assist"
@@ -32,16 +32,26 @@ class AssistanceVisualizer(LeafSystem):
     """Draws the suggestion in Meshcat every `period` (a publish event) and on ForcedPublish.
 
     Input ports: suggestion (AbstractValue[Suggestion]); X_WG (AbstractValue[RigidTransform]).
+    State (discrete): the index of the block whose placement ghost is shown (-1: none).
     """
 
-    def __init__(self, meshcat, period: float = 1.0 / 30.0, finger_opening: float = 0.04):
+    def __init__(self, meshcat, period: float = 1.0 / 30.0, finger_opening: float = 0.04,
+                 blocks=()):
         super().__init__()
         self._meshcat = meshcat
+        self._block_names = [b.name for b in blocks]
         self.DeclareAbstractInputPort("suggestion", AbstractValue.Make(NO_SUGGESTION))
         self.DeclareAbstractInputPort("X_WG", AbstractValue.Make(RigidTransform()))
         self._create_objects(finger_opening)
+        for b in blocks:  # the held block's ghost at a placement: its own colour, translucent
+            r, g, bl, _ = COLORS[b.color]
+            m = self._meshcat
+            m.SetObject(f"{ROOT}/held/{b.name}", Box(*b.size), Rgba(r, g, bl, 0.4))
+            m.SetProperty(f"{ROOT}/held/{b.name}", "visible", False)
         self.DeclarePeriodicPublishEvent(period, 0.0, self._draw)
         self.DeclareForcedPublishEvent(self._draw)  # ForcedPublish draws at once
+        self._held_shown = self.DeclareDiscreteState([-1.0])  # block whose ghost is shown
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._draw_held)
 
     def _create_objects(self, opening: float):
         m = self._meshcat
@@ -89,3 +99,24 @@ class AssistanceVisualizer(LeafSystem):
                 m.SetTransform(f"{ROOT}/ghost_{shown}", X_WS)
         for name in GHOST_COLORS:
             m.SetProperty(f"{ROOT}/ghost_{name}", "visible", name == shown)
+
+    def _draw_held(self, context, discrete_state):
+        """The held block's ghost at the placement. A discrete update, so that its state remembers
+        which block's ghost is shown and only that one is ever hidden again (one message a frame,
+        not one per block)."""
+        m = self._meshcat
+        suggestion = self.GetInputPort("suggestion").Eval(context)
+        X_WG = self.GetInputPort("X_WG").Eval(context)
+        held = -1
+        if suggestion.kind == "place" and se3.pose_distance(
+                X_WG, suggestion_pose(suggestion)) > REACHED_DISTANCE:
+            held = suggestion.held_id
+        shown = int(context.get_discrete_state(self._held_shown)[0])
+        if shown >= 0 and shown != held:
+            m.SetProperty(f"{ROOT}/held/{self._block_names[shown]}", "visible", False)
+        if held >= 0:
+            path = f"{ROOT}/held/{self._block_names[held]}"
+            m.SetTransform(path, RigidTransform(RotationMatrix(suggestion.R_WO), suggestion.p_WO))
+            if shown != held:
+                m.SetProperty(path, "visible", True)
+        discrete_state.set_value(self._held_shown, [held])

@@ -1,0 +1,188 @@
+"""Explicit placement assistance as plain functions: the held object's support facet, the
+placement anchor, a placement sampler with a support check, and snapping onto block tops.
+
+Frames: O is the held object (a block), F its support facet frame (origin at the facet's centre,
+z_F along the facet's outward normal, which points down onto the support at placement), G the
+gripper. A placement is a pose X_WF with z_F = -n_t (the facet lies on the target surface); the
+gripper then goes to X_WG = X_WF X_FG. Candidates are X_WF X_FC with the pattern's yaws about z_F
+and offsets in the support plane; the hand and the object, expressed in F, are checked together.
+"""
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from teleop_drake.assist.candidates import PatternConfig, make_pattern
+from teleop_drake.assist.collision.hand import panda_hand_boxes
+from teleop_drake.assist.collision.types import Boxes, CandidatePoses
+from teleop_drake.assist.grasp import TABLE_ID, Suggestion, pose_distances
+from teleop_drake.assist.pointing import cast_ray
+from teleop_drake.frames import BETA, nearest_frame_with_z
+
+
+def default_placement_pattern() -> PatternConfig:
+    # 15 yaws about the support normal x 469 positions (12 hexagonal rings, 4 mm apart, to 4.8 cm):
+    # 7035 placements, about the grasp search's 7125. No tilts: blocks rest flat.
+    return PatternConfig(yaw_count=15, tilt_cones_deg=[], ring_radii=[0.004 * k for k in range(1, 13)],
+                         depths=[0.0])
+
+
+@dataclass
+class PlaceConfig:
+    clearance: float = 0.002  # m the object is placed above the support (it then settles)
+    standoff: float = 0.10  # m above the placement, along the support normal, where assist starts
+    corridor_samples: int = 4  # copies of hand + object along the approach, up to the standoff
+    support_margin: float = 0.006  # m the object's centre must lie inside the support face
+    snap_distance: float = 0.05
+    hand_margin: float = 0.002
+    beta: float = BETA
+    max_ray_distance: float = 1.5
+    pattern: PatternConfig = field(default_factory=default_placement_pattern)
+
+
+@dataclass(frozen=True)
+class Held:
+    """What the gripper holds: the block's box index, its pose in the gripper frame, and the facet
+    (box axis and sign) that rested on the support when it was picked."""
+
+    box: int
+    R_GO: np.ndarray
+    p_GO: np.ndarray
+    facet_axis: int
+    facet_sign: float
+
+
+def support_facet(R_WO: np.ndarray) -> tuple[int, float]:
+    """The face of a box whose outward normal points most nearly down (the one it rests on)."""
+    axis = int(np.argmax(np.abs(R_WO[2])))
+    return axis, float(-np.sign(R_WO[2, axis]))
+
+
+def facet_frame(held: Held, half_extents: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """X_OF: the facet frame in the object frame (z_F = the facet's outward normal)."""
+    n_O = np.zeros(3)
+    n_O[held.facet_axis] = held.facet_sign
+    R_OF = nearest_frame_with_z(n_O, np.eye(3))
+    return R_OF, n_O * half_extents[held.facet_axis]
+
+
+class PlacementPlanner:
+    """`suggest` runs one placement update for a held block."""
+
+    def __init__(self, collision_filter, config: PlaceConfig | None = None):
+        self.config = config or PlaceConfig()
+        self.filter = collision_filter
+        self.pattern = make_pattern(self.config.pattern)
+        trace = np.trace(self.pattern.rotations, axis1=1, axis2=2)[self.pattern.rotation_index]
+        d = np.sqrt(np.sum(self.pattern.positions**2, axis=1)
+                    + 2 * self.config.beta**2 * np.maximum(0.0, 1 - trace / 3))
+        self.order = np.argsort(d, kind="stable")
+
+    def assembly(self, held: Held, half_extents) -> tuple[Boxes, np.ndarray, np.ndarray]:
+        """The hand and the object as boxes in F, swept back along -z_F (the approach) by sampled
+        copies; and X_FG, the gripper in the facet frame."""
+        # The hand closed on the object: each finger at the object's half width along y_G.
+        opening = float((np.abs(held.R_GO) @ half_extents)[1])
+        hand = panda_hand_boxes(opening, self.config.hand_margin)
+        R_OF, p_OF = facet_frame(held, half_extents)
+        R_GF = held.R_GO @ R_OF
+        p_GF = held.R_GO @ p_OF + held.p_GO
+        R_FG, p_FG = R_GF.T, -R_GF.T @ p_GF
+        centers = np.vstack([hand.centers @ R_FG.T + p_FG, -R_OF.T @ p_OF])
+        rotations = np.concatenate([np.einsum("ij,kjl->kil", R_FG, hand.rotations), R_OF.T[None]])
+        half = np.vstack([hand.half_extents, half_extents])
+        ids = np.append(hand.ids, 3)  # 0-2: palm and fingers, 3: the held object
+        c = self.config
+        step = c.standoff / c.corridor_samples
+        offsets = [np.array([0.0, 0.0, -k * step]) for k in range(c.corridor_samples + 1)]
+        boxes = Boxes(np.concatenate([centers + o for o in offsets]),
+                      np.concatenate([rotations] * len(offsets)),
+                      np.concatenate([half] * len(offsets)), np.concatenate([ids] * len(offsets)))
+        return boxes, R_FG, p_FG
+
+    def suggest(self, held: Held, R_WG, p_WG, scene: Boxes) -> Suggestion:
+        start = time.perf_counter()
+        c = self.config
+        half = scene.half_extents[held.box]
+        ignore = (int(scene.ids[held.box]),)
+        # The ray leaves the gripper along its approach axis, past the held object.
+        hit = cast_ray(p_WG, R_WG[:, 2], scene, ignore, c.max_ray_distance)
+        if hit is None:
+            return Suggestion("none")
+        boxes, R_FG, p_FG = self.assembly(held, half)
+        # The anchor: facet on the target point, facet normal against the surface normal, the yaw
+        # about it nearest the object's current orientation, `clearance` above the surface.
+        R_WO = R_WG @ held.R_GO
+        R_OF, p_OF = facet_frame(held, half)
+        R_WF = nearest_frame_with_z(-hit.n_W, R_WO @ R_OF)
+        p_WF = hit.p_WT + c.clearance * hit.n_W
+        self.filter.set_scene(scene)
+        colliding = self.filter.collides_pattern(R_WF, p_WF, self.pattern, boxes, ignore)
+        supported = self._supported(R_WF, p_WF, R_OF, p_OF, hit.box, scene)
+        ok = ~colliding[self.order] & supported[self.order]
+        n_free = int(np.count_nonzero(ok))
+        best = None
+        if n_free:
+            i = self.order[int(np.argmax(ok))]
+            best = (R_WF @ self.pattern.rotations[self.pattern.rotation_index[i]],
+                    p_WF + R_WF @ self.pattern.positions[i])
+        snapped = self._snap(hit, scene, boxes, ignore, R_OF, p_OF, best or (R_WF, p_WF))
+        if snapped is not None:
+            best = snapped
+        if best is None:
+            return Suggestion("none", hit=hit, R_WA=R_WF, p_WA=p_WF, n_candidates=len(self.pattern))
+        R_WF_best, p_WF_best = best
+        R_WG_best = R_WF_best @ R_FG
+        p_WG_best = R_WF_best @ p_FG + p_WF_best
+        R_WO_best = R_WF_best @ R_OF.T
+        p_WO_best = p_WF_best - R_WO_best @ p_OF
+        return Suggestion("place", R_WG_best, p_WG_best, snapped is not None, hit.box_id, hit, R_WF,
+                          p_WF, len(self.pattern), n_free, approach_W=-hit.n_W, standoff=c.standoff,
+                          R_WO=R_WO_best, p_WO=p_WO_best, held_id=int(scene.ids[held.box]),
+                          compute_ms=(time.perf_counter() - start) * 1000)
+
+    def _supported(self, R_WF, p_WF, R_OF, p_OF, support: int, scene: Boxes) -> np.ndarray:
+        """Whether each candidate's object centre lies over the support face (by the margin), so a
+        block placed on the edge of a tower is not offered. The table supports everywhere on it."""
+        R_FC = self.pattern.rotations[self.pattern.rotation_index]  # (n, 3, 3)
+        p_FO = -R_OF.T @ p_OF  # the object's centre in F
+        centres = p_WF + (self.pattern.positions + R_FC @ p_FO) @ R_WF.T
+        R_WS, c_S, h_S = scene.rotations[support], scene.centers[support], scene.half_extents[support]
+        p_S = (centres - c_S) @ R_WS  # in the support box's frame
+        normal_axis = int(np.argmax(np.abs(R_WS.T @ R_WF[:, 2])))
+        inside = np.abs(p_S) <= h_S - self.config.support_margin
+        inside[:, normal_axis] = True
+        return inside.all(axis=1)
+
+    def _snap(self, hit, scene: Boxes, boxes: Boxes, ignore, R_OF, p_OF, reference):
+        """Axis-aligned placements centred on the hit block's face (towers), or on the table at the
+        hit point aligned with the world axes, if one is feasible within `snap_distance`."""
+        c = self.config
+        if hit.box_id == TABLE_ID:
+            R_WS, c_S = np.eye(3), hit.p_WT
+        else:
+            R_WS, c_S = scene.rotations[hit.box], scene.centers[hit.box]
+        # Frames with z = -n_t and x along each support axis lying in the face: 4 yaws.
+        z = -hit.n_W
+        in_face = [R_WS[:, a] for a in range(3) if abs(R_WS[:, a] @ z) < 0.5]
+        rotations = []
+        for x in in_face:
+            for s in (1.0, -1.0):
+                rotations.append(np.column_stack([s * x, np.cross(z, s * x), z]))
+        if not rotations:
+            return None
+        rotations = np.array(rotations)
+        # Centred: on the face centre (blocks) or the hit point (table), `clearance` above it.
+        face_centre = c_S + (hit.p_WT - c_S) @ hit.n_W * hit.n_W if hit.box_id != TABLE_ID else c_S
+        p = np.repeat((face_centre + c.clearance * hit.n_W)[None], len(rotations), axis=0)
+        d = pose_distances(rotations, p, *reference, c.beta)
+        near = np.flatnonzero(d < c.snap_distance)
+        if len(near) == 0:
+            return None
+        near = near[np.argsort(d[near], kind="stable")]
+        colliding = self.filter.collides(CandidatePoses(rotations[near], p[near]), boxes, ignore)
+        if np.all(colliding):
+            return None
+        k = near[int(np.argmin(colliding))]
+        return rotations[k], p[k]
