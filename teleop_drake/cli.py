@@ -8,6 +8,8 @@ import sys
 import time
 from dataclasses import dataclass
 
+import numpy as np
+
 from teleop_drake.scenario import CLUTTER_CONFIGS, CONDITIONS, ScenarioError, load_scenario
 
 log = logging.getLogger("teleop_drake")
@@ -55,12 +57,38 @@ def make_parser() -> argparse.ArgumentParser:
     run.add_argument("--record", default=None, metavar="FILE", help="record operator input")
     run.set_defaults(func=run_command)
 
+    demo = commands.add_parser("demo", help="headless scripted demos")
+    demo.add_argument("name", choices=("pick-place",))
+    demo.add_argument("--scenario", default="default")
+    demo.add_argument("--config", default="1", choices=CLUTTER_CONFIGS)
+    demo.add_argument("--seed", type=int, default=None, help="seed for --config random")
+    demo.add_argument("--device", default=None, choices=("auto", "cpu", "cuda"))
+    demo.set_defaults(func=demo_command)
+
     bench = commands.add_parser("bench", help="benchmarks (see bench/ and BENCHMARKS.md)")
     bench.add_argument("name", choices=("filter", "realtime"))
     bench.add_argument("rest", nargs=argparse.REMAINDER,
                        help="arguments for the benchmark, e.g. --device cpu --json OUT")
     bench.set_defaults(func=bench_command)
     return parser
+
+
+def demo_command(args) -> int:
+    """pick-place: exit 0 only if the block ends resting on the other; the last line reports it."""
+    from teleop_drake.demo import run_pick_place
+
+    scenario = load_scenario(args.scenario)
+    if args.device is not None:
+        scenario.assist.device = args.device
+    try:
+        result = run_pick_place(scenario, args.config, args.seed)
+    except RuntimeError as e:
+        raise UsageError(str(e)) from None
+    print(f"picked {result.picked}, placed onto {result.onto}; offset from the top of "
+          f"{result.onto}: {np.round(result.offset * 1000, 1)} mm", file=sys.stderr)
+    print(f"placed_ok={'true' if result.placed_ok else 'false'} "
+          f"reachable_checked={result.reachable_checked}")
+    return 0 if result.placed_ok else 1
 
 
 def bench_command(args) -> int:

@@ -58,6 +58,8 @@ class Suggestion:
     p_WO: np.ndarray | None = None
     held_id: int = TABLE_ID  # placements: the block being placed
     q: np.ndarray | None = None  # the arm configuration found for it (reachability)
+    reach_checks: int = 0  # inverse-kinematics checks this update made
+    unreachable: bool = False  # collision-free candidates existed, but none was reachable
 
     @property
     def valid(self) -> bool:
@@ -117,12 +119,30 @@ def snap_grasps(block: int, scene: Boxes, depth: float) -> CandidatePoses:
     return CandidatePoses(np.einsum("ij,kjl->kil", R_WB, R_BG_SNAP), c + p_BG @ R_WB.T)
 
 
-class GraspPlanner:
-    """Holds the pattern, the hand model and a collision filter; `suggest` runs one update."""
+def first_reachable(reach, poses, scene: Boxes, q_seed, ignore_ids, standoff, approach_W=None):
+    """The first of `poses` [(R_WG, p_WG)] whose pose and standoff have collision-free IK
+    solutions: (index, q, checks made), or (None, None, checks) when none has."""
+    for k, (R, p) in enumerate(poses):
+        q = reach.reachable(R, p, scene, q_seed, ignore_ids, standoff=standoff,
+                            approach_W=approach_W)
+        if q is not None:
+            return k, q, k + 1
+    return None, None, len(poses)
 
-    def __init__(self, collision_filter, config: GraspConfig | None = None):
+
+class GraspPlanner:
+    """Holds the pattern, the hand model and a collision filter; `suggest` runs one update.
+
+    With a `reach` checker (see assist/reach.py), the offered grasp is also reachable: the snap
+    pose or the best `max_reach_checks` free candidates are checked in order, and the first whose
+    pose and standoff have collision-free IK is offered, with its joint configuration."""
+
+    def __init__(self, collision_filter, config: GraspConfig | None = None, reach=None,
+                 max_reach_checks: int = 6):
         self.config = config or GraspConfig()
         self.filter = collision_filter
+        self.reach = reach
+        self.max_reach_checks = max_reach_checks
         self.pattern = make_pattern(self.config.pattern)
         distances = pattern_distances(self.pattern, self.config.beta)
         self.order = np.argsort(distances, kind="stable")  # nearest first, ties by pattern index
@@ -131,7 +151,8 @@ class GraspPlanner:
         # checks both the grasp pose and the straight approach to it.
         self.hand_with_corridor = swept_back(hand, self.config.standoff)
 
-    def suggest(self, R_WG, p_WG, scene: Boxes, ignore_ids=(), previous: Suggestion = NO_SUGGESTION):
+    def suggest(self, R_WG, p_WG, scene: Boxes, ignore_ids=(), previous: Suggestion = NO_SUGGESTION,
+                q_seed=None):
         start = time.perf_counter()
         c = self.config
         hit = cast_ray(p_WG, R_WG[:, 2], scene, ignore_ids, c.max_ray_distance)
@@ -147,22 +168,27 @@ class GraspPlanner:
         R_WA, p_WA = grasp_anchor(hit, R_WG, c.grasp_depth)
         colliding = self.filter.collides_pattern(R_WA, p_WA, self.pattern, self.hand_with_corridor,
                                                  ignore_ids)
-        free_in_order = ~colliding[self.order]
-        n_free = int(np.count_nonzero(free_in_order))
-        best = None
-        if n_free:
-            i = self.order[int(np.argmax(free_in_order))]  # the nearest free candidate
-            best = (R_WA @ self.pattern.rotations[self.pattern.rotation_index[i]],
-                    p_WA + R_WA @ self.pattern.positions[i])
-        snapped = self._snap(hit.box, scene, ignore_ids, best or (R_WA, p_WA))
+        free = self.order[~colliding[self.order]]  # nearest first
+        n_free = len(free)
+        count = n_free if self.reach is None else min(n_free, self.max_reach_checks)
+        poses = [(R_WA @ self.pattern.rotations[self.pattern.rotation_index[i]],
+                  p_WA + R_WA @ self.pattern.positions[i]) for i in free[:count]]
+        snapped = self._snap(hit.box, scene, ignore_ids, poses[0] if poses else (R_WA, p_WA))
         if snapped is not None:
-            best = snapped
+            poses.insert(0, snapped)
+        best, q, checks = (0, None, 0) if poses else (None, None, 0)
+        if poses and self.reach is not None:
+            best, q, checks = first_reachable(self.reach, poses, scene, q_seed, ignore_ids,
+                                              c.standoff)
         elapsed = (time.perf_counter() - start) * 1000
         if best is None:
             return Suggestion("none", hit=hit, R_WA=R_WA, p_WA=p_WA, n_candidates=len(self.pattern),
-                              compute_ms=elapsed)
-        return Suggestion("grasp", best[0], best[1], snapped is not None, hit.box_id, hit, R_WA, p_WA,
-                          len(self.pattern), n_free, elapsed, standoff=c.standoff)
+                              n_free=n_free, compute_ms=elapsed, reach_checks=checks,
+                              unreachable=bool(poses))
+        is_snap = snapped is not None and best == 0
+        return Suggestion("grasp", *poses[best], is_snap, hit.box_id, hit, R_WA, p_WA,
+                          len(self.pattern), n_free, elapsed, standoff=c.standoff, q=q,
+                          reach_checks=checks)
 
     def _snap(self, box: int, scene: Boxes, ignore_ids, reference):
         """The feasible axis-aligned grasp of the hit block nearest `reference`, if within reach."""

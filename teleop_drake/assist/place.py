@@ -16,7 +16,7 @@ import numpy as np
 from teleop_drake.assist.candidates import PatternConfig, make_pattern
 from teleop_drake.assist.collision.hand import panda_hand_boxes
 from teleop_drake.assist.collision.types import Boxes, CandidatePoses
-from teleop_drake.assist.grasp import TABLE_ID, Suggestion, pose_distances
+from teleop_drake.assist.grasp import TABLE_ID, Suggestion, first_reachable, pose_distances
 from teleop_drake.assist.pointing import cast_ray
 from teleop_drake.frames import BETA, nearest_frame_with_z
 
@@ -68,11 +68,15 @@ def facet_frame(held: Held, half_extents: np.ndarray) -> tuple[np.ndarray, np.nd
 
 
 class PlacementPlanner:
-    """`suggest` runs one placement update for a held block."""
+    """`suggest` runs one placement update for a held block. With a `reach` checker, the offered
+    placement's gripper pose and standoff are reachable (see GraspPlanner)."""
 
-    def __init__(self, collision_filter, config: PlaceConfig | None = None):
+    def __init__(self, collision_filter, config: PlaceConfig | None = None, reach=None,
+                 max_reach_checks: int = 6):
         self.config = config or PlaceConfig()
         self.filter = collision_filter
+        self.reach = reach
+        self.max_reach_checks = max_reach_checks
         self.pattern = make_pattern(self.config.pattern)
         trace = np.trace(self.pattern.rotations, axis1=1, axis2=2)[self.pattern.rotation_index]
         d = np.sqrt(np.sum(self.pattern.positions**2, axis=1)
@@ -101,7 +105,7 @@ class PlacementPlanner:
                       np.concatenate([half] * len(offsets)), np.concatenate([ids] * len(offsets)))
         return boxes, R_FG, p_FG
 
-    def suggest(self, held: Held, R_WG, p_WG, scene: Boxes) -> Suggestion:
+    def suggest(self, held: Held, R_WG, p_WG, scene: Boxes, q_seed=None) -> Suggestion:
         start = time.perf_counter()
         c = self.config
         half = scene.half_extents[held.box]
@@ -120,25 +124,31 @@ class PlacementPlanner:
         self.filter.set_scene(scene)
         colliding = self.filter.collides_pattern(R_WF, p_WF, self.pattern, boxes, ignore)
         supported = self._supported(R_WF, p_WF, R_OF, p_OF, hit.box, scene)
-        ok = ~colliding[self.order] & supported[self.order]
-        n_free = int(np.count_nonzero(ok))
-        best = None
-        if n_free:
-            i = self.order[int(np.argmax(ok))]
-            best = (R_WF @ self.pattern.rotations[self.pattern.rotation_index[i]],
-                    p_WF + R_WF @ self.pattern.positions[i])
-        snapped = self._snap(hit, scene, boxes, ignore, R_OF, p_OF, best or (R_WF, p_WF))
+        ok = self.order[~colliding[self.order] & supported[self.order]]  # nearest first
+        n_free = len(ok)
+        count = n_free if self.reach is None else min(n_free, self.max_reach_checks)
+        frames = [(R_WF @ self.pattern.rotations[self.pattern.rotation_index[i]],
+                   p_WF + R_WF @ self.pattern.positions[i]) for i in ok[:count]]
+        snapped = self._snap(hit, scene, boxes, ignore, R_OF, p_OF,
+                             frames[0] if frames else (R_WF, p_WF))
         if snapped is not None:
-            best = snapped
+            frames.insert(0, snapped)
+        best, q, checks = (0, None, 0) if frames else (None, None, 0)
+        if frames and self.reach is not None:
+            grippers = [(R @ R_FG, R @ p_FG + p) for R, p in frames]
+            best, q, checks = first_reachable(self.reach, grippers, scene, q_seed, ignore,
+                                              c.standoff, approach_W=-hit.n_W)
         if best is None:
-            return Suggestion("none", hit=hit, R_WA=R_WF, p_WA=p_WF, n_candidates=len(self.pattern))
-        R_WF_best, p_WF_best = best
+            return Suggestion("none", hit=hit, R_WA=R_WF, p_WA=p_WF, n_candidates=len(self.pattern),
+                              n_free=n_free, reach_checks=checks, unreachable=bool(frames))
+        R_WF_best, p_WF_best = frames[best]
         R_WG_best = R_WF_best @ R_FG
         p_WG_best = R_WF_best @ p_FG + p_WF_best
         R_WO_best = R_WF_best @ R_OF.T
         p_WO_best = p_WF_best - R_WO_best @ p_OF
-        return Suggestion("place", R_WG_best, p_WG_best, snapped is not None, hit.box_id, hit, R_WF,
-                          p_WF, len(self.pattern), n_free, approach_W=-hit.n_W, standoff=c.standoff,
+        return Suggestion("place", R_WG_best, p_WG_best, snapped is not None and best == 0,
+                          hit.box_id, hit, R_WF, p_WF, len(self.pattern), n_free, q=q,
+                          reach_checks=checks, approach_W=-hit.n_W, standoff=c.standoff,
                           R_WO=R_WO_best, p_WO=p_WO_best, held_id=int(scene.ids[held.box]),
                           compute_ms=(time.perf_counter() - start) * 1000)
 

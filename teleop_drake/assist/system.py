@@ -25,13 +25,15 @@ class Assistance(LeafSystem):
         X_WG (AbstractValue[RigidTransform]): the measured gripper pose.
         body_poses (AbstractValue[list[RigidTransform]]): from the plant.
         gripper_closed (1): 1 while the gripper is commanded closed.
+        q_arm (7): the arm's measured joint positions, the seed of the reachability checks.
     Output ports:
         suggestion (AbstractValue[Suggestion]): pose, kind, snapped, target, counts, timing.
         held (AbstractValue[object]): the Held record of the block in the gripper, or None.
-    State (abstract): the current Suggestion and the Held record, both recomputed by a periodic
-        unrestricted update. The Held record is taken when the fingers close on a block (its
-        support facet is the face that rests on the support then); its pose in the gripper is
-        refreshed every update, so a block that slips is placed from where it now sits.
+    State (abstract): the current Suggestion, the Held record and the running count of
+        inverse-kinematics checks, all recomputed by a periodic unrestricted update. The Held
+        record is taken when the fingers close on a block (its support facet is the face that
+        rests on the support then); its pose in the gripper is refreshed every update, so a block
+        that slips is placed from where it now sits.
     """
 
     def __init__(self, grasp_planner: GraspPlanner, place_planner: PlacementPlanner | None,
@@ -50,11 +52,17 @@ class Assistance(LeafSystem):
         self.DeclareAbstractInputPort("X_WG", AbstractValue.Make(RigidTransform()))
         self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
         self.DeclareVectorInputPort("gripper_closed", 1)
+        self.DeclareVectorInputPort("q_arm", 7)
         self._suggestion = self.DeclareAbstractState(AbstractValue.Make(NO_SUGGESTION))
         self._held = self.DeclareAbstractState(AbstractValue.Make(None))
+        self._checks = self.DeclareAbstractState(AbstractValue.Make(0))
         self.DeclareStateOutputPort("suggestion", self._suggestion)
         self.DeclareStateOutputPort("held", self._held)
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._update)
+
+    def reachability_checks(self, context) -> int:
+        """Inverse-kinematics checks made so far (for reports)."""
+        return context.get_abstract_state(self._checks).get_value()
 
     def scene_boxes(self, body_poses) -> Boxes:
         """The blocks at their current poses, then the table (id -1)."""
@@ -88,15 +96,19 @@ class Assistance(LeafSystem):
         body_poses = self.GetInputPort("body_poses").Eval(context)
         scene = self.scene_boxes(body_poses)
         closed = self.GetInputPort("gripper_closed").Eval(context)[0] > 0.5
+        q_port = self.GetInputPort("q_arm")
+        q_seed = q_port.Eval(context).copy() if q_port.HasValue(context) else None
         held = self._held_block(X_WG, body_poses, scene, held) if closed else None
         if held is not None and self._place is not None:
-            suggestion = self._place.suggest(held, R_WG, p_WG, scene)
+            suggestion = self._place.suggest(held, R_WG, p_WG, scene, q_seed)
         elif closed:
             suggestion = NO_SUGGESTION
         else:
-            suggestion = self._grasp.suggest(R_WG, p_WG, scene, previous=previous)
+            suggestion = self._grasp.suggest(R_WG, p_WG, scene, previous=previous, q_seed=q_seed)
+        checks = context.get_abstract_state(self._checks).get_value() + suggestion.reach_checks
         state.get_mutable_abstract_state(self._suggestion).set_value(suggestion)
         state.get_mutable_abstract_state(self._held).set_value(held)
+        state.get_mutable_abstract_state(self._checks).set_value(checks)
 
 
 def suggestion_pose(suggestion: Suggestion) -> RigidTransform:

@@ -19,7 +19,10 @@ from teleop_drake.viz.meshes import stl_as_obj
 
 ROOT = "/assist"
 GHOST_COLORS = {"plain": Rgba(0.2, 0.85, 0.3, 0.35), "snapped": Rgba(1.0, 0.75, 0.1, 0.45)}
-RAY_COLORS = {"ok": Rgba(1.0, 0.9, 0.2, 0.9), "nothing": Rgba(0.9, 0.15, 0.1, 0.9)}
+# Yellow: a suggestion is shown; red: nothing collision-free there; violet: collision-free
+# candidates exist but the arm cannot reach any of them.
+RAY_COLORS = {"ok": Rgba(1.0, 0.9, 0.2, 0.9), "nothing": Rgba(0.9, 0.15, 0.1, 0.9),
+              "unreachable": Rgba(0.6, 0.2, 0.95, 0.9)}
 REACHED_DISTANCE = 0.01  # pose distance at which the gripper "is" at the ghost: hide it
 
 
@@ -82,7 +85,8 @@ class AssistanceVisualizer(LeafSystem):
         suggestion = self.GetInputPort("suggestion").Eval(context)
         X_WG = self.GetInputPort("X_WG").Eval(context)
         hit = suggestion.hit
-        look = "ok" if suggestion.valid else "nothing"
+        look = ("ok" if suggestion.valid else "unreachable" if suggestion.unreachable
+                else "nothing")
         for name in RAY_COLORS:
             m.SetProperty(f"{ROOT}/ray_{name}", "visible", hit is not None and name == look)
         m.SetProperty(f"{ROOT}/target", "visible", hit is not None)
