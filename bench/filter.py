@@ -112,6 +112,39 @@ def run_update_benchmarks(methods, devices, max_n, bench_scene):
     return records
 
 
+def run_place_benchmarks(devices, bench_scene, reach=None):
+    """One full placement update (ray past the held block, anchor, 7035 candidates, filter of hand
+    and block together, support check, snap, and with `reach` the IK checks) for a cube held
+    in the gripper above each anchor, pointing down at it."""
+    from teleop_drake.assist.collision.types import Boxes
+    from teleop_drake.assist.place import Held, PlacementPlanner
+
+    scene = bench_scene.boxes
+    # The held cube: an extra box far above the table (the planner ignores it by id).
+    held_box = len(scene)
+    scene = Boxes(np.vstack([scene.centers, [0.5, 0.0, 1.0]]),
+                  np.concatenate([scene.rotations, np.eye(3)[None]]),
+                  np.vstack([scene.half_extents, [0.016] * 3]), np.append(scene.ids, 1000))
+    held = Held(held_box, np.eye(3), np.array([0.0, 0.0, 0.0]), 2, 1.0)
+    poses = [(np.diag([1.0, -1.0, -1.0]), p + [0.0, 0.0, 0.25]) for _, p in bench_scene.anchors]
+    records = []
+    for device in devices:
+        planner = PlacementPlanner(make_filter("warp", device), reach=reach)
+        planner.suggest(held, *poses[0], scene)
+        times, offered = [], 0
+        for k in range(30):
+            R, p = poses[k % len(poses)]
+            t = time.perf_counter()
+            offered += planner.suggest(held, R, p, scene).valid
+            times.append(time.perf_counter() - t)
+        stage = "place_update" if reach is None else "place_update_reach"
+        records.append({"stage": stage, "method": "warp", "device": device,
+                        "n": len(planner.pattern), "median_ms": statistics.median(times) * 1000,
+                        "repeats": len(times), "offered": offered / len(times)})
+        print(f"{stage} warp {device} n={len(planner.pattern)} {records[-1]['median_ms']:.2f} ms")
+    return records
+
+
 def run_smoothness(device: str, bench_scene, step: float = 0.0005):
     """Sweep the gripper sideways 20 cm above a task block, across it, and measure the suggestion's
     jumps (pose distance d) per millimetre of cursor motion where consecutive suggestions exist."""
@@ -192,6 +225,7 @@ def main(argv=None):
     records += run_update_benchmarks(methods, devices, args.max_n, bench_scene)
     if "warp" in methods:
         records += [run_smoothness(d, bench_scene) for d in devices]
+        records += run_place_benchmarks(devices, bench_scene)
     for r in records:
         r["machine"] = info
     print(f"\nmachine: {info}")
