@@ -15,10 +15,11 @@ import numpy as np
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import StateInterpolatorWithDiscreteDerivative
+from pydrake.systems.primitives import Demultiplexer, StateInterpolatorWithDiscreteDerivative
 
 from teleop_drake.assist.grasp import GraspPlanner
 from teleop_drake.assist.place import PlacementPlanner
+from teleop_drake.assist.reach import ReachabilityChecker
 from teleop_drake.assist.system import Assistance
 from teleop_drake.control.assist_driver import AssistDriver
 from teleop_drake.control.diff_ik import make_arm_plant, make_diff_ik
@@ -238,10 +239,11 @@ def _add_explicit_assistance(builder, scenario, scene, source, integrator, gripp
     plant = scene.plant
     fingers = [plant.GetBodyByName(name, scene.panda).index()
                for name in ("panda_leftfinger", "panda_rightfinger")]
+    reach = ReachabilityChecker(q_nominal=scenario.robot.q0) if a.check_reachability else None
     assistance = builder.AddNamedSystem(
         "assistance",
-        Assistance(GraspPlanner(collision_filter, a.grasp),
-                   PlacementPlanner(collision_filter, a.place),
+        Assistance(GraspPlanner(collision_filter, a.grasp, reach),
+                   PlacementPlanner(collision_filter, a.place, reach),
                    [b.index() for b in scene.block_bodies], [b.size for b in scene.blocks],
                    scenario.table.size, scenario.table.center_xy, fingers, a.period),
     )
@@ -251,6 +253,9 @@ def _add_explicit_assistance(builder, scenario, scene, source, integrator, gripp
     builder.Connect(sensor.GetOutputPort("X_WG"), assistance.GetInputPort("X_WG"))
     builder.Connect(plant.get_body_poses_output_port(), assistance.GetInputPort("body_poses"))
     builder.Connect(gripper.GetOutputPort("closed"), assistance.GetInputPort("gripper_closed"))
+    arm_state = builder.AddNamedSystem("arm_positions", Demultiplexer([7, 11]))  # q_arm | rest
+    builder.Connect(plant.get_state_output_port(scene.panda), arm_state.get_input_port())
+    builder.Connect(arm_state.get_output_port(0), assistance.GetInputPort("q_arm"))
     builder.Connect(source.GetOutputPort("buttons"), driver.GetInputPort("buttons"))
     builder.Connect(assistance.GetOutputPort("suggestion"), driver.GetInputPort("suggestion"))
     builder.Connect(sensor.GetOutputPort("X_WG"), driver.GetInputPort("X_WG"))

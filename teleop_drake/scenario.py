@@ -132,6 +132,7 @@ class AssistConfig:
     device: str = "auto"  # collision kernels on "cpu", "cuda", or "auto" (cuda when available)
     linear_speed: float = 0.12  # m/s while assist drives
     angular_speed: float = 0.8  # rad/s
+    check_reachability: bool = True  # offer only suggestions with collision-free IK (and standoff)
     grasp: GraspConfig = field(default_factory=GraspConfig)
     place: PlaceConfig = field(default_factory=PlaceConfig)
 

@@ -209,3 +209,40 @@ def test_offered_grasp_is_free_and_nearest(block, dx, dy, yaw):
     assert len(chosen) == 1 and not colliding[chosen[0]]
     assert d[chosen[0]] <= d[~colliding].min() + 1e-12
     assert suggestion.n_free == np.count_nonzero(~colliding)
+
+
+def single_block_scene(p_block):
+    return Boxes(np.array([p_block, [0.4, 0.0, -0.025]]), np.array([np.eye(3)] * 2),
+                 np.array([[0.016] * 3, [0.65, 0.7, 0.025]]), np.array([0, -1]))
+
+
+@pytest.mark.parametrize("p_block, reachable", [
+    ([0.5, 0.1, 0.016], True),
+    ([1.0, 0.0, 0.016], False),  # the far edge of the table
+    ([0.02, 0.0, 0.016], False),  # under the robot
+])
+def test_only_reachable_grasps_are_offered_and_their_ik_reproduces_them(p_block, reachable):
+    from teleop_drake.assist.collision.warp_filter import WarpCollisionFilter
+    from teleop_drake.assist.grasp import GraspPlanner
+    from teleop_drake.assist.reach import ReachabilityChecker
+    from teleop_drake.control.diff_ik import make_arm_plant
+    from teleop_drake.scene import GRIPPER_FRAME
+
+    q0 = np.array([0.0, -0.35, 0.0, -2.3, 0.0, 1.95, 0.785])
+    planner = GraspPlanner(WarpCollisionFilter("cpu"), reach=ReachabilityChecker(q_nominal=q0))
+    scene = single_block_scene(np.array(p_block))
+    R_WG = np.diag([1.0, -1.0, -1.0])
+    suggestion = planner.suggest(R_WG, scene.centers[0] + [0, 0, 0.2], scene, q_seed=q0)
+    assert suggestion.hit is not None and suggestion.hit.box_id == 0
+    if not reachable:
+        assert not suggestion.valid and suggestion.unreachable and suggestion.n_free > 0
+        return
+    assert suggestion.valid and suggestion.q is not None
+    arm = make_arm_plant()
+    context = arm.CreateDefaultContext()
+    arm.SetPositions(context, suggestion.q)
+    X = arm.CalcRelativeTransform(context, arm.world_frame(), arm.GetFrameByName(GRIPPER_FRAME))
+    assert np.linalg.norm(X.translation() - suggestion.p_WG) < 1e-3
+    assert se3.angle_between(X.rotation(), RotationMatrix(suggestion.R_WG)) < np.deg2rad(1)
+    lower, upper = arm.GetPositionLowerLimits(), arm.GetPositionUpperLimits()
+    assert np.all(suggestion.q >= lower) and np.all(suggestion.q <= upper)

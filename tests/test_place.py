@@ -120,3 +120,12 @@ def test_pick_and_place_a_block_on_another(scenario, settled_blocks_config1):
     assert abs(p_A[2] - (p_B[2] + 0.032)) < 0.003
     assert np.linalg.norm(v_A.translational()) < 0.01  # resting
     np.testing.assert_allclose(p_A, suggestion.p_WO, atol=0.008)  # where the ghost was
+
+
+def test_demo_pick_place_command(capsys):
+    from teleop_drake.cli import main
+
+    assert main(["demo", "pick-place", "--config", "1", "--device", "cpu"]) == 0
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    assert last.startswith("placed_ok=true reachable_checked=")
+    assert int(last.split("=")[-1]) > 0

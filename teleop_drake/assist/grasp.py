@@ -119,12 +119,13 @@ def snap_grasps(block: int, scene: Boxes, depth: float) -> CandidatePoses:
     return CandidatePoses(np.einsum("ij,kjl->kil", R_WB, R_BG_SNAP), c + p_BG @ R_WB.T)
 
 
-def first_reachable(reach, poses, scene: Boxes, q_seed, ignore_ids, standoff, approach_W=None):
+def first_reachable(reach, poses, scene: Boxes, q_seed, standoff, approach_W=None, held_ids=()):
     """The first of `poses` [(R_WG, p_WG)] whose pose and standoff have collision-free IK
-    solutions: (index, q, checks made), or (None, None, checks) when none has."""
+    solutions: (index, q, checks made), or (None, None, checks) when none has. `held_ids`: boxes
+    the arm carries (not obstacles)."""
     for k, (R, p) in enumerate(poses):
-        q = reach.reachable(R, p, scene, q_seed, ignore_ids, standoff=standoff,
-                            approach_W=approach_W)
+        q = reach.reachable(R, p, scene, q_seed, standoff=standoff, approach_W=approach_W,
+                            held_ids=held_ids)
         if q is not None:
             return k, q, k + 1
     return None, None, len(poses)
@@ -178,8 +179,7 @@ class GraspPlanner:
             poses.insert(0, snapped)
         best, q, checks = (0, None, 0) if poses else (None, None, 0)
         if poses and self.reach is not None:
-            best, q, checks = first_reachable(self.reach, poses, scene, q_seed, ignore_ids,
-                                              c.standoff)
+            best, q, checks = first_reachable(self.reach, poses, scene, q_seed, c.standoff)
         elapsed = (time.perf_counter() - start) * 1000
         if best is None:
             return Suggestion("none", hit=hit, R_WA=R_WA, p_WA=p_WA, n_candidates=len(self.pattern),

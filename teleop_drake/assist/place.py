@@ -136,8 +136,8 @@ class PlacementPlanner:
         best, q, checks = (0, None, 0) if frames else (None, None, 0)
         if frames and self.reach is not None:
             grippers = [(R @ R_FG, R @ p_FG + p) for R, p in frames]
-            best, q, checks = first_reachable(self.reach, grippers, scene, q_seed, ignore,
-                                              c.standoff, approach_W=-hit.n_W)
+            best, q, checks = first_reachable(self.reach, grippers, scene, q_seed, c.standoff,
+                                              approach_W=-hit.n_W, held_ids=ignore)
         if best is None:
             return Suggestion("none", hit=hit, R_WA=R_WF, p_WA=p_WF, n_candidates=len(self.pattern),
                               n_free=n_free, reach_checks=checks, unreachable=bool(frames))
