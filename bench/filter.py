@@ -18,6 +18,7 @@ list of records with `stage`, `method`, `device`, `n`, `median_ms` and the machi
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import statistics
 import sys
@@ -109,6 +110,31 @@ def run_update_benchmarks(methods, devices, max_n, bench_scene):
                 })
                 print(f"update {method:>16} {device:>4} n={len(planner.pattern):>7} "
                       f"{median_ms:9.2f} ms", flush=True)
+    return records
+
+
+def run_reach_update_benchmarks(devices, bench_scene):
+    """The full grasp update with the reachability check (IK of the best few candidates and their
+    standoffs against the scene), at the paper's 7125 candidates."""
+    from teleop_drake.assist.reach import ReachabilityChecker
+
+    q0 = np.array([0.0, -0.35, 0.0, -2.3, 0.0, 1.95, 0.785])
+    records = []
+    for device in devices:
+        planner = GraspPlanner(make_filter("warp", device), reach=ReachabilityChecker(q_nominal=q0))
+        poses = pointing_poses(bench_scene.anchors)
+        times, suggestions = [], []
+        for k in range(30):
+            R, p = poses[k % len(poses)]
+            t = time.perf_counter()
+            suggestions.append(planner.suggest(R, p, bench_scene.boxes, q_seed=q0))
+            times.append(time.perf_counter() - t)
+        records.append({"stage": "update_reach", "method": "warp", "device": device,
+                        "n": len(planner.pattern), "median_ms": statistics.median(times) * 1000,
+                        "repeats": len(times),
+                        "offered": sum(s.valid for s in suggestions) / len(suggestions),
+                        "reach_checks_mean": float(np.mean([s.reach_checks for s in suggestions]))})
+        print(f"update_reach warp {device} n={len(planner.pattern)} {records[-1]['median_ms']:.2f} ms")
     return records
 
 
@@ -226,6 +252,11 @@ def main(argv=None):
     if "warp" in methods:
         records += [run_smoothness(d, bench_scene) for d in devices]
         records += run_place_benchmarks(devices, bench_scene)
+        if importlib.util.find_spec("frankik") is not None:  # not on the GPU machine
+            from teleop_drake.assist.reach import ReachabilityChecker
+
+            records += run_reach_update_benchmarks(devices, bench_scene)
+            records += run_place_benchmarks(devices, bench_scene, ReachabilityChecker())
     for r in records:
         r["machine"] = info
     print(f"\nmachine: {info}")
