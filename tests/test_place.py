@@ -1,6 +1,7 @@
 """Explicit placement: the anchor's properties, the support check, and a scripted pick and place."""
 
 import numpy as np
+import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from pydrake.math import RigidTransform, RotationMatrix
@@ -129,3 +130,54 @@ def test_demo_pick_place_command(capsys):
     last = capsys.readouterr().out.strip().splitlines()[-1]
     assert last.startswith("placed_ok=true reachable_checked=")
     assert int(last.split("=")[-1]) > 0
+
+
+@pytest.mark.parametrize("orientation", ["standing", "lying_narrow_grip", "lying_wide_grip"])
+def test_placed_block_stays_for_each_orientation_in_the_gripper(scenario, orientation):
+    """A 3.2 x 3.2 x 6.4 cm block, grasped from above three ways (standing; lying, fingers across
+    its 3.2 cm side; lying, fingers across its 6.4 cm side), is placed through assist on a wide
+    block and still rests there 2 s after the gripper has left."""
+    from teleop_drake.demo import block_tops, pick_place_script
+    from teleop_drake.scene import BlockSpec
+
+    scenario.assist.device = "cpu"
+    unit = scenario.clutter.unit
+    size = np.array([1.0, 1.0, 2.0]) * unit
+    # The gripper keeps yaw 0.3 (R_WG_DOWN); the block's yaw decides which side the fingers close on.
+    yaw = 0.3
+    R = {
+        "standing": RotationMatrix.MakeZRotation(yaw),
+        "lying_narrow_grip": RotationMatrix.MakeZRotation(yaw) @ RotationMatrix.MakeYRotation(np.pi / 2),
+        "lying_wide_grip": RotationMatrix.MakeZRotation(yaw + np.pi / 2)
+        @ RotationMatrix.MakeYRotation(np.pi / 2),
+    }[orientation]
+    height = (np.abs(R.matrix()) @ size)[2]
+    base = np.array([2.0, 2.0, 1.0]) * unit
+    blocks = [
+        BlockSpec("blue_0", "blue", size, RigidTransform(R, [0.5, -0.15, height / 2])),
+        BlockSpec("grey_0", "grey", base, RigidTransform(RotationMatrix.MakeZRotation(yaw),
+                                                         [0.5, 0.15, base[2] / 2])),
+    ]
+    tops = block_tops(blocks)
+    script, duration = pick_place_script(tops, 0, 1, workspace_view_rotation(scenario),
+                                         speed=0.8 * scenario.control.max_linear_speed)
+    teleop = build_teleop(scenario, blocks,
+                          lambda s, m: ScriptedSource(script, s.control.period, closed_loop=True))
+    simulator = teleop.create_simulator()
+    simulator.AdvanceTo(duration - 3.5)  # placed, about to open (the script opens 3 s before the end)
+    held = teleop.assistance.GetOutputPort("held").Eval(
+        teleop.assistance.GetMyContextFromRoot(simulator.get_context()))
+    grip_width = 2 * (np.abs(held.R_GO) @ (size / 2))[1]
+    assert grip_width == pytest.approx(size[2] if orientation == "lying_wide_grip" else size[0],
+                                       abs=1e-3)
+    simulator.AdvanceTo(duration)
+    plant = teleop.plant
+    context = plant.GetMyContextFromRoot(simulator.get_context())
+    X_A = plant.EvalBodyPoseInWorld(context, teleop.scene.block_bodies[0])
+    v_A = plant.EvalBodySpatialVelocityInWorld(context, teleop.scene.block_bodies[0])
+    p_B = plant.EvalBodyPoseInWorld(context, teleop.scene.block_bodies[1]).translation()
+    resting_height = (np.abs(X_A.rotation().matrix()) @ size)[2]
+    assert abs(X_A.translation()[2] - (p_B[2] + base[2] / 2 + resting_height / 2)) < 0.004, (
+        f"not resting on the base block: {X_A.translation()}")
+    assert np.linalg.norm(X_A.translation()[:2] - p_B[:2]) < base[0] / 2
+    assert np.linalg.norm(v_A.translational()) < 0.01
