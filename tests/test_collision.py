@@ -1,6 +1,8 @@
 """Collision filter of grasp candidates: the numpy reference against Drake's geometry queries, and the
 Warp filter (cpu; cuda when present) against the reference on random and adversarial poses."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import warp as wp
@@ -80,10 +82,33 @@ def cpu_filter():
     return WarpCollisionFilter("cpu")
 
 
+class _SavedBlock:
+    """A block of bench/scene_config1.npz where Drake is missing, shaped like the BlockSpec that
+    `top_anchor` reads (X_WB.rotation().matrix(), X_WB.translation(), size)."""
+
+    def __init__(self, R, p, size):
+        self.X_WB, self._R, self._p, self.size = self, R, p, size
+
+    def rotation(self):
+        return self
+
+    def matrix(self):
+        return self._R
+
+    def translation(self):
+        return self._p
+
+
 @pytest.fixture(scope="module")
 def real_scene():
-    from teleop_drake.scenario import Scenario
-    from teleop_drake.scene import clutter_seed, generate_blocks
+    try:
+        from teleop_drake.scenario import Scenario
+        from teleop_drake.scene import clutter_seed, generate_blocks
+    except ImportError:  # no Drake (the GPU machine): the same scene, as saved by bench/filter.py
+        data = np.load(Path(__file__).resolve().parent.parent / "bench" / "scene_config1.npz")
+        scene = Boxes(data["centers"], data["rotations"], data["half_extents"], data["ids"])
+        blocks = [_SavedBlock(*box) for box in zip(scene.rotations, scene.centers, 2 * scene.half_extents)]
+        return blocks[: len(data["colors"])], scene
 
     s = Scenario()
     blocks = generate_blocks(s.clutter, clutter_seed(s.clutter, "1"))

@@ -171,7 +171,7 @@ class GraspPlanner:
                                                  ignore_ids)
         free = self.order[~colliding[self.order]]  # nearest first
         n_free = len(free)
-        count = n_free if self.reach is None else min(n_free, self.max_reach_checks)
+        count = min(n_free, 1 if self.reach is None else self.max_reach_checks)
         poses = [(R_WA @ self.pattern.rotations[self.pattern.rotation_index[i]],
                   p_WA + R_WA @ self.pattern.positions[i]) for i in free[:count]]
         snapped = self._snap(hit.box, scene, ignore_ids, poses[0] if poses else (R_WA, p_WA))

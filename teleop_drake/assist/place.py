@@ -126,7 +126,7 @@ class PlacementPlanner:
         supported = self._supported(R_WF, p_WF, R_OF, p_OF, hit.box, scene)
         ok = self.order[~colliding[self.order] & supported[self.order]]  # nearest first
         n_free = len(ok)
-        count = n_free if self.reach is None else min(n_free, self.max_reach_checks)
+        count = min(n_free, 1 if self.reach is None else self.max_reach_checks)
         frames = [(R_WF @ self.pattern.rotations[self.pattern.rotation_index[i]],
                    p_WF + R_WF @ self.pattern.positions[i]) for i in ok[:count]]
         snapped = self._snap(hit, scene, boxes, ignore, R_OF, p_OF,

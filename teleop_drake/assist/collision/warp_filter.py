@@ -8,18 +8,36 @@ colliding or less than sqrt(3) x tolerance (a grown corner) from touching. Near-
 (sin < 1e-6) skip their cross-product axis: that can only add collisions, within ~1e-6 x box size.
 
 Warp's CPU backend runs a launch on one thread, so the design keeps per-candidate work minimal:
-- broad phase on the host: only scene boxes whose bounding sphere meets a sphere holding the hand
-  at every candidate (one per hand box around the anchor for a pattern, one around all candidates
-  otherwise) reach the kernels, ignored ids dropped (`collides` also skips pairs whose spheres miss);
+- broad phase on the host (CPU backend only): only scene boxes whose bounding sphere meets a
+  sphere holding the hand at every candidate (one per hand box around the anchor for a pattern,
+  one around all candidates otherwise) reach the kernels. Ignored ids are always dropped there. In
+  `collides` each candidate then tests a sphere around its whole hand, then one per hand box,
+  before the exact test;
 - `collides_pattern`: the candidates X_WC = X_WA X_AC share few rotations. For each (rotation, hand
   box, scene box) a small kernel computes the 15 axes and their projection radii once; the centre
   offset along an axis is then affine in p_AC, so the per-candidate test is one dot product and a
-  compare per axis. Over the box bounding the rotation's p_AC values, an axis that separates all of
-  them drops the pair, an axis that separates none is dropped, and only the rest reach candidates;
-- device arrays are reused between calls and grow only when the sizes grow.
+  compare per axis. Over the box bounding the rotation's p_AC values, a sphere test or an axis that
+  separates all of them drops the pair, an axis that separates none is dropped, and only the pairs
+  left are listed for the rotation's candidates.
+On CUDA a small call is bound by host overhead, not by the GPU (an empty launch + sync is ~10 us):
+- no positional broad phase on the host: its numpy work costs more than the kernels' own sphere
+  tests, which run in parallel, save;
+- a call's inputs (anchor, hand, near scene boxes, counters, poses) go in one device buffer with a
+  pinned host twin, moved by one or two copies; the only synchronisation is the final read-back;
+- the copies, launches and read-back of a pattern call, or of up to GRAPH_MAX_N poses, are
+  captured once per set of sizes into a CUDA graph and replayed: one graph launch instead of ~5
+  driver calls of 15-30 us of Python each (poses are padded to a power of two so that few
+  graphs serve every count; the padding's results are never read);
+- otherwise launches are recorded once (`wp.launch(record_cmd=True)`) and replayed with new
+  scalars, and large pose arrays are cast to float32 by a thread pool, chunk by chunk, each
+  chunk's copy starting as soon as it is cast; device arrays are reused and only grow.
 """
 
 from __future__ import annotations
+
+import os
+import warnings
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import warp as wp
@@ -30,6 +48,31 @@ from teleop_drake.assist.collision.types import Boxes, CandidatePoses
 TOLERANCE = 1e-5
 PARALLEL_SIN2 = wp.constant(1e-12)  # |a x b|^2 below this: parallel edges (float32 noise is ~1e-14)
 NUM_AXES = wp.constant(15)
+CAST_CHUNK = 1 << 17  # poses per chunk of the threaded float64 -> float32 cast
+GRAPH_MAX_N = 1 << 14  # `collides` on CUDA replays a graph up to this many poses (see above)
+
+
+@wp.struct
+class Box:
+    c: wp.vec3  # centre
+    Rt: wp.mat33  # rows = the box's axes
+    e: wp.vec3  # half extents
+    r: float  # bounding-sphere radius |e|
+
+
+BOX_FLOATS = 16  # Box is 16 packed float32 (host views rely on it)
+assert wp.types.type_size_in_bytes(Box) == 4 * BOX_FLOATS
+
+
+def pack_boxes(centers, rotations, half_extents) -> np.ndarray:
+    """(m, 16) float32 rows laid out as `Box`."""
+    m = len(centers)
+    packed = np.empty((m, BOX_FLOATS), dtype=np.float32)
+    packed[:, 0:3] = centers
+    packed[:, 3:12] = np.swapaxes(rotations, 1, 2).reshape(m, 9)
+    packed[:, 12:15] = half_extents
+    packed[:, 15] = np.linalg.norm(half_extents, axis=1)
+    return packed
 
 
 @wp.func
@@ -68,88 +111,88 @@ def boxes_overlap(At: wp.mat33, ea: wp.vec3, Bt: wp.mat33, eb: wp.vec3, t: wp.ve
 def _collide_candidates(
     R_WC: wp.array(dtype=wp.mat33),
     p_WC: wp.array(dtype=wp.vec3),
-    hand_c: wp.array(dtype=wp.vec3),
-    hand_Rt: wp.array(dtype=wp.mat33),
-    hand_e: wp.array(dtype=wp.vec3),
+    hand: wp.array(dtype=Box),
     n_hand: int,
-    scene_c: wp.array(dtype=wp.vec3),
-    scene_Rt: wp.array(dtype=wp.mat33),
-    scene_e: wp.array(dtype=wp.vec3),
-    scene_radius: wp.array(dtype=float),
-    near: wp.array(dtype=wp.int32),
+    hand_sphere: wp.array(dtype=wp.vec4),  # [(centre in G, radius)] holding every hand box
+    scene: wp.array(dtype=Box),
     n_near: int,
-    out: wp.array(dtype=wp.int32),
+    out: wp.array(dtype=wp.uint8),
 ):
     i = wp.tid()
     R = R_WC[i]
-    for h in range(n_hand):
-        At = hand_Rt[h] * wp.transpose(R)  # rows: the hand box's axes in W
-        a = p_WC[i] + R * hand_c[h]
-        ea = hand_e[h]
-        for q in range(n_near):
-            s = near[q]
-            t = scene_c[s] - a
-            reach = wp.length(ea) + scene_radius[s]
-            if wp.dot(t, t) <= reach * reach:  # bounding spheres touch: run the exact test
-                if boxes_overlap(At, ea, scene_Rt[s], scene_e[s], t):
-                    out[i] = 1
-                    return
-    out[i] = 0
+    p = p_WC[i]
+    sphere = hand_sphere[0]
+    c0 = p + R * wp.vec3(sphere[0], sphere[1], sphere[2])
+    for q in range(n_near):
+        sb = scene[q]
+        d = sb.c - c0
+        if wp.dot(d, d) <= (sphere[3] + sb.r) * (sphere[3] + sb.r):  # near the whole hand
+            for h in range(n_hand):
+                hb = hand[h]
+                t = sb.c - (p + R * hb.c)
+                if wp.dot(t, t) <= (hb.r + sb.r) * (hb.r + sb.r):  # spheres touch: exact test
+                    if boxes_overlap(hb.Rt * wp.transpose(R), hb.e, sb.Rt, sb.e, t):
+                        out[i] = wp.uint8(1)
+                        return
+    out[i] = wp.uint8(0)
 
 
 @wp.kernel
 def _prepare_pattern(
-    R_WA: wp.mat33,
-    p_WA: wp.vec3,
+    anchor_R: wp.array(dtype=wp.mat33),  # [R_WA]
+    anchor_p: wp.array(dtype=wp.vec3),  # [p_WA]
     R_AC: wp.array(dtype=wp.mat33),
-    group_lo: wp.array(dtype=wp.vec3),
-    group_hi: wp.array(dtype=wp.vec3),
-    hand_c: wp.array(dtype=wp.vec3),
-    hand_Rt: wp.array(dtype=wp.mat33),
-    hand_e: wp.array(dtype=wp.vec3),
+    group_center: wp.array(dtype=wp.vec3),
+    group_half: wp.array(dtype=wp.vec3),
+    hand: wp.array(dtype=Box),
     n_hand: int,
-    scene_c: wp.array(dtype=wp.vec3),
-    scene_Rt: wp.array(dtype=wp.mat33),
-    scene_e: wp.array(dtype=wp.vec3),
-    near: wp.array(dtype=wp.int32),
+    scene: wp.array(dtype=Box),
     n_near: int,
     counts: wp.array(dtype=wp.int32),
     axes: wp.array(dtype=wp.vec4),
+    live_count: wp.array(dtype=wp.int32),
+    live_slots: wp.array(dtype=wp.int32),
 ):
     """One thread per slot (rotation k, hand box h, near scene box). For a candidate with
     translation p = p_AC, along axis L the centres are L.t0 - u.p apart (t0 = offset at p = 0,
     u = R_WA^T L) and the pair is separated there iff |L.t0 - u.p| > r. Writes the axes that may
-    separate some candidate of rotation k as (u, L.t0) / r, and their count (-1: always separated)."""
+    separate some candidate of rotation k as (u, L.t0) / r and their count, and lists the slot
+    for rotation k unless it is separated for all of rotation k's candidates."""
     slot = wp.tid()
-    s = near[slot % n_near]
-    h = (slot // n_near) % n_hand
-    k = slot // (n_near * n_hand)
+    slots_per_rotation = n_hand * n_near
+    k = slot // slots_per_rotation
+    hb = hand[(slot // n_near) % n_hand]
+    sb = scene[slot % n_near]
+    R_WA = anchor_R[0]
     R_WC = R_WA * R_AC[k]
-    At = hand_Rt[h] * wp.transpose(R_WC)
-    Bt = scene_Rt[s]
-    ea = hand_e[h]
-    eb = scene_e[s]
-    t0 = (scene_c[s] - p_WA) - R_WC * hand_c[h]
-    pc = 0.5 * (group_lo[k] + group_hi[k])  # the box bounding rotation k's translations
-    pe = 0.5 * (group_hi[k] - group_lo[k])
+    t0 = (sb.c - anchor_p[0]) - R_WC * hb.c
+    pc = group_center[k]  # the box bounding rotation k's translations
+    pe = group_half[k]
+    # Spheres apart at every translation of the box (|R_WA (p - pc)| <= |pe|): nothing to test.
+    tc = t0 - R_WA * pc
+    reach = hb.r + sb.r + wp.length(pe)
+    if wp.dot(tc, tc) > reach * reach:
+        return
+    At = hb.Rt * wp.transpose(R_WC)
     R_AW = wp.transpose(R_WA)
     count = wp.int32(0)  # a dynamic loop variable (wp.int32: not a literal that ruff folds)
     for j in range(NUM_AXES):
-        L = sat_axis(j, At, Bt)
+        L = sat_axis(j, At, sb.Rt)
         if axis_is_valid(j, L):
-            r = projected_radius(L, At, ea, Bt, eb)
+            r = projected_radius(L, At, hb.e, sb.Rt, sb.e)
             u = R_AW * L
             o = wp.dot(L, t0)
             # Over the group's box, o - u.p spans [vc - ve, vc + ve].
             vc = o - wp.dot(u, pc)
             ve = wp.dot(wp.abs(u), pe)
             if wp.abs(vc) - ve > r:  # separates every candidate of the group
-                counts[slot] = -1
                 return
             if wp.abs(vc) + ve > r:  # separates some: keep it for the per-candidate test
                 axes[slot * NUM_AXES + count] = wp.vec4(u[0] / r, u[1] / r, u[2] / r, o / r)
                 count += 1
     counts[slot] = count
+    listed = wp.atomic_add(live_count, k, 1)  # the order may vary; the per-candidate OR does not
+    live_slots[k * slots_per_rotation + listed] = slot
 
 
 @wp.kernel
@@ -158,56 +201,136 @@ def _collide_pattern(
     p_AC: wp.array(dtype=wp.vec3),
     counts: wp.array(dtype=wp.int32),
     axes: wp.array(dtype=wp.vec4),
+    live_count: wp.array(dtype=wp.int32),
+    live_slots: wp.array(dtype=wp.int32),
     slots_per_rotation: int,
-    out: wp.array(dtype=wp.int32),
+    out: wp.array(dtype=wp.uint8),
 ):
     i = wp.tid()
     p = p_AC[i]
-    first = rotation_index[i] * slots_per_rotation
-    for slot in range(first, first + slots_per_rotation):
-        count = counts[slot]
-        if count >= 0:
-            hit = wp.int32(1)  # a pair collides unless one of its remaining axes separates it
-            for a in range(count):
-                w = axes[slot * NUM_AXES + a]
-                if wp.abs(w[0] * p[0] + w[1] * p[1] + w[2] * p[2] - w[3]) > 1.0:
-                    hit = 0
-                    break
-            if hit == 1:
-                out[i] = 1
-                return
-    out[i] = 0
+    k = rotation_index[i]
+    first = k * slots_per_rotation
+    for listed in range(first, first + live_count[k]):
+        slot = live_slots[listed]
+        hit = wp.int32(1)  # a pair collides unless one of its remaining axes separates it
+        for a in range(counts[slot]):
+            w = axes[slot * NUM_AXES + a]
+            if wp.abs(w[0] * p[0] + w[1] * p[1] + w[2] * p[2] - w[3]) > 1.0:
+                hit = 0
+                break
+        if hit == 1:
+            out[i] = wp.uint8(1)
+            return
+    out[i] = wp.uint8(0)
+
+
+class _Inputs:
+    """A call's inputs in one device buffer cut into typed sections, with a pinned host twin (on
+    "cpu" the same memory): a call fills the host sections it uses and copies byte ranges (each
+    wp.copy costs several us of Python and driver time, far more than a few KB of transfer). The
+    poses come last, so their unused capacity is never copied. Sections grow (doubling) and never
+    shrink; growing replaces the buffers, so callers take `arrays` after `reserve`."""
+
+    LAYOUT = (
+        ("anchor_R", wp.mat33), ("anchor_p", wp.vec3), ("hand_sphere", wp.vec4), ("hand", Box),
+        ("live_count", wp.int32), ("scene", Box), ("p", wp.vec3), ("R", wp.mat33),
+    )  # fmt: skip
+    ALIGN = 256
+
+    def __init__(self, device):
+        self.device = device
+        self.version = 0  # counts buffer replacements (captured graphs hold the old pointers)
+        self.capacity = dict.fromkeys((name for name, _ in self.LAYOUT), 0)
+        self.itemsize = {name: wp.types.type_size_in_bytes(dtype) for name, dtype in self.LAYOUT}
+
+    def reserve(self, **counts) -> None:
+        if all(n <= self.capacity[name] for name, n in counts.items()) and self.capacity["R"]:
+            return
+        for name, n in counts.items():
+            if n > self.capacity[name]:
+                self.capacity[name] = max(n, 2 * self.capacity[name])
+        self.offset, end = {}, 0
+        for name, _ in self.LAYOUT:
+            self.capacity[name] = max(self.capacity[name], 16)
+            self.offset[name] = end
+            end += -(-self.capacity[name] * self.itemsize[name] // self.ALIGN) * self.ALIGN
+        self.dev = wp.empty(end, dtype=wp.uint8, device=self.device)
+        cpu = self.device.is_cpu
+        self.host = self.dev if cpu else wp.empty(end, dtype=wp.uint8, device="cpu", pinned=True)
+        self.version += 1
+        raw = self.host.numpy()
+        self.arrays, self.views = {}, {}
+        for name, dtype in self.LAYOUT:
+            n, start = self.capacity[name], self.offset[name]
+            # Views into self.dev (kept alive by self), and numpy views of the host twin's bytes.
+            self.arrays[name] = wp.array(ptr=self.dev.ptr + start, dtype=dtype, shape=n, device=self.device)
+            view = raw[start : start + n * self.itemsize[name]]
+            if dtype is wp.int32:
+                self.views[name] = view.view(np.int32)
+            else:
+                self.views[name] = view.view(np.float32).reshape(n, self.itemsize[name] // 4)
+
+    def send(self, first: str, last: str, count: int, start: int = 0) -> None:
+        """Copies from section `first` through elements [start, count) of section `last`."""
+        if self.host is self.dev:
+            return
+        a = self.offset[first] + (start * self.itemsize[last] if first == last else 0)
+        b = self.offset[last] + count * self.itemsize[last]
+        wp.copy(self.dev, self.host, dest_offset=a, src_offset=a, count=b - a)
 
 
 class _Staged:
-    """A device array plus a host twin to fill it from and read it back into (on "cpu" both are the
-    same array). Grows (doubling) when asked for more elements; never shrinks."""
+    """A device array plus a pinned host twin to read it back into (on "cpu" the same array).
+    Grows (doubling) when asked for more elements; never shrinks."""
 
     def __init__(self, dtype, device):
-        self.dtype, self.device, self.capacity = dtype, device, 0
+        self.dtype, self.device, self.capacity, self.version = dtype, device, 0, 0
 
     def reserve(self, n: int) -> wp.array:
         if n > self.capacity or self.capacity == 0:
             self.capacity = max(n, 2 * self.capacity, 64)
+            self.version += 1
             self.dev = wp.empty(self.capacity, dtype=self.dtype, device=self.device)
             cpu = self.device.is_cpu
             self.host = self.dev if cpu else wp.empty_like(self.dev, device="cpu", pinned=True)
             self.host_np = self.host.numpy()  # a view of the host memory
         return self.dev
 
-    def upload(self, values: np.ndarray) -> wp.array:
-        n = len(values)
-        self.reserve(n)
-        self.host_np[:n] = values
-        if self.host is not self.dev:
-            wp.copy(self.dev, self.host, count=n)
-        return self.dev
-
-    def download(self, n: int) -> np.ndarray:
+    def enqueue_download(self, n: int) -> None:
         if self.host is not self.dev:
             wp.copy(self.host, self.dev, count=n)
-            wp.synchronize_device(self.device)
+
+    def read(self, n: int) -> np.ndarray:
+        if self.host is not self.dev:
+            wp.synchronize_device(self.device)  # the call's only wait for the GPU
         return self.host_np[:n]
+
+
+class _Hand:
+    """A hand's boxes prepared once (they rarely change between calls): packed rows with the
+    grown half extents, the reach of `collides`' union sphere, and the sphere around all boxes."""
+
+    def __init__(self, hand: Boxes, tolerance: float):
+        self.key = _hand_key(hand)
+        half = np.asarray(hand.half_extents, dtype=float) + tolerance
+        centers = np.asarray(hand.centers, dtype=float)
+        self.packed = pack_boxes(centers, hand.rotations, half)
+        self.half = half
+        radius = np.linalg.norm(half, axis=1)
+        self.reach = float(np.max(np.linalg.norm(centers, axis=1) + radius))
+        c0 = 0.5 * (centers.min(axis=0) + centers.max(axis=0))
+        r0 = np.max(np.linalg.norm(centers - c0, axis=1) + radius) * (1 + 1e-6)  # float32 slack
+        self.sphere = np.array([*c0, r0], dtype=np.float32)
+        self.pattern = None  # (pattern, per-box sphere centres in A, radii) of the last pattern
+
+
+def _values_key(*arrays) -> tuple:
+    """A cache key by value (the arrays are small; ~0.3 us each)."""
+    return tuple(np.asarray(a).tobytes() for a in arrays)
+
+
+def _hand_key(hand: Boxes) -> tuple:
+    return _values_key(hand.centers, hand.rotations, hand.half_extents)
 
 
 class WarpCollisionFilter:
@@ -226,81 +349,184 @@ class WarpCollisionFilter:
         self._device = wp.get_device(device)
         self.device = self._device.alias
         self.tolerance = float(tolerance)
-        staged = {
-            "hand_c": wp.vec3, "hand_Rt": wp.mat33, "hand_e": wp.vec3, "near": wp.int32,
-            "out": wp.int32, "R_WC": wp.mat33, "p_WC": wp.vec3, "counts": wp.int32, "axes": wp.vec4,
-            "scene_c": wp.vec3, "scene_Rt": wp.mat33, "scene_e": wp.vec3, "scene_r": float,
-        }  # fmt: skip
-        self._buf = {name: _Staged(dtype, self._device) for name, dtype in staged.items()}
+        self._inputs = _Inputs(self._device)
+        self._out = _Staged(wp.uint8, self._device)
+        self._scratch = {}  # device-only arrays of the pattern kernels
+        self._launches = {}  # kernel key -> (recorded launch, its array arguments)
+        self._graphs, self._graph_versions = {}, None  # sizes -> captured CUDA graph
+        self._use_graphs = not self._device.is_cpu
+        self._scratch_version = self._pattern_version = 0
+        self._hand = None
         self._pattern = None
+        self._pool = None  # threads of the large-n cast, made on first use
+        self._host_broad_phase = self._device.is_cpu  # see the module docstring
+        self._scene_key = None
         self.set_scene(Boxes(np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros(0, int)))
         self.last_near_count = 0  # scene boxes left by the last call's broad phase
 
     def set_scene(self, scene: Boxes) -> None:
-        """Uploads the scene's boxes (blocks and table); cheap, call it whenever they move."""
+        """Takes the scene's boxes (blocks and table); cheap, call it whenever they move. Host work
+        only: each call uploads the boxes its broad phase keeps, with its other inputs."""
+        key = _values_key(scene.centers, scene.rotations, scene.half_extents, scene.ids)
+        if key == self._scene_key:  # the planner passes the scene on every update
+            return
+        self._scene_key = key
         self._scene_centers = np.asarray(scene.centers, dtype=float)
         self._scene_radius = np.linalg.norm(scene.half_extents, axis=1)
         self._scene_ids = np.asarray(scene.ids)
-        # Reused staged buffers: allocating device arrays on every update costs more than the
-        # kernels on CUDA. (An empty scene is never read: the broad phase returns first.)
-        b = self._buf
-        self._scene = (
-            b["scene_c"].upload(scene.centers),
-            b["scene_Rt"].upload(np.swapaxes(scene.rotations, 1, 2)),  # rows = box axes
-            b["scene_e"].upload(scene.half_extents),
-            b["scene_r"].upload(self._scene_radius),
-        )
+        self._scene_packed = pack_boxes(self._scene_centers, scene.rotations, scene.half_extents)
 
-    def _near(self, centers: np.ndarray, radii: np.ndarray, ignore_ids) -> np.ndarray:
+    def _near(self, centers: np.ndarray, radii: np.ndarray | None, ignore_ids) -> np.ndarray:
         """Broad phase: indices of the scene boxes whose bounding sphere meets one of the spheres
-        (centers (q, 3), radii (q,)) and whose id is not ignored."""
-        distance = np.linalg.norm(self._scene_centers[:, None] - centers[None], axis=-1)
-        keep = (distance <= self._scene_radius[:, None] + radii[None]).any(axis=1)
-        ignore_ids = list(ignore_ids)
-        if ignore_ids:
-            keep &= ~np.isin(self._scene_ids, ignore_ids)
-        near = np.flatnonzero(keep).astype(np.int32)
+        (centers (q, 3), radii (q,); None: every box) and whose id is not ignored."""
+        if radii is None:
+            keep = np.ones(len(self._scene_ids), dtype=bool)
+        else:
+            d = self._scene_centers[:, None] - centers[None]
+            reach = self._scene_radius[:, None] + radii[None]
+            keep = (np.einsum("mqi,mqi->mq", d, d) <= reach * reach).any(axis=1)
+        for i in ignore_ids:  # (np.isin costs ~20 us for these few ids)
+            keep &= self._scene_ids != i
+        near = np.flatnonzero(keep)
         self.last_near_count = len(near)
         return near
 
-    def _upload(self, hand: Boxes, half: np.ndarray, near: np.ndarray):
-        """Uploads the hand boxes (gripper frame; `half` = grown half extents) and the near indices.
-        Called only once a launch follows: the download's synchronisation then ends the copies
-        before the next call refills the host buffers."""
-        b = self._buf
-        hand_arrays = (
-            b["hand_c"].upload(hand.centers),
-            b["hand_Rt"].upload(np.swapaxes(hand.rotations, 1, 2)),
-            b["hand_e"].upload(half),
-        )
-        return hand_arrays, b["near"].upload(near)
+    def _prepared(self, hand: Boxes) -> _Hand:
+        if self._hand is None or _hand_key(hand) != self._hand.key:
+            self._hand = _Hand(hand, self.tolerance)
+        return self._hand
+
+    def _fill_common(self, hand: _Hand, near: np.ndarray) -> None:
+        """Host sections of the hand and the near scene boxes (after `reserve`)."""
+        views = self._inputs.views
+        views["hand"][: len(hand.packed)] = hand.packed
+        views["hand_sphere"][0] = hand.sphere
+        views["scene"][: len(near)] = self._scene_packed[near]
+
+    def _launch(self, kernel, dim: int, inputs: list) -> None:
+        """wp.launch through a recorded command, recorded again only when an array argument is a
+        new object: packing every argument costs ~20 us of Python, replaying ~5 us."""
+        arrays = [a for a in inputs if isinstance(a, wp.array)]
+        cached = self._launches.get(kernel.key)
+        if cached is None or any(a is not b for a, b in zip(arrays, cached[1])):
+            cmd = wp.launch(kernel, dim=dim, inputs=inputs, device=self._device, record_cmd=True)
+            self._launches[kernel.key] = (cmd, arrays)
+        else:
+            cmd = cached[0]
+            for i, value in enumerate(inputs):
+                if not isinstance(value, wp.array):
+                    cmd.set_param_at_index(i, value)
+            cmd.set_dim(dim)
+        cmd.launch()
+
+    def _scratch_array(self, name: str, dtype, n: int) -> wp.array:
+        a = self._scratch.get(name)
+        if a is None or a.shape[0] < n:
+            a = wp.empty(max(n, 2 * (0 if a is None else a.shape[0]), 64), dtype=dtype, device=self._device)
+            self._scratch[name] = a
+            self._scratch_version += 1
+        return a
+
+    def _submit(self, sizes: tuple, enqueue) -> None:
+        """Runs `enqueue` (a call's copies, launches and read-back, all on the device's stream)
+        through the CUDA graph captured the first time these sizes were seen with the current
+        buffers: the graph holds the pointers, byte counts and launch scalars, the pinned host
+        sections are read when it runs."""
+        if not self._use_graphs:
+            enqueue()
+            return
+        versions = (self._inputs.version, self._out.version, self._scratch_version, self._pattern_version)
+        if versions != self._graph_versions or len(self._graphs) >= 32:
+            self._graphs.clear()
+            self._graph_versions = versions
+        graph = self._graphs.get(sizes)
+        if graph is None:
+            try:
+                with wp.ScopedCapture(device=self._device) as capture:
+                    enqueue()
+            except Exception as e:  # capture unsupported here: direct launches still work
+                warnings.warn(f"CUDA graph capture failed, launching directly: {e}", stacklevel=3)
+                self._use_graphs = False
+                enqueue()
+                return
+            graph = self._graphs[sizes] = capture.graph
+        wp.capture_launch(graph)
 
     def collides(self, candidates: CandidatePoses, hand: Boxes, ignore_ids=()) -> np.ndarray:
         """(n,) bool, True where the hand (boxes in the gripper frame G) at X_WC hits a scene box
         whose id is not in `ignore_ids`. Works for any candidate poses."""
         n = len(candidates)
-        p = np.asarray(candidates.positions, dtype=float)
         if n == 0 or len(hand) == 0:
             return np.zeros(n, dtype=bool)
-        half = np.asarray(hand.half_extents, dtype=float) + self.tolerance
-        # One sphere holds every candidate's hand: around the positions' box, by the hand's reach.
-        lo, hi = p.min(axis=0), p.max(axis=0)
-        center = 0.5 * (lo + hi)
-        reach = np.max(np.linalg.norm(hand.centers, axis=1) + np.linalg.norm(half, axis=1))
-        near = self._near(center[None], np.array([reach + np.linalg.norm(hi - center)]), ignore_ids)
+        prepared = self._prepared(hand)
+        p = np.asarray(candidates.positions)
+        if self._host_broad_phase:
+            # One sphere holds every candidate's hand: around the positions' box, by the hand's
+            # reach. (Reducing the transposed copy: numpy's axis-0 min of (n, 3) is ~10x slower.)
+            columns = np.ascontiguousarray(p.T)
+            lo, hi = columns.min(axis=1), columns.max(axis=1)
+            center = 0.5 * (lo + hi)
+            radius = np.array([prepared.reach + np.linalg.norm(hi - center)])
+            near = self._near(center[None], radius, ignore_ids)
+        else:
+            near = self._near(None, None, ignore_ids)
         if len(near) == 0:
             return np.zeros(n, dtype=bool)
-        (hand_c, hand_Rt, hand_e), near = self._upload(hand, half, near)
-        b = self._buf
-        R_WC = b["R_WC"].upload(candidates.rotations)
-        p_WC = b["p_WC"].upload(p)
-        out = b["out"].reserve(n)
-        wp.launch(
-            _collide_candidates, dim=n, device=self._device,
-            inputs=[R_WC, p_WC, hand_c, hand_Rt, hand_e, len(hand), *self._scene, near,
-                    self.last_near_count, out],
-        )  # fmt: skip
-        return b["out"].download(n) != 0
+        graph = self._use_graphs and n <= GRAPH_MAX_N
+        padded = 1 << max(5, (n - 1).bit_length()) if graph else n  # few sizes, few graphs
+        inputs = self._inputs
+        inputs.reserve(hand=len(hand), scene=len(near), p=padded, R=padded)
+        self._fill_common(prepared, near)
+        R = np.asarray(candidates.rotations).reshape(n, 9)
+        arrays = inputs.arrays
+        out = self._out.reserve(padded)
+
+        def enqueue() -> None:
+            if graph:
+                inputs.send("anchor_R", "p", padded)
+                inputs.send("R", "R", padded)
+            self._launch(
+                _collide_candidates, padded,
+                [arrays["R"], arrays["p"], arrays["hand"], len(hand), arrays["hand_sphere"],
+                 arrays["scene"], len(near), out],
+            )  # fmt: skip
+            self._out.enqueue_download(padded)
+
+        if graph:
+            inputs.views["R"][:n] = R
+            inputs.views["p"][:n] = p
+            self._submit(("poses", padded, len(hand), len(near)), enqueue)
+        else:
+            self._fill_poses(R, p, n)  # casts and copies, in chunks when large
+            enqueue()
+        return self._out.read(n) != 0
+
+    def _fill_poses(self, R: np.ndarray, p: np.ndarray, n: int) -> None:
+        """Casts the poses into their host sections and copies everything up to them. Large arrays
+        go in chunks cast by a thread pool (numpy releases the GIL), each chunk copied as soon as
+        it is ready, so the casts run in parallel and overlap the transfers."""
+        inputs = self._inputs
+        R_host, p_host = inputs.views["R"], inputs.views["p"]
+        if n < 2 * CAST_CHUNK:
+            R_host[:n] = R
+            p_host[:n] = p
+            inputs.send("anchor_R", "p", n)
+            inputs.send("R", "R", n)
+            return
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(max_workers=min(8, os.cpu_count() or 1))
+
+        def cast(a: int, b: int) -> None:
+            R_host[a:b] = R[a:b]
+            p_host[a:b] = p[a:b]
+
+        chunks = [(a, min(a + CAST_CHUNK, n)) for a in range(0, n, CAST_CHUNK)]
+        futures = [self._pool.submit(cast, a, b) for a, b in chunks]
+        inputs.send("anchor_R", "scene", inputs.capacity["scene"])
+        for future, (a, b) in zip(futures, chunks):
+            future.result()
+            inputs.send("p", "p", b, start=a)
+            inputs.send("R", "R", b, start=a)
 
     def _use_pattern(self, pattern: CandidatePattern) -> None:
         """Uploads a pattern once (patterns are treated as immutable; identity is the cache key),
@@ -319,13 +545,25 @@ class WarpCollisionFilter:
 
         self._pattern_arrays = (
             put(pattern.rotations, wp.mat33),
-            put(lo, wp.vec3),
-            put(hi, wp.vec3),
+            put(0.5 * (lo + hi), wp.vec3),
+            put(0.5 * (hi - lo), wp.vec3),
             wp.array(pattern.rotation_index.astype(np.int32), dtype=wp.int32, device=self._device),
             put(pattern.positions, wp.vec3),
         )
         self._pattern_reach = float(np.max(np.linalg.norm(pattern.positions, axis=1), initial=0.0))
         self._pattern = pattern
+        self._pattern_version += 1
+
+    def _pattern_spheres(self, hand: _Hand, pattern: CandidatePattern, hand_boxes: Boxes):
+        """A sphere per hand box holding that box for all candidates: its centres R_AC c_h over the
+        pattern's rotations, moved by at most the largest |p_AC|. Cached with the hand."""
+        if hand.pattern is None or hand.pattern[0] is not pattern:
+            c_A = np.einsum("kij,hj->hki", pattern.rotations, hand_boxes.centers)  # (H, K, 3)
+            mid = 0.5 * (c_A.min(axis=1) + c_A.max(axis=1))
+            spread = np.linalg.norm(c_A - mid[:, None], axis=-1).max(axis=1)
+            reach = np.linalg.norm(hand.half, axis=1) + spread + self._pattern_reach
+            hand.pattern = (pattern, mid, reach)
+        return hand.pattern[1:]
 
     def collides_pattern(
         self, R_WA: np.ndarray, p_WA: np.ndarray, pattern: CandidatePattern, hand: Boxes, ignore_ids=()
@@ -336,33 +574,45 @@ class WarpCollisionFilter:
         if n == 0 or len(hand) == 0:
             return np.zeros(n, dtype=bool)
         self._use_pattern(pattern)
-        R_AC, group_lo, group_hi, rotation_index, p_AC = self._pattern_arrays
-        half = np.asarray(hand.half_extents, dtype=float) + self.tolerance
-        # A sphere per hand box holds that box for all candidates: its centres R_AC c_h over the
-        # pattern's rotations, moved by at most the largest |p_AC|.
+        R_AC, group_center, group_half, rotation_index, p_AC = self._pattern_arrays
+        prepared = self._prepared(hand)
         R_WA, p_WA = np.asarray(R_WA, dtype=float), np.asarray(p_WA, dtype=float)
-        c_A = np.einsum("kij,hj->hki", pattern.rotations, hand.centers)  # (H, K, 3)
-        mid = 0.5 * (c_A.min(axis=1) + c_A.max(axis=1))
-        spread = np.linalg.norm(c_A - mid[:, None], axis=-1).max(axis=1)
-        reach = np.linalg.norm(half, axis=1) + spread + self._pattern_reach
-        near = self._near(p_WA + mid @ R_WA.T, reach, ignore_ids)
+        if self._host_broad_phase:
+            mid, reach = self._pattern_spheres(prepared, pattern, hand)
+            near = self._near(p_WA + mid @ R_WA.T, reach, ignore_ids)
+        else:
+            near = self._near(None, None, ignore_ids)
         if len(near) == 0:
             return np.zeros(n, dtype=bool)
-        (hand_c, hand_Rt, hand_e), near = self._upload(hand, half, near)
-        slots_per_rotation = len(hand) * self.last_near_count
-        slots = len(pattern.rotations) * slots_per_rotation
-        b = self._buf
-        counts = b["counts"].reserve(slots)
-        axes = b["axes"].reserve(slots * 15)
-        out = b["out"].reserve(n)
-        wp.launch(
-            _prepare_pattern, dim=slots, device=self._device,
-            inputs=[wp.mat33(*R_WA.ravel()), wp.vec3(*p_WA), R_AC,
-                    group_lo, group_hi, hand_c, hand_Rt, hand_e, len(hand), *self._scene[:3], near,
-                    self.last_near_count, counts, axes],
-        )  # fmt: skip
-        wp.launch(
-            _collide_pattern, dim=n, device=self._device,
-            inputs=[rotation_index, p_AC, counts, axes, slots_per_rotation, out],
-        )  # fmt: skip
-        return b["out"].download(n) != 0
+        k = len(pattern.rotations)
+        inputs = self._inputs
+        inputs.reserve(hand=len(hand), scene=len(near), live_count=k)
+        self._fill_common(prepared, near)
+        views = inputs.views
+        views["anchor_R"][0] = R_WA.ravel()
+        views["anchor_p"][0] = p_WA
+        views["live_count"][:k] = 0
+        slots_per_rotation = len(hand) * len(near)
+        slots = k * slots_per_rotation
+        counts = self._scratch_array("counts", wp.int32, slots)
+        axes = self._scratch_array("axes", wp.vec4, slots * 15)
+        live_slots = self._scratch_array("live_slots", wp.int32, slots)
+        out = self._out.reserve(n)
+        arrays = inputs.arrays
+
+        def enqueue() -> None:
+            inputs.send("anchor_R", "scene", len(near))
+            self._launch(
+                _prepare_pattern, slots,
+                [arrays["anchor_R"], arrays["anchor_p"], R_AC, group_center, group_half, arrays["hand"],
+                 len(hand), arrays["scene"], len(near), counts, axes, arrays["live_count"], live_slots],
+            )  # fmt: skip
+            self._launch(
+                _collide_pattern, n,
+                [rotation_index, p_AC, counts, axes, arrays["live_count"], live_slots, slots_per_rotation,
+                 out],
+            )  # fmt: skip
+            self._out.enqueue_download(n)
+
+        self._submit(("pattern", n, k, len(hand), len(near)), enqueue)
+        return self._out.read(n) != 0
