@@ -30,7 +30,7 @@ os.environ.setdefault("WARP_CACHE_PATH", str(Path(__file__).resolve().parent.par
 
 from teleop_drake.assist.candidates import apply_pattern, make_pattern  # noqa: E402
 from teleop_drake.assist.collision.hand import panda_hand_boxes  # noqa: E402
-from teleop_drake.assist.collision.types import Boxes, CandidatePoses  # noqa: E402
+from teleop_drake.assist.collision.types import Boxes, CandidatePoses, scene_boxes  # noqa: E402
 
 NS = (7125, 10**4, 10**5, 10**6)
 FINGER_OPENING = 0.04  # open hand
@@ -107,11 +107,7 @@ def default_scene(npz: str | None = None) -> BenchScene:
 
     s = Scenario()
     blocks = generate_blocks(s.clutter, clutter_seed(s.clutter, "1"))
-    table_center = [*s.table.center_xy, -s.table.size[2] / 2]
-    centers = np.array([b.X_WB.translation() for b in blocks] + [table_center])
-    rotations = np.array([b.X_WB.rotation().matrix() for b in blocks] + [np.eye(3)])
-    half = np.array([b.size / 2 for b in blocks] + [np.array(s.table.size) / 2])
-    boxes = Boxes(centers, rotations, half, np.array([*range(len(blocks)), -1]))
+    boxes = scene_boxes(blocks, s.table.size, s.table.center_xy)
     return BenchScene(boxes, block_anchors(boxes, [b.color for b in blocks]),
                       [b.color for b in blocks])
 

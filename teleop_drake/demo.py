@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 
-from teleop_drake.assist.collision.types import Boxes
+from teleop_drake.assist.collision.types import scene_boxes
 from teleop_drake.assist.grasp import GraspPlanner
 from teleop_drake.diagram import (
     build_teleop,
@@ -41,11 +41,7 @@ def block_tops(blocks) -> np.ndarray:
 
 def graspable_from_above(scenario: Scenario, blocks) -> list[int]:
     """Blue blocks for which pointing straight down from above gives a grasp suggestion now."""
-    table = np.array(scenario.table.size)
-    scene = Boxes(
-        np.array([b.X_WB.translation() for b in blocks] + [[*scenario.table.center_xy, -table[2] / 2]]),
-        np.array([b.X_WB.rotation().matrix() for b in blocks] + [np.eye(3)]),
-        np.array([b.size / 2 for b in blocks] + [table / 2]), np.append(np.arange(len(blocks)), -1))
+    scene = scene_boxes(blocks, scenario.table.size, scenario.table.center_xy)
     planner = GraspPlanner(make_collision_filter(scenario.assist.device), scenario.assist.grasp)
     tops = block_tops(blocks)
     return [k for k, b in enumerate(blocks) if b.color == "blue" and planner.suggest(

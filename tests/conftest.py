@@ -7,6 +7,21 @@ import pytest
 os.environ.setdefault("WARP_CACHE_PATH", str(Path(__file__).resolve().parent.parent / ".warp_cache"))
 
 
+@pytest.fixture
+def chromium() -> str:
+    """Path of headless Chromium for the browser tests. Skips where it is absent, but fails under
+    CI (CI=true), where the browser test must run."""
+    from teleop_drake.viz.browser import find_chromium
+
+    path = find_chromium()
+    if path is None:
+        message = "install Debian's chromium: apt-get install chromium"
+        if os.environ.get("CI") == "true":
+            pytest.fail(message)
+        pytest.skip(message)
+    return path
+
+
 # Drake is imported inside the fixtures, so the Warp kernel tests also run where Drake is absent
 # (the GPU machine).
 @pytest.fixture

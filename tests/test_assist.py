@@ -170,16 +170,13 @@ class ReferenceFilter:
 
 
 def clutter_scene():
+    from teleop_drake.assist.collision.types import scene_boxes
     from teleop_drake.scenario import Scenario
     from teleop_drake.scene import clutter_seed, generate_blocks
 
     s = Scenario()
     blocks = generate_blocks(s.clutter, clutter_seed(s.clutter, "1"))
-    table = np.array(s.table.size)
-    return Boxes(
-        np.array([b.X_WB.translation() for b in blocks] + [[*s.table.center_xy, -table[2] / 2]]),
-        np.array([b.X_WB.rotation().matrix() for b in blocks] + [np.eye(3)]),
-        np.array([b.size / 2 for b in blocks] + [table / 2]), np.append(np.arange(len(blocks)), -1))
+    return scene_boxes(blocks, s.table.size, s.table.center_xy)
 
 
 @settings(max_examples=15, deadline=None)

@@ -97,12 +97,7 @@ def samples(log: pathlib.Path) -> list[dict]:
     return [json.loads(line) for line in lines[1:] if line.endswith("}")]  # skip a partial line
 
 
-def test_keyboard_session_in_browser(tmp_path):
-    if browser.find_chromium() is None:
-        message = "install Debian's chromium: apt-get install chromium"
-        if os.environ.get("CI") == "true":
-            pytest.fail(message)
-        pytest.skip(message)
+def test_keyboard_session_in_browser(tmp_path, chromium):
     log = tmp_path / "op.jsonl"
     proc, stderr, url = start_session(free_port(), log)
     try:

@@ -1,20 +1,13 @@
 """The headless-Chromium screenshot helper really shows a Meshcat scene (not a blank page)."""
 
-import os
 
 import numpy as np
-import pytest
 from PIL import Image
 
 from teleop_drake.viz import browser
 
 
-def test_screenshot_shows_red_meshcat_box(tmp_path):
-    if browser.find_chromium() is None:
-        message = "install Debian's chromium: apt-get install chromium"
-        if os.environ.get("CI") == "true":
-            pytest.fail(message)
-        pytest.skip(message)
+def test_screenshot_shows_red_meshcat_box(tmp_path, chromium):
     from pydrake.geometry import Box, Meshcat, MeshcatParams, Rgba
 
     meshcat = Meshcat(MeshcatParams(host="localhost"))  # first free port from 7000

@@ -14,9 +14,8 @@ from teleop_drake.assist.collision.hand import panda_hand_boxes, swept_back
 from teleop_drake.assist.collision.reference import (
     candidates_collide_reference,
     obb_overlap,
-    scene_boxes,
 )
-from teleop_drake.assist.collision.types import Boxes, CandidatePoses
+from teleop_drake.assist.collision.types import Boxes, CandidatePoses, scene_boxes
 from teleop_drake.assist.collision.warp_filter import TOLERANCE, WarpCollisionFilter
 
 HAND = panda_hand_boxes(0.04)

@@ -79,17 +79,3 @@ def candidates_collide_reference(
     return out
 
 
-def scene_boxes(blocks, table_size, table_center_xy) -> Boxes:
-    """Scene boxes from `teleop_drake.scene.BlockSpec`s (id = block index) and the table (id -1),
-    a box of full extents `table_size` with its top face at z = 0."""
-    size_z = table_size[2]
-    centers = [np.asarray(b.X_WB.translation()) for b in blocks] + [[*table_center_xy, -size_z / 2]]
-    rotations = [b.X_WB.rotation().matrix() for b in blocks] + [np.eye(3)]
-    half = [np.asarray(b.size) / 2 for b in blocks] + [np.asarray(table_size) / 2]
-    ids = list(range(len(blocks))) + [-1]
-    return Boxes(
-        np.array(centers, dtype=float),
-        np.array(rotations, dtype=float),
-        np.array(half, dtype=float),
-        np.array(ids, dtype=int),
-    )
