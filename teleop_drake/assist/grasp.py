@@ -162,7 +162,7 @@ class GraspPlanner:
         if hit.box_id == TABLE_ID:
             # Pointing at the table just past a block's edge keeps the block's suggestion, so the
             # ghost does not flicker off while the operator sweeps the ray across a block.
-            near_last = (previous.valid and previous.p_WA is not None
+            near_last = (previous.kind == "grasp"  # not a placement left from before a release
                          and np.linalg.norm(hit.p_WT - previous.hit.p_WT) < c.table_hysteresis)
             return previous if near_last else Suggestion("none", hit=hit)
         self.filter.set_scene(scene)
