@@ -243,3 +243,18 @@ def test_only_reachable_grasps_are_offered_and_their_ik_reproduces_them(p_block,
     assert se3.angle_between(X.rotation(), RotationMatrix(suggestion.R_WG)) < np.deg2rad(1)
     lower, upper = arm.GetPositionLowerLimits(), arm.GetPositionUpperLimits()
     assert np.all(suggestion.q >= lower) and np.all(suggestion.q <= upper)
+
+
+def test_pointing_just_past_a_block_keeps_its_grasp_and_farther_drops_it():
+    from teleop_drake.assist.collision.warp_filter import WarpCollisionFilter
+    from teleop_drake.assist.grasp import GraspPlanner
+
+    planner = GraspPlanner(WarpCollisionFilter("cpu"))
+    scene = single_block_scene(np.array([0.5, 0.0, 0.016]))
+    R_WG = np.diag([1.0, -1.0, -1.0])
+    on_block = planner.suggest(R_WG, np.array([0.5, 0.0, 0.2]), scene)
+    assert on_block.kind == "grasp"
+    just_past = planner.suggest(R_WG, np.array([0.5, 0.025, 0.2]), scene, previous=on_block)
+    assert just_past is on_block  # 9 mm past the edge, 2.5 cm across from the last hit: kept
+    far = planner.suggest(R_WG, np.array([0.5, 0.08, 0.2]), scene, previous=on_block)
+    assert not far.valid and far.hit.box_id == -1

@@ -31,7 +31,7 @@ class GraspConfig:
     hand_margin: float = 0.002  # m added around the hand boxes in collision checks
     finger_opening: float = 0.04  # m per finger, the open hand the checks assume
     snap_distance: float = 0.05  # snap when a snap pose lies within this pose distance
-    table_hysteresis: float = 0.03  # m: a ray hitting the table this close to the last anchor
+    table_hysteresis: float = 0.03  # m across the table from the last hit on a block: keep its grasp
     beta: float = BETA
     max_ray_distance: float = 1.5
     pattern: PatternConfig = field(default_factory=PatternConfig)
@@ -162,8 +162,9 @@ class GraspPlanner:
         if hit.box_id == TABLE_ID:
             # Pointing at the table just past a block's edge keeps the block's suggestion, so the
             # ghost does not flicker off while the operator sweeps the ray across a block.
-            near_last = (previous.kind == "grasp"  # not a placement left from before a release
-                         and np.linalg.norm(hit.p_WT - previous.hit.p_WT) < c.table_hysteresis)
+            # Measured across the table: the block's top is higher than the table by its height.
+            moved = np.linalg.norm((hit.p_WT - previous.hit.p_WT)[:2]) if previous.hit else np.inf
+            near_last = previous.kind == "grasp" and moved < c.table_hysteresis
             return previous if near_last else Suggestion("none", hit=hit)
         self.filter.set_scene(scene)
         R_WA, p_WA = grasp_anchor(hit, R_WG, c.grasp_depth)
