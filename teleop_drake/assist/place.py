@@ -16,7 +16,13 @@ import numpy as np
 from teleop_drake.assist.candidates import PatternConfig, make_pattern
 from teleop_drake.assist.collision.hand import panda_hand_boxes
 from teleop_drake.assist.collision.types import Boxes, CandidatePoses
-from teleop_drake.assist.grasp import TABLE_ID, Suggestion, first_reachable, pose_distances
+from teleop_drake.assist.grasp import (
+    TABLE_ID,
+    Suggestion,
+    first_reachable,
+    pattern_distances,
+    pose_distances,
+)
 from teleop_drake.assist.pointing import cast_ray
 from teleop_drake.frames import BETA, nearest_frame_with_z
 
@@ -78,9 +84,7 @@ class PlacementPlanner:
         self.reach = reach
         self.max_reach_checks = max_reach_checks
         self.pattern = make_pattern(self.config.pattern)
-        trace = np.trace(self.pattern.rotations, axis1=1, axis2=2)[self.pattern.rotation_index]
-        d = np.sqrt(np.sum(self.pattern.positions**2, axis=1)
-                    + 2 * self.config.beta**2 * np.maximum(0.0, 1 - trace / 3))
+        d = pattern_distances(self.pattern, self.config.beta)
         self.order = np.argsort(d, kind="stable")
 
     def assembly(self, held: Held, half_extents) -> tuple[Boxes, np.ndarray, np.ndarray]:

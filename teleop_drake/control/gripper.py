@@ -44,17 +44,11 @@ class GripperCommand(LeafSystem):
         setpoint = 0.0 if closed else self._open
         context.SetDiscreteState(self._state, [setpoint, float(closed), 0.0])
 
-    def _target_and_velocity(self, state):
-        setpoint, closed, _ = state
-        target = 0.0 if closed else self._open
-        if abs(target - setpoint) < 1e-9:
-            return target, 0.0
-        return target, np.sign(target - setpoint) * self._speed
-
     def _calc_desired_state(self, context, output):
-        state = context.get_discrete_state(self._state).get_value()
-        _, velocity = self._target_and_velocity(state)
-        output.SetFromVector([state[0], velocity])
+        setpoint, closed, _ = context.get_discrete_state(self._state).get_value()
+        target = 0.0 if closed else self._open
+        velocity = 0.0 if abs(target - setpoint) < 1e-9 else np.sign(target - setpoint) * self._speed
+        output.SetFromVector([setpoint, velocity])
 
     def _update(self, context, discrete_state):
         setpoint, closed, previous = context.get_discrete_state(self._state).get_value()
