@@ -4,6 +4,7 @@
  StateInterpolator ──[q, v]──► PandaDesiredState ──► MultibodyPlant (PD position control)
  operator ──buttons──► GripperCommand ──finger [q, v]──┘
  MultibodyPlant ──body poses──► GripperPoseSensor ──X_WG──► TwistIntegrator (and the wrist camera)
+ home posture (con) or AssistDriver (exp) ──q_nominal──► DiffIK
 """
 
 from __future__ import annotations
@@ -15,14 +16,18 @@ import numpy as np
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import Demultiplexer, StateInterpolatorWithDiscreteDerivative
+from pydrake.systems.primitives import (
+    ConstantVectorSource,
+    Demultiplexer,
+    StateInterpolatorWithDiscreteDerivative,
+)
 
 from teleop_drake.assist.grasp import GraspPlanner
 from teleop_drake.assist.place import PlacementPlanner
 from teleop_drake.assist.reach import ReachabilityChecker
 from teleop_drake.assist.system import Assistance
 from teleop_drake.control.assist_driver import AssistDriver
-from teleop_drake.control.diff_ik import make_arm_plant, make_diff_ik
+from teleop_drake.control.diff_ik import PostureDiffIK, make_arm_plant
 from teleop_drake.control.gripper import GripperCommand, GripperPoseSensor, PandaDesiredState
 from teleop_drake.control.se3_filter import SE3LowPassFilter
 from teleop_drake.control.twist_integrator import (
@@ -151,7 +156,7 @@ def build_teleop(
         "pose_filter", SE3LowPassFilter(control.period, control.filter_time_constant, X_WG_home)
     )
     diff_ik = builder.AddNamedSystem(
-        "diff_ik", make_diff_ik(arm_plant, control.period, q0, control.joint_centering_gain)
+        "diff_ik", PostureDiffIK(arm_plant, control.period, q0, control.joint_centering_gain)
     )
     interpolator = builder.AddNamedSystem(
         "arm_state_interpolator",
@@ -186,8 +191,12 @@ def build_teleop(
 
     assistance = None
     if scenario.assist.condition == "exp":
-        assistance = _add_explicit_assistance(builder, scenario, scene, source, integrator, gripper,
-                                              sensor, meshcat)
+        assistance, driver = _add_explicit_assistance(builder, scenario, scene, source, integrator,
+                                                      gripper, sensor, meshcat)
+        builder.Connect(driver.GetOutputPort("q_nominal"), diff_ik.GetInputPort("q_nominal"))
+    else:
+        home = builder.AddNamedSystem("home_posture", ConstantVectorSource(q0))
+        builder.Connect(home.get_output_port(), diff_ik.GetInputPort("q_nominal"))
 
     if meshcat is not None:
         params = MeshcatVisualizerParams(
@@ -233,7 +242,7 @@ def make_collision_filter(device: str):
 
 def _add_explicit_assistance(builder, scenario, scene, source, integrator, gripper, sensor, meshcat):
     """The exp condition: Assistance (ray, anchor, candidates, filter, snap) -> AssistDriver ->
-    TwistIntegrator, and the ray and ghost in Meshcat."""
+    TwistIntegrator, and the ray and ghost in Meshcat. Returns (assistance, driver)."""
     a = scenario.assist
     collision_filter = make_collision_filter(a.device)
     plant = scene.plant
@@ -248,7 +257,7 @@ def _add_explicit_assistance(builder, scenario, scene, source, integrator, gripp
                    scenario.table.size, scenario.table.center_xy, fingers, a.period),
     )
     driver = builder.AddNamedSystem(
-        "assist_driver", AssistDriver(scenario.control.period)
+        "assist_driver", AssistDriver(scenario.control.period, scenario.robot.q0)
     )
     builder.Connect(sensor.GetOutputPort("X_WG"), assistance.GetInputPort("X_WG"))
     builder.Connect(plant.get_body_poses_output_port(), assistance.GetInputPort("body_poses"))
@@ -271,4 +280,4 @@ def _add_explicit_assistance(builder, scenario, scene, source, integrator, gripp
         builder.Connect(assistance.GetOutputPort("suggestion"),
                         visualizer.GetInputPort("suggestion"))
         builder.Connect(sensor.GetOutputPort("X_WG"), visualizer.GetInputPort("X_WG"))
-    return assistance
+    return assistance, driver

@@ -97,7 +97,9 @@ class ControlConfig:
     max_goal_lead_angle: float = 0.35  # rad
     filter_time_constant: float = 0.05  # s; alpha = 1 - exp(-period / tau)
     home_speed: float = 0.15  # m/s, also scales the angular homing rate
-    joint_centering_gain: float = 0.05
+    # 1/s: the null space (elbow swivel) goes to the nominal posture with a ~1 s time constant, so
+    # an assisted approach ends in the configuration the reachability check found.
+    joint_centering_gain: float = 1.0
     start_frame: str = "world"  # "world" (workspace view) or "gripper" (wrist view)
 
 

@@ -48,6 +48,11 @@ def test_point_hold_assist_grasp_and_lift(exp_scenario, settled_blocks_config1):
     simulator.AdvanceTo(10.0)  # assist held: standoff, then straight in
     X_WG = teleop.X_WG(root)
     assert np.linalg.norm(X_WG.translation() - suggestion.p_WG) < 0.01
+    # The arm arrives in the configuration the reachability check found (the IK's nominal
+    # posture while assisting), not merely at the same gripper pose with another elbow.
+    q_arm = plant.GetPositions(context, teleop.scene.panda)[:7]
+    assert suggestion.q is not None
+    assert np.linalg.norm(q_arm - suggestion.q) < 0.05, np.round(q_arm - suggestion.q, 3)
     others_after = [plant.EvalBodyPoseInWorld(context, b).translation()
                     for i, b in enumerate(teleop.scene.block_bodies) if i != target]
     moved = max(np.linalg.norm(a - b) for a, b in zip(others_before, others_after))

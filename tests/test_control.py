@@ -9,7 +9,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
 
 from teleop_drake import se3
-from teleop_drake.control.diff_ik import make_arm_plant, make_diff_ik
+from teleop_drake.control.diff_ik import PostureDiffIK, make_arm_plant
 from teleop_drake.control.gripper import GripperCommand
 from teleop_drake.control.se3_filter import SE3LowPassFilter
 from teleop_drake.control.twist_integrator import (
@@ -22,6 +22,7 @@ from teleop_drake.inputs.scripted import ScriptedSource
 from teleop_drake.scene import GRIPPER_FRAME
 
 PERIOD = 0.01
+Q_HOME = np.array([0.0, -0.35, 0.0, -2.3, 0.0, 1.95, 0.785])
 X_WG_START = RigidTransform(RotationMatrix(np.diag([1.0, -1.0, -1.0])), [0.45, 0.0, 0.35])
 
 
@@ -154,9 +155,11 @@ def test_diff_ik_tracks_a_pose_goal():
                             X_start.translation() + [0.08, -0.1, -0.12])
 
     builder = DiagramBuilder()
-    ik = builder.AddSystem(make_diff_ik(arm, PERIOD, q0))
+    ik = builder.AddSystem(PostureDiffIK(arm, PERIOD, q0))
     source = builder.AddSystem(ConstantValueSource(AbstractValue.Make(X_goal)))
     builder.Connect(source.get_output_port(), ik.GetInputPort("X_AE_desired"))
+    nominal = builder.AddSystem(ConstantVectorSource(q0))
+    builder.Connect(nominal.get_output_port(), ik.GetInputPort("q_nominal"))
     simulator = Simulator(builder.Build())
     ik.SetPositions(ik.GetMyMutableContextFromRoot(simulator.get_context()), q0)
     simulator.AdvanceTo(3.0)
@@ -167,6 +170,38 @@ def test_diff_ik_tracks_a_pose_goal():
     assert se3.angle_between(X.rotation(), X_goal.rotation()) < np.deg2rad(0.5)
     lower, upper = arm.GetPositionLowerLimits(), arm.GetPositionUpperLimits()
     assert np.all(q > lower) and np.all(q < upper)
+
+
+def test_diff_ik_null_space_follows_the_nominal_posture_port():
+    # Same gripper goal, two nominal postures that differ in the elbow's swivel: the gripper
+    # reaches the goal both times, and each arm ends closer to its own nominal posture.
+    arm = make_arm_plant()
+    context = arm.CreateDefaultContext()
+    arm.SetPositions(context, Q_HOME)
+    G = arm.GetFrameByName(GRIPPER_FRAME)
+    X_goal = arm.CalcRelativeTransform(context, arm.world_frame(), G)
+    swivel = np.array([0.4, 0.0, -0.4, 0.0, 0.0, 0.0, 0.0])
+
+    def settle(q_nominal):
+        builder = DiagramBuilder()
+        ik = builder.AddSystem(PostureDiffIK(arm, PERIOD, Q_HOME, joint_centering_gain=1.0))
+        goal = builder.AddSystem(ConstantValueSource(AbstractValue.Make(X_goal)))
+        nominal = builder.AddSystem(ConstantVectorSource(q_nominal))
+        builder.Connect(goal.get_output_port(), ik.GetInputPort("X_AE_desired"))
+        builder.Connect(nominal.get_output_port(), ik.GetInputPort("q_nominal"))
+        simulator = Simulator(builder.Build())
+        simulator.AdvanceTo(4.0)
+        q = ik.GetOutputPort("joint_positions").Eval(ik.GetMyContextFromRoot(simulator.get_context()))
+        arm.SetPositions(context, q)
+        X = arm.CalcRelativeTransform(context, arm.world_frame(), G)
+        assert np.linalg.norm(X.translation() - X_goal.translation()) < 1e-3
+        assert se3.angle_between(X.rotation(), X_goal.rotation()) < np.deg2rad(0.5)
+        return q
+
+    q_plus, q_minus = settle(Q_HOME + swivel), settle(Q_HOME - swivel)
+    assert np.linalg.norm(q_plus - q_minus) > 0.1  # the null space moved
+    assert np.linalg.norm(q_plus - (Q_HOME + swivel)) < np.linalg.norm(q_minus - (Q_HOME + swivel))
+    assert np.linalg.norm(q_minus - (Q_HOME - swivel)) < np.linalg.norm(q_plus - (Q_HOME - swivel))
 
 
 def test_gripper_toggles_on_presses_and_ramps():
@@ -215,10 +250,11 @@ def test_assist_driver_goes_to_standoff_then_straight_in_and_releases_at_once():
     from teleop_drake.assist.grasp import Suggestion
     from teleop_drake.control.assist_driver import GOING_IN, IDLE, TO_STANDOFF, AssistDriver
 
-    driver = AssistDriver(PERIOD)
+    driver = AssistDriver(PERIOD, Q_HOME)
     context = driver.CreateDefaultContext()
     R = np.diag([1.0, -1.0, -1.0])
-    suggestion = Suggestion("grasp", R, np.array([0.5, 0.0, 0.02]), standoff=0.1)
+    q_found = Q_HOME + 0.1
+    suggestion = Suggestion("grasp", R, np.array([0.5, 0.0, 0.02]), standoff=0.1, q=q_found)
     driver.GetInputPort("suggestion").FixValue(context, suggestion)
     buttons = np.zeros(NUM_BUTTONS)
     buttons[Button.ASSIST] = 1
@@ -230,8 +266,11 @@ def test_assist_driver_goes_to_standoff_then_straight_in_and_releases_at_once():
         phase = context.get_discrete_state(0).get_value()[0]
         return phase, driver.GetOutputPort("assist_target").Eval(context)
 
+    np.testing.assert_array_equal(driver.GetOutputPort("q_nominal").Eval(context), Q_HOME)
     phase, target = step()
     assert phase == TO_STANDOFF  # standoff: 10 cm back along the approach axis (up, here)
+    # While engaged, the IK's null space is pulled toward the posture the reach check found.
+    np.testing.assert_array_equal(driver.GetOutputPort("q_nominal").Eval(context), q_found)
     np.testing.assert_allclose(target.translation(), [0.5, 0.0, 0.12], atol=1e-12)
     driver.GetInputPort("X_WG").FixValue(context, RigidTransform(RotationMatrix(R), [0.5, 0, 0.121]))
     phase, target = step()
@@ -241,6 +280,7 @@ def test_assist_driver_goes_to_standoff_then_straight_in_and_releases_at_once():
     phase, _ = step()
     assert phase == IDLE
     assert driver.GetOutputPort("assist_engaged").Eval(context)[0] == 0.0
+    np.testing.assert_array_equal(driver.GetOutputPort("q_nominal").Eval(context), Q_HOME)
 
 
 def test_integrator_follows_assist_at_bounded_speed_and_resumes_without_a_jump():
