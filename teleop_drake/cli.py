@@ -45,17 +45,51 @@ def make_parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=int, default=None, help="seed for --config random")
     run.add_argument(
         "--input", default="auto",
-        help="auto | spacemouse | keyboard | scripted | replay:FILE (auto: SpaceMouse if present)",
+        help="auto | spacemouse | keyboard | scripted | scripted:stack | replay:FILE "
+             "(auto: SpaceMouse if present)",
     )
     run.add_argument("--condition", default=None, choices=CONDITIONS,
-                     help="assistance: con (none) or exp (explicit pointing); default from scenario")
+                     help="assistance: con (none), imp (inferred goal) or exp (explicit pointing); "
+                          "default from scenario")
     run.add_argument("--device", default=None, choices=("auto", "cpu", "cuda"),
                      help="where the collision kernels run (default from scenario: auto)")
     run.add_argument("--headless", action="store_true", help="no browser; run as fast as possible")
     run.add_argument("--duration", type=float, default=None, help="simulated seconds to run")
     run.add_argument("--port", type=int, default=None, help="Meshcat port (default from scenario)")
     run.add_argument("--record", default=None, metavar="FILE", help="record operator input")
+    run.add_argument("--log-dir", default=None, metavar="DIR",
+                     help="run as a study trial (the stacking task, ends on success or --duration, "
+                          "default 420 s) and write its log under DIR")
+    run.add_argument("--participant", default="none", help="participant id for the trial log")
     run.set_defaults(func=run_command)
+
+    metrics = commands.add_parser("metrics", help="per-trial metrics of trial logs, and a CSV")
+    metrics.add_argument("logs", nargs="+", help="trial logs (.arrows) or directories of them")
+    metrics.add_argument("--csv", default=None,
+                         help="where to write the CSV (default: metrics.csv in the directory given, "
+                              "or beside the first log)")
+    metrics.set_defaults(func=metrics_command)
+
+    replay = commands.add_parser("replay", help="replay a trial log in Meshcat, or save it as HTML")
+    replay.add_argument("log", help="a trial log (.arrows)")
+    replay.add_argument("--html", default=None, metavar="OUT",
+                        help="write a self-contained HTML page of the replay and exit")
+    replay.add_argument("--stride", type=int, default=1, help="use every n-th logged row")
+    replay.add_argument("--port", type=int, default=None, help="Meshcat port")
+    replay.set_defaults(func=replay_command)
+
+    study = commands.add_parser("study", help="a participant's session: three conditions, "
+                                              "counterbalanced, each a warm-up then the trial")
+    study.add_argument("--participant", type=int, required=True, help="participant number (>= 0)")
+    study.add_argument("--input", default="auto", help="as for run (scripted:stack for a dry run)")
+    study.add_argument("--out", default="study_logs", help="directory for the session's logs")
+    study.add_argument("--scenario", default="default")
+    study.add_argument("--headless", action="store_true", help="no browser (scripted input only)")
+    study.add_argument("--warmup-time", type=float, default=180.0, help="simulated seconds")
+    study.add_argument("--trial-time", type=float, default=420.0, help="simulated seconds")
+    study.add_argument("--plan", action="store_true", help="print the session plan and exit")
+    study.add_argument("--port", type=int, default=None, help="Meshcat port")
+    study.set_defaults(func=study_command)
 
     demo = commands.add_parser("demo", help="headless scripted demos")
     demo.add_argument("name", choices=("pick-place",))
@@ -106,7 +140,7 @@ def bench_command(args) -> int:
 
 @dataclass
 class InputChoice:
-    kind: str  # "spacemouse", "keyboard", "scripted", "replay"
+    kind: str  # "spacemouse", "keyboard", "scripted", "scripted:stack", "replay"
     replay_path: str | None = None
     device: object = None  # an opened SpaceMouse
 
@@ -116,7 +150,7 @@ def choose_input(spec: str, headless: bool) -> InputChoice:
 
     if spec.startswith("replay:"):
         return InputChoice("replay", replay_path=spec.split(":", 1)[1])
-    if spec in ("scripted", "keyboard"):
+    if spec in ("scripted", "scripted:stack", "keyboard"):
         if spec == "keyboard" and headless:
             raise UsageError("--input keyboard needs the browser; drop --headless, or use "
                              "--input scripted or --input replay:FILE.")
@@ -137,11 +171,14 @@ def choose_input(spec: str, headless: bool) -> InputChoice:
                   file=sys.stderr)
             return InputChoice(fallback)
     raise UsageError(
-        f"unknown --input '{spec}'; use auto, spacemouse, keyboard, scripted or replay:FILE."
+        f"unknown --input '{spec}'; use auto, spacemouse, keyboard, scripted, scripted:stack or "
+        "replay:FILE."
     )
 
 
-def make_source_factory(choice: InputChoice):
+def make_source_factory(choice: InputChoice, blocks=None):
+    """The operator source for `choice`; `scripted:stack` plans from `blocks` (the settled clutter)
+    and the scenario's condition."""
     from teleop_drake.inputs.keyboard import KeyboardSource
     from teleop_drake.inputs.replay import OperatorLogError, ReplaySource
     from teleop_drake.inputs.scripted import ScriptedSource, demo_script
@@ -158,6 +195,11 @@ def make_source_factory(choice: InputChoice):
         i = scenario.input
         if choice.kind == "scripted":
             return ScriptedSource(demo_script, period)
+        if choice.kind == "scripted:stack":
+            from teleop_drake.study.scripted_stack import stack_script
+
+            script, _ = stack_script(scenario, blocks, scenario.assist.condition)
+            return ScriptedSource(script, period, closed_loop=True)
         if choice.kind == "replay":
             return ReplaySource(choice.replay_path, period)
         if choice.kind == "keyboard":
@@ -195,12 +237,17 @@ def run_command(args) -> int:
     if args.headless and args.duration is None:
         raise UsageError("--headless needs --duration SECONDS.")
     choice = choose_input(args.input, args.headless)
-    factory = make_source_factory(choice)
+    blocks = make_blocks(scenario, args.config, args.seed)
+    factory = make_source_factory(choice, blocks)
     meshcat = None
     if not args.headless:
         meshcat = start_meshcat(scenario.meshcat.host, args.port or scenario.meshcat.port)
+    if args.log_dir is not None:
+        from teleop_drake.study.trial import TrialSpec
 
-    blocks = make_blocks(scenario, args.config, args.seed)
+        spec = TrialSpec(scenario.assist.condition, args.config, args.seed, str(args.participant),
+                         trial="run", time_limit=args.duration or 420.0)
+        return run_logged_trial(scenario, spec, factory, args.log_dir, meshcat, blocks, choice)
     teleop = build_teleop(scenario, blocks, factory, meshcat, record_path=args.record)
     simulator = teleop.create_simulator()
     try:
@@ -217,14 +264,139 @@ def run_command(args) -> int:
             reader.stop()
 
 
-def run_interactive(teleop, simulator, duration: float | None, input_kind: str) -> int:
-    meshcat = teleop.meshcat
-    meshcat.AddButton("Stop session", "Escape")
+def metrics_command(args) -> int:
+    from pathlib import Path
+
+    from teleop_drake.study.metrics import format_metrics_table, metrics_for_logs, write_metrics_csv
+    from teleop_drake.study.trial_log import TrialLogError
+
+    for path in args.logs:
+        if not Path(path).exists():
+            raise UsageError(f"{path} does not exist.")
+    try:
+        rows = metrics_for_logs(args.logs)
+    except TrialLogError as e:
+        raise UsageError(str(e)) from None
+    if not rows:
+        raise UsageError(f"no trial logs (*.arrows) found in {' '.join(args.logs)}.")
+    first = Path(args.logs[0])
+    csv_path = Path(args.csv) if args.csv else (first if first.is_dir() else first.parent) / "metrics.csv"
+    write_metrics_csv(rows, csv_path)
+    print(format_metrics_table(rows))
+    print(f"wrote {csv_path}", file=sys.stderr)
+    return 0
+
+
+def replay_command(args) -> int:
+    from pathlib import Path
+
+    from teleop_drake.study.replay import Replay
+    from teleop_drake.study.trial_log import TrialLogError, read_trial_log
+
+    if args.stride < 1:
+        raise UsageError("--stride must be at least 1.")
+    try:
+        log = read_trial_log(args.log)
+        if log.truncated:
+            print(f"teleop-drake: {args.log} ends early (the run was killed?); replaying "
+                  f"{log.table.num_rows} rows.", file=sys.stderr)
+        scenario_port = args.port or 7000
+        meshcat = start_meshcat("localhost", scenario_port)
+        replay = Replay(log, meshcat)
+    except TrialLogError as e:
+        raise UsageError(str(e)) from None
+    replay.record(args.stride)
+    if args.html:
+        Path(args.html).write_text(meshcat.StaticHtml())
+        print(f"wrote {args.html}: open it in a browser, play or scrub under Animations.")
+        return 0
+    print(f"teleop-drake: replay of {args.log} at {meshcat.web_url()} (Animations: play, scrub). "
+          "Ctrl-C ends.", file=sys.stderr)
+    while True:
+        time.sleep(1.0)
+
+
+def study_command(args) -> int:
+    from pathlib import Path
+
+    from teleop_drake.study.session import session_plan
+    from teleop_drake.study.trial import run_trial
+    from teleop_drake.study.trial_log import TrialLogError, read_trial_log
+
+    try:
+        plan = session_plan(args.participant, args.warmup_time, args.trial_time)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    print(plan.describe(), file=sys.stderr)
+    if args.plan:
+        return 0
+    out = Path(args.out) / f"p{args.participant}"
+    choice = choose_input(args.input, args.headless)
+    meshcat = None
+    if not args.headless:
+        scenario = load_scenario(args.scenario)
+        meshcat = start_meshcat(scenario.meshcat.host, args.port or scenario.meshcat.port)
+        announce_meshcat(meshcat, choice.kind)
+    from teleop_drake.diagram import make_blocks
+
+    for spec in plan.trials:
+        path = out / spec.log_name()
+        if path.exists():
+            try:
+                if not read_trial_log(path).truncated:
+                    print(f"teleop-drake: {path} is complete; skipping it.", file=sys.stderr)
+                    continue
+            except TrialLogError:
+                pass
+            print(f"teleop-drake: {path} is incomplete; running that trial again.", file=sys.stderr)
+        scenario = load_scenario(args.scenario)
+        scenario.assist.condition = spec.condition
+        blocks = make_blocks(scenario, spec.config, spec.seed)
+        name = plan.system_names[spec.condition]
+        print(f"teleop-drake: next: {spec.trial} with {name}.", file=sys.stderr)
+        if meshcat is not None:
+            meshcat.Delete()
+            meshcat.DeleteAddedControls()
+            input(f"Press Enter when the participant is ready for {spec.trial} ({name}) ... ")
+            meshcat.AddButton("Stop trial", "Escape")
+        stop = None if meshcat is None else (lambda: meshcat.GetButtonClicks("Stop trial") > 0)
+        result = run_trial(scenario, spec, make_source_factory(choice, blocks), out, meshcat,
+                           blocks, realtime_rate=0.0 if meshcat is None else 1.0,
+                           stop_requested=stop)
+        print(f"trial_log={result.path} success={'true' if result.success else 'false'} "
+              f"sim_seconds={result.duration:.2f}")
+        choice.device = None  # the trial closed it; the next reader opens the SpaceMouse again
+    return 0
+
+
+def run_logged_trial(scenario, spec, factory, log_dir, meshcat, blocks, choice) -> int:
+    """One study trial; prints where its log is and how it ended."""
+    from teleop_drake.study.trial import run_trial
+
+    stop = None
+    if meshcat is not None:
+        announce_meshcat(meshcat, choice.kind)
+        meshcat.AddButton("Stop trial", "Escape")
+        stop = lambda: meshcat.GetButtonClicks("Stop trial") > 0  # noqa: E731
+    result = run_trial(scenario, spec, factory, log_dir, meshcat, blocks,
+                       realtime_rate=0.0 if meshcat is None else 1.0, stop_requested=stop)
+    print(f"trial_log={result.path} success={'true' if result.success else 'false'} "
+          f"sim_seconds={result.duration:.2f} events={len(result.events)}")
+    return 0
+
+
+def announce_meshcat(meshcat, input_kind: str) -> None:
     print(f"teleop-drake: Meshcat at {meshcat.web_url()} — open it in a browser.", file=sys.stderr)
     if input_kind == "keyboard":
         print("teleop-drake: keyboard: click the Meshcat page, then W/S A/D R/F move, "
               "I/K U/O J/L rotate, G gripper, Space assist, V view, H home, Esc stop.",
               file=sys.stderr)
+
+
+def run_interactive(teleop, simulator, duration: float | None, input_kind: str) -> int:
+    meshcat = teleop.meshcat
+    meshcat.AddButton("Stop session", "Escape")
+    announce_meshcat(meshcat, input_kind)
     print("teleop-drake: Ctrl-C or the 'Stop session' button ends the session.", file=sys.stderr)
     simulator.set_target_realtime_rate(1.0)
     context = simulator.get_context()

@@ -8,21 +8,12 @@ It succeeds when the first block ends resting on the second.
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RigidTransform
 
-from teleop_drake.assist.collision.types import scene_boxes
-from teleop_drake.assist.grasp import GraspPlanner
-from teleop_drake.diagram import (
-    build_teleop,
-    make_blocks,
-    make_collision_filter,
-    workspace_view_rotation,
-)
+from teleop_drake.diagram import build_teleop, make_blocks, workspace_view_rotation
 from teleop_drake.inputs.scripted import ScriptedSource, Waypoint, waypoint_script
 from teleop_drake.scenario import Scenario
-
-HOVER = 0.25  # m above a block's top while pointing at it
-R_WG_DOWN = RotationMatrix.MakeZRotation(0.3) @ RotationMatrix(np.diag([1.0, -1.0, -1.0]))
+from teleop_drake.study.scripted_stack import HOVER, R_WG_DOWN, START, block_tops, top_grasps
 
 
 @dataclass
@@ -34,18 +25,9 @@ class PickPlaceResult:
     offset: np.ndarray  # final position of the placed block relative to the top of the other
 
 
-def block_tops(blocks) -> np.ndarray:
-    return np.array([b.X_WB.translation() + [0, 0, (np.abs(b.X_WB.rotation().matrix())
-                                                   @ b.size)[2] / 2] for b in blocks])
-
-
 def graspable_from_above(scenario: Scenario, blocks) -> list[int]:
     """Blue blocks for which pointing straight down from above gives a grasp suggestion now."""
-    scene = scene_boxes(blocks, scenario.table.size, scenario.table.center_xy)
-    planner = GraspPlanner(make_collision_filter(scenario.assist.device), scenario.assist.grasp)
-    tops = block_tops(blocks)
-    return [k for k, b in enumerate(blocks) if b.color == "blue" and planner.suggest(
-        R_WG_DOWN.matrix(), tops[k] + [0, 0, HOVER], scene).target_id == k]
+    return list(top_grasps(scenario, blocks, colors=("blue",)))
 
 
 def pick_place_script(tops, A: int, B: int, R_WD, speed: float):
@@ -53,7 +35,7 @@ def pick_place_script(tops, A: int, B: int, R_WD, speed: float):
     def travel(a, b):
         return float(np.linalg.norm(a - b)) / speed + 1.5
 
-    start = np.array([0.44, 0.0, 0.38])  # near the gripper's start pose
+    start = START
     above_A, above_B = tops[A] + [0.004, -0.003, HOVER], tops[B] + [0.004, 0.003, HOVER]
     t_assist_A = travel(start, above_A) + 1.0
     t_close = t_assist_A + 5.0

@@ -9,7 +9,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -51,6 +51,10 @@ from teleop_drake.viz.cameras import ViewCamera
 from teleop_drake.viz.ghosts import AssistanceVisualizer
 
 SourceFactory = Callable[[Scenario, Meshcat | None], OperatorSource]
+# Called with the builder, the Scene and the diagram's named output ports: "twist", "buttons"
+# (the operator's raw input), "X_WG_goal", "X_WG_filtered", "X_WG", "panda_state", "q_cmd", "body_poses",
+# "body_velocities", "gripper_closed", "view", and with assistance "suggestion", "assist_engaged".
+Observer = Callable[[DiagramBuilder, Scene, dict], None]
 
 
 @dataclass
@@ -121,7 +125,11 @@ def build_teleop(
     make_source: SourceFactory,
     meshcat: Meshcat | None = None,
     record_path=None,
+    observers: Sequence[Observer] = (),
 ) -> Teleop:
+    """The teleop diagram. Each of `observers` is called with the builder, the scene and the named
+    output ports it may connect to (see `Observer`) before the diagram is built: that is how trial
+    recorders and monitors join without this function knowing them."""
     builder = DiagramBuilder()
     scene = add_scene(builder, scenario, blocks)
     plant = scene.plant
@@ -189,11 +197,26 @@ def build_teleop(
         desired.GetOutputPort("desired_state"), plant.get_desired_state_input_port(scene.panda)
     )
 
+    ports = {
+        "twist": source.GetOutputPort("twist"),
+        "buttons": source.GetOutputPort("buttons"),
+        "X_WG_goal": integrator.GetOutputPort("X_WG_goal"),
+        "X_WG_filtered": pose_filter.GetOutputPort("X_out"),
+        "X_WG": sensor.GetOutputPort("X_WG"),
+        "panda_state": plant.get_state_output_port(scene.panda),
+        "q_cmd": diff_ik.GetOutputPort("joint_positions"),
+        "body_poses": plant.get_body_poses_output_port(),
+        "body_velocities": plant.get_body_spatial_velocities_output_port(),
+        "gripper_closed": gripper.GetOutputPort("closed"),
+        "view": integrator.GetOutputPort("view"),
+    }
     assistance = None
     if scenario.assist.condition == "exp":
         assistance, driver = _add_explicit_assistance(builder, scenario, scene, source, integrator,
                                                       gripper, sensor, meshcat)
         builder.Connect(driver.GetOutputPort("q_nominal"), diff_ik.GetInputPort("q_nominal"))
+        ports["suggestion"] = assistance.GetOutputPort("suggestion")
+        ports["assist_engaged"] = driver.GetOutputPort("assist_engaged")
     else:
         home = builder.AddNamedSystem("home_posture", ConstantVectorSource(q0))
         builder.Connect(home.get_output_port(), diff_ik.GetInputPort("q_nominal"))
@@ -225,12 +248,20 @@ def build_teleop(
         builder.Connect(source.GetOutputPort("twist"), recorder.GetInputPort("twist"))
         builder.Connect(source.GetOutputPort("buttons"), recorder.GetInputPort("buttons"))
 
+    for observer in observers:
+        observer(builder, scene, ports)
+
     diagram = builder.Build()
     diagram.set_name("teleop")
     return Teleop(
         diagram, scenario, scene, source, integrator, pose_filter, diff_ik, gripper, meshcat, q0,
         assistance,
     )
+
+
+def finger_body_indices(scene: Scene) -> list:
+    return [scene.plant.GetBodyByName(name, scene.panda).index()
+            for name in ("panda_leftfinger", "panda_rightfinger")]
 
 
 def make_collision_filter(device: str):
@@ -246,8 +277,7 @@ def _add_explicit_assistance(builder, scenario, scene, source, integrator, gripp
     a = scenario.assist
     collision_filter = make_collision_filter(a.device)
     plant = scene.plant
-    fingers = [plant.GetBodyByName(name, scene.panda).index()
-               for name in ("panda_leftfinger", "panda_rightfinger")]
+    fingers = finger_body_indices(scene)
     reach = ReachabilityChecker(q_nominal=scenario.robot.q0) if a.check_reachability else None
     assistance = builder.AddNamedSystem(
         "assistance",

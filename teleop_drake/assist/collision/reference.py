@@ -45,6 +45,12 @@ def obb_overlap(c1, R1, h1, c2, R2, h2) -> bool:
     return bool(_obb_overlap(c1, R1, h1, c2, R2, h2))
 
 
+def obbs_within(c1, R1, h1, c2, R2, h2, gap: float) -> np.ndarray:
+    """Which boxes of a batch (c2, R2, h2 with a leading dimension) come within `gap` of box 1: the
+    SAT test with every projection widened by `gap` (conservative by up to ~gap along edges)."""
+    return _obb_overlap(c1, R1, h1, c2, R2, h2, gap)
+
+
 def hand_in_world(candidates: CandidatePoses, hand: Boxes) -> tuple[np.ndarray, np.ndarray]:
     """World centres (n, H, 3) and rotations (n, H, 3, 3) of the hand boxes at every candidate."""
     R_WC, p_WC = candidates.rotations, candidates.positions

@@ -1,0 +1,128 @@
+"""One trial of the study: the task on a clutter configuration under one condition, logged to one
+file, ending on success or when the simulated time limit runs out."""
+
+from __future__ import annotations
+
+import datetime
+import importlib.metadata
+import platform
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pydrake.common.yaml import yaml_dump_typed
+from pydrake.systems.framework import EventStatus
+
+from teleop_drake.diagram import SourceFactory, build_teleop, finger_body_indices, make_blocks
+from teleop_drake.scenario import Scenario
+from teleop_drake.scene import BlockSpec
+from teleop_drake.study.countdown import Countdown
+from teleop_drake.study.events import STACKING, BlockInfo, EventDetector, TaskSpec
+from teleop_drake.study.recorder import TrialRecorder
+from teleop_drake.study.trial_log import TrialLogWriter
+
+LOG_SUFFIX = ".arrows"  # Arrow IPC stream
+
+
+@dataclass
+class TrialSpec:
+    """What a trial is: who, which condition, which clutter, which task and for how long."""
+
+    condition: str
+    config: str = "1"
+    seed: int | None = None  # for config "random"
+    participant: str = "none"
+    trial: str = "trial"  # a name for the log file: "warmup", "trial", "c2-exp", ...
+    task: TaskSpec = field(default_factory=lambda: STACKING)
+    time_limit: float = 420.0  # simulated seconds (the paper's 7 minutes)
+    log_period: float = 0.05  # s between log rows (20 Hz)
+
+    def log_name(self) -> str:
+        return f"p{self.participant}_{self.trial}_{self.condition}_c{self.config}{LOG_SUFFIX}"
+
+
+@dataclass
+class TrialResult:
+    path: Path
+    success: bool
+    duration: float  # simulated seconds until success or the limit
+    events: list[dict]
+
+
+def versions() -> dict:
+    out = {"python": platform.python_version()}
+    for package in ("teleop_drake", "drake", "warp-lang", "numpy", "pyarrow"):
+        try:
+            out[package] = importlib.metadata.version(package)
+        except importlib.metadata.PackageNotFoundError:
+            out[package] = None
+    return out
+
+
+def block_metadata(blocks: list[BlockSpec]) -> list[dict]:
+    return [{"name": b.name, "color": b.color, "size": [float(x) for x in b.size]} for b in blocks]
+
+
+def trial_metadata(scenario: Scenario, spec: TrialSpec, blocks: list[BlockSpec]) -> dict:
+    return {
+        "format": "teleop_drake trial log 1",
+        "participant": spec.participant, "condition": spec.condition, "config": spec.config,
+        "seed": spec.seed, "trial": spec.trial, "task": asdict(spec.task),
+        "time_limit": spec.time_limit, "log_period": spec.log_period,
+        "started_at": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "versions": versions(), "blocks": block_metadata(blocks),
+        "scenario_yaml": yaml_dump_typed(scenario),
+    }
+
+
+def run_trial(scenario: Scenario, spec: TrialSpec, make_source: SourceFactory, log_dir,
+              meshcat=None, blocks: list[BlockSpec] | None = None, realtime_rate: float = 0.0,
+              on_status=None, stop_requested=None) -> TrialResult:
+    """Runs one trial and writes its log under `log_dir`. `blocks` defaults to the settled clutter
+    of `spec.config`; `on_status(text)` (optional) receives the countdown once a second, e.g. for
+    the two-view page; `stop_requested()` (optional) ends the trial early when it returns True (the
+    experimenter's stop button)."""
+    scenario.assist.condition = spec.condition
+    blocks = make_blocks(scenario, spec.config, spec.seed) if blocks is None else blocks
+    path = Path(log_dir) / spec.log_name()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    writer = TrialLogWriter(path, trial_metadata(scenario, spec, blocks))
+    detector = EventDetector([BlockInfo(b.name, b.color, np.asarray(b.size) / 2) for b in blocks],
+                             spec.task)
+    recorders = []
+
+    def observe(builder, scene, ports):
+        recorder = builder.AddNamedSystem(
+            "trial_recorder",
+            TrialRecorder(writer, detector, [b.index() for b in scene.block_bodies],
+                          finger_body_indices(scene), spec.log_period, spec.time_limit))
+        for name in (n for n in ports if recorder.HasInputPort(n)):
+            builder.Connect(ports[name], recorder.GetInputPort(name))
+        recorders.append(recorder)
+        if meshcat is not None or on_status is not None:
+            builder.AddNamedSystem("countdown", Countdown(spec.time_limit, spec.task, meshcat,
+                                                          on_status, lambda: detector.success))
+
+    teleop = build_teleop(scenario, blocks, make_source, meshcat, observers=[observe])
+    simulator = teleop.create_simulator()
+    simulator.set_target_realtime_rate(realtime_rate)
+
+    recorder = recorders[0]
+
+    def monitor(context):
+        if detector.success or recorder.timed_out:  # both logged in the row that saw them
+            return EventStatus.ReachedTermination(teleop.diagram, "trial over")
+        if stop_requested is not None and stop_requested():
+            return EventStatus.ReachedTermination(teleop.diagram, "stopped by the experimenter")
+        return EventStatus.Succeeded()
+
+    simulator.set_monitor(monitor)
+    try:
+        simulator.AdvanceTo(spec.time_limit + 2 * spec.log_period)
+    finally:
+        writer.close()
+        reader = getattr(teleop.source, "reader", None)  # a SpaceMouse's background thread
+        if reader is not None:
+            reader.stop()
+    t_end = min(simulator.get_context().get_time(), spec.time_limit)
+    return TrialResult(path, detector.success, t_end, recorder.events)

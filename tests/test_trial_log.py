@@ -1,0 +1,182 @@
+"""Trial logs: round trip, tolerance of cut files (a killed writer), and input errors."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pyarrow as pa
+import pytest
+
+from teleop_drake.study.trial_log import TrialLogError, TrialLogWriter, encode_events, read_trial_log
+
+METADATA = {"participant": "P03", "condition": "EXP", "config": "2", "seed": 7,
+            "versions": {"drake": "1.51.1"}}
+
+
+def _row(i: int) -> dict:
+    return {
+        "t": 0.1 * i,
+        "q": np.linspace(0.0, 1.0, 7) + i,
+        "step": i,
+        "grasped": i % 3 == 0,
+        "mode": "assist" if i % 2 else "free",
+        "events": encode_events([{"code": "pickt", "block": "blue_1"}] if i == 4 else [], t=0.1 * i),
+    }
+
+
+def _write(path, n: int, flush_period: float = 0.25) -> None:
+    with TrialLogWriter(path, METADATA, flush_period=flush_period) as writer:
+        for i in range(n):
+            writer.append(_row(i))
+
+
+def test_round_trip(tmp_path):
+    path = tmp_path / "trial.arrows"
+    _write(path, 20)
+    log = read_trial_log(path)
+    assert not log.truncated
+    assert log.metadata == METADATA
+    assert log.table.num_rows == 20
+    schema = log.table.schema
+    assert schema.field("t").type == pa.float64()
+    assert schema.field("q").type == pa.list_(pa.float32(), 7)
+    assert schema.field("step").type == pa.int64()
+    assert schema.field("grasped").type == pa.bool_()
+    assert schema.field("mode").type == pa.string()
+    assert schema.field("events").type == pa.list_(pa.string())
+    np.testing.assert_allclose(log.column("t"), 0.1 * np.arange(20))
+    q = log.column("q")
+    assert q.shape == (20, 7) and q.dtype == np.float32
+    np.testing.assert_allclose(q, np.linspace(0.0, 1.0, 7)[None, :] + np.arange(20)[:, None], rtol=1e-6)
+    assert log.column("step").tolist() == list(range(20))
+    assert log.column("grasped").tolist() == [i % 3 == 0 for i in range(20)]
+    assert log.column("mode")[1] == "assist"
+    assert log.events == [{"t": pytest.approx(0.4), "code": "pickt", "block": "blue_1"}]
+    # Rows were written in several batches (flush_period 0.25 s of t, rows every 0.1 s).
+    assert len(log.table.to_batches()) > 3
+    with pytest.raises(KeyError, match="no column 'nope'"):
+        log.column("nope")
+
+
+def test_empty_trial_keeps_metadata(tmp_path):
+    path = tmp_path / "empty.arrows"
+    TrialLogWriter(path, METADATA).close()
+    log = read_trial_log(path)
+    assert log.metadata == METADATA and log.table.num_rows == 0 and not log.truncated
+    assert log.events == []
+
+
+def test_truncation_anywhere_yields_a_prefix(tmp_path):
+    path = tmp_path / "trial.arrows"
+    _write(path, 12, flush_period=0.15)
+    data = path.read_bytes()
+    full = read_trial_log(path).table
+    # The stream opens with the schema message: 0xFFFFFFFF, its int32 length, then the message.
+    schema_end = 8 + int.from_bytes(data[4:8], "little")
+    cut_path = tmp_path / "cut.arrows"
+    previous_rows = 0
+    for cut in range(len(data)):  # every byte offset (a few thousand)
+        cut_path.write_bytes(data[:cut])
+        if cut < schema_end:
+            with pytest.raises(TrialLogError, match=f"{cut_path} holds no readable data"):
+                read_trial_log(cut_path)
+            continue
+        log = read_trial_log(cut_path)
+        assert log.truncated
+        assert log.metadata == METADATA
+        assert log.table.equals(full.slice(0, log.table.num_rows))
+        assert log.table.num_rows >= previous_rows
+        previous_rows = log.table.num_rows
+    assert previous_rows == 12  # a cut inside the end marker keeps every row
+    # A cut exactly between batches reads cleanly in pyarrow; without the end marker it is truncated.
+    cut_path.write_bytes(data[:-8])
+    log = read_trial_log(cut_path)
+    assert log.truncated and log.table.equals(full)
+
+
+def test_killed_writer_leaves_a_readable_log(tmp_path):
+    path = tmp_path / "killed.arrows"
+    flush_period = 0.2
+    # Rows carry t = wall seconds since the child's start, which it also stores in the metadata.
+    script = textwrap.dedent(f"""
+        import sys, time
+        import numpy as np
+        from teleop_drake.study.trial_log import TrialLogWriter
+        start = time.time()
+        writer = TrialLogWriter({str(path)!r}, {{"start": start}}, flush_period={flush_period})
+        i = 0
+        while True:
+            t = time.time() - start
+            writer.append({{"t": t, "q": np.full(7, i, dtype=float), "events": []}})
+            if i == 0:
+                print("ready", flush=True)
+            i += 1
+            time.sleep(0.005)
+    """)
+    child = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
+    try:
+        assert child.stdout.readline().strip() == "ready"
+        time.sleep(1.5)
+        child.send_signal(signal.SIGKILL)
+        kill_time = time.time()
+    finally:
+        child.kill()
+        child.wait()
+    log = read_trial_log(path)
+    assert log.truncated
+    t = log.column("t")
+    assert len(t) > 0 and np.all(np.diff(t) > 0)
+    np.testing.assert_array_equal(log.column("q")[:, 0], np.arange(len(t)))
+    kill_t = kill_time - log.metadata["start"]
+    # At most the last unflushed batch (flush_period of t) is lost; 0.5 s of slack for scheduling.
+    assert kill_t - flush_period - 0.5 < t[-1] <= kill_t
+
+
+def test_mismatched_keys(tmp_path):
+    writer = TrialLogWriter(tmp_path / "bad.arrows", {})
+    writer.append({"t": 0.0, "x": 1.0})
+    with pytest.raises(ValueError, match=r"missing key\(s\) \['x'\]"):
+        writer.append({"t": 0.1})
+    with pytest.raises(ValueError, match=r"extra key\(s\) \['y'\]"):
+        writer.append({"t": 0.1, "x": 1.0, "y": 2})
+    with pytest.raises(TypeError, match="column 'x'"):
+        writer.append({"t": 0.1, "x": "one"})
+    writer.append({"t": 0.2, "x": 2.0})  # a rejected row leaves the columns aligned
+    writer.close()
+    assert read_trial_log(tmp_path / "bad.arrows").column("x").tolist() == [1.0, 2.0]
+
+
+def test_bad_inputs(tmp_path):
+    with pytest.raises(ValueError, match="time column 't'"):
+        TrialLogWriter(tmp_path / "a.arrows", {}).append({"x": 1.0})
+    writer = TrialLogWriter(tmp_path / "b.arrows", {})
+    writer.append({"t": 0.0, "q": np.zeros(3)})
+    with pytest.raises(ValueError, match=r"column 'q'.*shape \(3,\)"):
+        writer.append({"t": 0.1, "q": np.zeros(4)})
+    with pytest.raises(TypeError, match="column 'm'"):
+        TrialLogWriter(tmp_path / "c.arrows", {}).append({"t": 0.0, "m": np.zeros((2, 2))})
+    with pytest.raises(TypeError, match="not JSON"):
+        TrialLogWriter(tmp_path / "d.arrows", {"f": object()})
+    with pytest.raises(ValueError, match="no 'code'"):
+        encode_events([{"t": 1.0}])
+    with pytest.raises(ValueError, match="no 't'"):
+        encode_events([{"code": "drop"}])
+
+
+def test_unreadable_files(tmp_path):
+    missing = tmp_path / "missing.arrows"
+    with pytest.raises(TrialLogError, match=f"{missing}.*does not exist"):
+        read_trial_log(missing)
+    junk = tmp_path / "junk.arrows"
+    junk.write_bytes(b"not an arrow stream at all")
+    with pytest.raises(TrialLogError, match=f"{junk} holds no readable data"):
+        read_trial_log(junk)
+    empty = tmp_path / "empty.arrows"
+    empty.write_bytes(b"")
+    with pytest.raises(TrialLogError, match="holds no readable data"):
+        read_trial_log(empty)
