@@ -56,6 +56,9 @@ def make_parser() -> argparse.ArgumentParser:
     run.add_argument("--headless", action="store_true", help="no browser; run as fast as possible")
     run.add_argument("--duration", type=float, default=None, help="simulated seconds to run")
     run.add_argument("--port", type=int, default=None, help="Meshcat port (default from scenario)")
+    run.add_argument("--views", default="one", choices=("one", "two"),
+                     help="one Meshcat whose camera swaps, or the study's two views (workspace and "
+                          "wrist, one picture-in-picture) on one local page")
     run.add_argument("--record", default=None, metavar="FILE", help="record operator input")
     run.add_argument("--log-dir", default=None, metavar="DIR",
                      help="run as a study trial (the stacking task, ends on success or --duration, "
@@ -74,7 +77,8 @@ def make_parser() -> argparse.ArgumentParser:
     replay.add_argument("log", help="a trial log (.arrows)")
     replay.add_argument("--html", default=None, metavar="OUT",
                         help="write a self-contained HTML page of the replay and exit")
-    replay.add_argument("--stride", type=int, default=1, help="use every n-th logged row")
+    replay.add_argument("--stride", type=int, default=None,
+                        help="use every n-th logged row (default: 10 frames per second)")
     replay.add_argument("--port", type=int, default=None, help="Meshcat port")
     replay.set_defaults(func=replay_command)
 
@@ -89,6 +93,7 @@ def make_parser() -> argparse.ArgumentParser:
     study.add_argument("--trial-time", type=float, default=420.0, help="simulated seconds")
     study.add_argument("--plan", action="store_true", help="print the session plan and exit")
     study.add_argument("--port", type=int, default=None, help="Meshcat port")
+    study.add_argument("--views", default="two", choices=("one", "two"), help="as for run")
     study.set_defaults(func=study_command)
 
     demo = commands.add_parser("demo", help="headless scripted demos")
@@ -212,11 +217,20 @@ def make_source_factory(choice: InputChoice, blocks=None):
     return factory
 
 
-def start_meshcat(host: str, port: int):
+def start_views(scenario, port: int | None, views: str):
+    """(workspace Meshcat, wrist Meshcat or None); the wrist one listens on the next port."""
+    port = port or scenario.meshcat.port
+    meshcat = start_meshcat(scenario.meshcat.host, port)
+    if views == "one":
+        return meshcat, None
+    return meshcat, start_meshcat(scenario.meshcat.host, port + 1, stats=False)
+
+
+def start_meshcat(host: str, port: int, stats: bool = True):
     from pydrake.geometry import Meshcat, MeshcatParams
 
     try:
-        return Meshcat(MeshcatParams(host=host, port=port))
+        return Meshcat(MeshcatParams(host=host, port=port, show_stats_plot=stats))
     except RuntimeError as e:
         raise UsageError(
             f"Meshcat could not listen on port {port} ({e}); another session may be running. "
@@ -239,16 +253,18 @@ def run_command(args) -> int:
     choice = choose_input(args.input, args.headless)
     blocks = make_blocks(scenario, args.config, args.seed)
     factory = make_source_factory(choice, blocks)
-    meshcat = None
+    meshcat = wrist = None
     if not args.headless:
-        meshcat = start_meshcat(scenario.meshcat.host, args.port or scenario.meshcat.port)
+        meshcat, wrist = start_views(scenario, args.port, args.views)
     if args.log_dir is not None:
         from teleop_drake.study.trial import TrialSpec
 
         spec = TrialSpec(scenario.assist.condition, args.config, args.seed, str(args.participant),
                          trial="run", time_limit=args.duration or 420.0)
-        return run_logged_trial(scenario, spec, factory, args.log_dir, meshcat, blocks, choice)
-    teleop = build_teleop(scenario, blocks, factory, meshcat, record_path=args.record)
+        return run_logged_trial(scenario, spec, factory, args.log_dir, (meshcat, wrist), blocks,
+                                choice)
+    teleop = build_teleop(scenario, blocks, factory, meshcat, record_path=args.record,
+                          wrist_meshcat=wrist)
     simulator = teleop.create_simulator()
     try:
         if args.headless:
@@ -293,7 +309,7 @@ def replay_command(args) -> int:
     from teleop_drake.study.replay import Replay
     from teleop_drake.study.trial_log import TrialLogError, read_trial_log
 
-    if args.stride < 1:
+    if args.stride is not None and args.stride < 1:
         raise UsageError("--stride must be at least 1.")
     try:
         log = read_trial_log(args.log)
@@ -305,7 +321,8 @@ def replay_command(args) -> int:
         replay = Replay(log, meshcat)
     except TrialLogError as e:
         raise UsageError(str(e)) from None
-    replay.record(args.stride)
+    stride = args.stride or max(1, round(0.1 / log.metadata.get("log_period", 0.05)))
+    replay.record(stride)
     if args.html:
         Path(args.html).write_text(meshcat.StaticHtml())
         print(f"wrote {args.html}: open it in a browser, play or scrub under Animations.")
@@ -332,11 +349,9 @@ def study_command(args) -> int:
         return 0
     out = Path(args.out) / f"p{args.participant}"
     choice = choose_input(args.input, args.headless)
-    meshcat = None
+    meshcat = wrist = None
     if not args.headless:
-        scenario = load_scenario(args.scenario)
-        meshcat = start_meshcat(scenario.meshcat.host, args.port or scenario.meshcat.port)
-        announce_meshcat(meshcat, choice.kind)
+        meshcat, wrist = start_views(load_scenario(args.scenario), args.port, args.views)
     from teleop_drake.diagram import make_blocks
 
     for spec in plan.trials:
@@ -354,39 +369,51 @@ def study_command(args) -> int:
         blocks = make_blocks(scenario, spec.config, spec.seed)
         name = plan.system_names[spec.condition]
         print(f"teleop-drake: next: {spec.trial} with {name}.", file=sys.stderr)
+        stop = on_ready = None
         if meshcat is not None:
-            meshcat.Delete()
-            meshcat.DeleteAddedControls()
-            input(f"Press Enter when the participant is ready for {spec.trial} ({name}) ... ")
+            for m in (meshcat, wrist):
+                if m is not None:
+                    m.Delete()
+                    m.DeleteAddedControls()
             meshcat.AddButton("Stop trial", "Escape")
-        stop = None if meshcat is None else (lambda: meshcat.GetButtonClicks("Stop trial") > 0)
-        result = run_trial(scenario, spec, make_source_factory(choice, blocks), out, meshcat,
-                           blocks, realtime_rate=0.0 if meshcat is None else 1.0,
-                           stop_requested=stop)
+            stop = lambda: meshcat.GetButtonClicks("Stop trial") > 0  # noqa: E731
+
+            def on_ready(teleop, spec=spec, name=name):
+                announce(teleop, choice.kind)
+                input(f"Press Enter when the participant is ready for {spec.trial} ({name}) ... ")
+
+        result = run_trial(scenario, spec, make_source_factory(choice, blocks), out,
+                           (meshcat, wrist), blocks, realtime_rate=0.0 if meshcat is None else 1.0,
+                           stop_requested=stop, on_ready=on_ready)
         print(f"trial_log={result.path} success={'true' if result.success else 'false'} "
               f"sim_seconds={result.duration:.2f}")
         choice.device = None  # the trial closed it; the next reader opens the SpaceMouse again
     return 0
 
 
-def run_logged_trial(scenario, spec, factory, log_dir, meshcat, blocks, choice) -> int:
+def run_logged_trial(scenario, spec, factory, log_dir, views, blocks, choice) -> int:
     """One study trial; prints where its log is and how it ended."""
     from teleop_drake.study.trial import run_trial
 
+    meshcat = views[0]
     stop = None
     if meshcat is not None:
-        announce_meshcat(meshcat, choice.kind)
         meshcat.AddButton("Stop trial", "Escape")
         stop = lambda: meshcat.GetButtonClicks("Stop trial") > 0  # noqa: E731
-    result = run_trial(scenario, spec, factory, log_dir, meshcat, blocks,
-                       realtime_rate=0.0 if meshcat is None else 1.0, stop_requested=stop)
+    result = run_trial(scenario, spec, factory, log_dir, views, blocks,
+                       realtime_rate=0.0 if meshcat is None else 1.0, stop_requested=stop,
+                       on_ready=lambda teleop: announce(teleop, choice.kind))
     print(f"trial_log={result.path} success={'true' if result.success else 'false'} "
           f"sim_seconds={result.duration:.2f} events={len(result.events)}")
     return 0
 
 
-def announce_meshcat(meshcat, input_kind: str) -> None:
-    print(f"teleop-drake: Meshcat at {meshcat.web_url()} — open it in a browser.", file=sys.stderr)
+def announce(teleop, input_kind: str) -> None:
+    """Where to point the browser (the two-view page, or the one Meshcat), and the keys."""
+    if teleop.meshcat is None:
+        return
+    url = teleop.page.url if teleop.page is not None else teleop.meshcat.web_url()
+    print(f"teleop-drake: open {url} in a browser.", file=sys.stderr)
     if input_kind == "keyboard":
         print("teleop-drake: keyboard: click the Meshcat page, then W/S A/D R/F move, "
               "I/K U/O J/L rotate, G gripper, Space assist, V view, H home, Esc stop.",
@@ -396,7 +423,7 @@ def announce_meshcat(meshcat, input_kind: str) -> None:
 def run_interactive(teleop, simulator, duration: float | None, input_kind: str) -> int:
     meshcat = teleop.meshcat
     meshcat.AddButton("Stop session", "Escape")
-    announce_meshcat(meshcat, input_kind)
+    announce(teleop, input_kind)
     print("teleop-drake: Ctrl-C or the 'Stop session' button ends the session.", file=sys.stderr)
     simulator.set_target_realtime_rate(1.0)
     context = simulator.get_context()

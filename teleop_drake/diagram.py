@@ -49,6 +49,7 @@ from teleop_drake.scene import (
 )
 from teleop_drake.viz.cameras import ViewCamera
 from teleop_drake.viz.ghosts import AssistanceVisualizer
+from teleop_drake.viz.two_view import TwoViewPage, add_two_views
 
 SourceFactory = Callable[[Scenario, Meshcat | None], OperatorSource]
 # Called with the builder, the Scene and the diagram's named output ports: "twist", "buttons"
@@ -72,6 +73,7 @@ class Teleop:
     meshcat: Meshcat | None
     q0: np.ndarray
     assistance: Assistance | None = None
+    page: TwoViewPage | None = None  # the two-view page, when there are two Meshcats
 
     @property
     def plant(self):
@@ -126,10 +128,15 @@ def build_teleop(
     meshcat: Meshcat | None = None,
     record_path=None,
     observers: Sequence[Observer] = (),
+    wrist_meshcat: Meshcat | None = None,
 ) -> Teleop:
-    """The teleop diagram. Each of `observers` is called with the builder, the scene and the named
-    output ports it may connect to (see `Observer`) before the diagram is built: that is how trial
-    recorders and monitors join without this function knowing them."""
+    """The teleop diagram, drawn into `meshcat` (None: headless). With `wrist_meshcat` too, the
+    operator gets the study's two views: `meshcat` keeps the fixed workspace camera, `wrist_meshcat`
+    follows the gripper, and `Teleop.page` composes them, swap view bringing either to the front.
+
+    Each of `observers` is called with the builder, the scene and the named output ports it may
+    connect to (see `Observer`) before the diagram is built: that is how trial recorders and
+    monitors join without this function knowing them."""
     builder = DiagramBuilder()
     scene = add_scene(builder, scenario, blocks)
     plant = scene.plant
@@ -143,7 +150,9 @@ def build_teleop(
         arm_context, arm_plant.world_frame(), arm_plant.GetFrameByName(GRIPPER_FRAME)
     )
 
-    source = builder.AddNamedSystem("operator", make_source(scenario, meshcat))
+    meshcats = [m for m in (meshcat, wrist_meshcat) if m is not None]
+    source = builder.AddNamedSystem(
+        "operator", make_source(scenario, meshcats if len(meshcats) > 1 else meshcat))
     integrator = builder.AddNamedSystem(
         "twist_integrator",
         TwistIntegrator(
@@ -213,7 +222,7 @@ def build_teleop(
     assistance = None
     if scenario.assist.condition == "exp":
         assistance, driver = _add_explicit_assistance(builder, scenario, scene, source, integrator,
-                                                      gripper, sensor, meshcat)
+                                                      gripper, sensor, meshcats)
         builder.Connect(driver.GetOutputPort("q_nominal"), diff_ik.GetInputPort("q_nominal"))
         ports["suggestion"] = assistance.GetOutputPort("suggestion")
         ports["assist_engaged"] = driver.GetOutputPort("assist_engaged")
@@ -226,6 +235,14 @@ def build_teleop(
             role=Role.kIllustration, publish_period=scenario.meshcat.publish_period
         )
         MeshcatVisualizer.AddToBuilder(builder, scene.scene_graph, meshcat, params)
+    page = None
+    if meshcat is not None and wrist_meshcat is not None:
+        m = scenario.meshcat
+        page = add_two_views(builder, scene.scene_graph, meshcat, wrist_meshcat,
+                             integrator.GetOutputPort("view"), sensor.GetOutputPort("X_WG"),
+                             m.publish_period, m.workspace_camera_position, m.workspace_camera_target,
+                             host=m.host, port=wrist_meshcat.port() + 1)  # stays put across trials
+    elif meshcat is not None:
         camera = builder.AddNamedSystem(
             "view_camera",
             ViewCamera(
@@ -255,7 +272,7 @@ def build_teleop(
     diagram.set_name("teleop")
     return Teleop(
         diagram, scenario, scene, source, integrator, pose_filter, diff_ik, gripper, meshcat, q0,
-        assistance,
+        assistance, page,
     )
 
 
@@ -271,7 +288,7 @@ def make_collision_filter(device: str):
     return WarpCollisionFilter(None if device == "auto" else device)
 
 
-def _add_explicit_assistance(builder, scenario, scene, source, integrator, gripper, sensor, meshcat):
+def _add_explicit_assistance(builder, scenario, scene, source, integrator, gripper, sensor, meshcats):
     """The exp condition: Assistance (ray, anchor, candidates, filter, snap) -> AssistDriver ->
     TwistIntegrator, and the ray and ghost in Meshcat. Returns (assistance, driver)."""
     a = scenario.assist
@@ -301,10 +318,10 @@ def _add_explicit_assistance(builder, scenario, scene, source, integrator, gripp
     builder.Connect(driver.GetOutputPort("assist_target"), integrator.GetInputPort("assist_target"))
     builder.Connect(driver.GetOutputPort("assist_engaged"),
                     integrator.GetInputPort("assist_engaged"))
-    if meshcat is not None:
+    if meshcats:
         visualizer = builder.AddNamedSystem(
             "assistance_visualizer",
-            AssistanceVisualizer(meshcat, scenario.meshcat.publish_period,
+            AssistanceVisualizer(meshcats, scenario.meshcat.publish_period,
                                  a.grasp.finger_opening, scene.blocks),
         )
         builder.Connect(assistance.GetOutputPort("suggestion"),

@@ -48,18 +48,20 @@ TOGGLE_HOLD_TIME = 0.05
 
 
 class KeyboardSource(OperatorSource):
-    """Keys bound in Meshcat (see `KEYS`), at `speed` of full deflection.
+    """Keys bound in Meshcat (see `KEYS`), at `speed` of full deflection. `meshcat` may be a list
+    (the two views): keys count in whichever view has the keyboard focus.
 
     Output ports: ``twist`` (6), ``buttons`` (4) — the shared operator contract.
     """
 
     def __init__(self, meshcat, period: float = 0.01, hold_time: float = 0.55, speed: float = 0.7):
         super().__init__(period, dead_band=0.0)
-        self._meshcat = meshcat
+        self._meshcats = list(meshcat) if isinstance(meshcat, list | tuple) else [meshcat]
         self._hold_time = hold_time
         self._speed = speed
-        for key in KEYS:
-            meshcat.AddButton(key.label, key.code)
+        for m in self._meshcats:
+            for key in KEYS:
+                m.AddButton(key.label, key.code)
         # Declared state: the click counts last seen, and until when each key counts as held.
         self._clicks = self.DeclareDiscreteState(len(KEYS))
         self._held_until = self.DeclareDiscreteState(np.full(len(KEYS), -1.0))
@@ -68,7 +70,8 @@ class KeyboardSource(OperatorSource):
         t = context.get_time()
         seen = context.get_discrete_state(self._clicks).get_value()
         held_until = context.get_discrete_state(self._held_until).get_value().copy()
-        clicks = np.array([self._meshcat.GetButtonClicks(k.label) for k in KEYS], dtype=float)
+        clicks = np.array([sum(m.GetButtonClicks(k.label) for m in self._meshcats) for k in KEYS],
+                          dtype=float)
         for i, key in enumerate(KEYS):
             if clicks[i] > seen[i]:
                 hold = self._hold_time
@@ -88,5 +91,6 @@ class KeyboardSource(OperatorSource):
         return twist, buttons
 
     def remove_bindings(self):
-        for key in KEYS:
-            self._meshcat.DeleteButton(key.label)
+        for m in self._meshcats:
+            for key in KEYS:
+                m.DeleteButton(key.label)

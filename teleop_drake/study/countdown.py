@@ -9,7 +9,7 @@ from teleop_drake.study.events import TaskSpec
 
 def task_text(task: TaskSpec) -> str:
     towers = " and ".join(f"a {c}" for c in task.colors)
-    return f"build {towers} tower of {task.height}" + ("s" if len(task.colors) > 1 else "")
+    return f"build {towers} tower of {task.height} blocks" + (" each" if len(task.colors) > 1 else "")
 
 
 def countdown_text(seconds_left: float, task: TaskSpec, done: bool = False) -> str:

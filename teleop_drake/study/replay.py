@@ -59,7 +59,7 @@ class Replay:
         """Publishes every `stride`-th row into a Meshcat recording and publishes it as the
         animation (play, pause and scrub with Meshcat's controls)."""
         visualizer_context = self.visualizer.GetMyContextFromRoot(self.context)
-        self.visualizer.StartRecording(set_visualizations_while_recording=False)
+        self.visualizer.StartRecording(set_transforms_while_recording=False)
         for row in range(0, len(self.t), stride):
             self.pose_at(row)
             self.visualizer.ForcedPublish(visualizer_context)

@@ -76,12 +76,16 @@ def trial_metadata(scenario: Scenario, spec: TrialSpec, blocks: list[BlockSpec])
 
 
 def run_trial(scenario: Scenario, spec: TrialSpec, make_source: SourceFactory, log_dir,
-              meshcat=None, blocks: list[BlockSpec] | None = None, realtime_rate: float = 0.0,
-              on_status=None, stop_requested=None) -> TrialResult:
-    """Runs one trial and writes its log under `log_dir`. `blocks` defaults to the settled clutter
-    of `spec.config`; `on_status(text)` (optional) receives the countdown once a second, e.g. for
-    the two-view page; `stop_requested()` (optional) ends the trial early when it returns True (the
-    experimenter's stop button)."""
+              views=(None, None), blocks: list[BlockSpec] | None = None,
+              realtime_rate: float = 0.0, stop_requested=None, on_ready=None) -> TrialResult:
+    """Runs one trial and writes its log under `log_dir`.
+
+    `views`: (workspace Meshcat, wrist Meshcat), either None (headless; one view). `blocks`
+    defaults to the settled clutter of `spec.config`. The countdown shows in Meshcat and on the
+    two-view page. `on_ready(teleop)` (optional) runs once the diagram is built, before the clock
+    starts (to print where to look, to wait for the participant); `stop_requested()` (optional)
+    ends the trial early when it returns True (the experimenter's stop button)."""
+    meshcat, wrist_meshcat = views
     scenario.assist.condition = spec.condition
     blocks = make_blocks(scenario, spec.config, spec.seed) if blocks is None else blocks
     path = Path(log_dir) / spec.log_name()
@@ -99,12 +103,21 @@ def run_trial(scenario: Scenario, spec: TrialSpec, make_source: SourceFactory, l
         for name in (n for n in ports if recorder.HasInputPort(n)):
             builder.Connect(ports[name], recorder.GetInputPort(name))
         recorders.append(recorder)
-        if meshcat is not None or on_status is not None:
+        if meshcat is not None:
             builder.AddNamedSystem("countdown", Countdown(spec.time_limit, spec.task, meshcat,
-                                                          on_status, lambda: detector.success))
+                                                          show_on_page, lambda: detector.success))
 
-    teleop = build_teleop(scenario, blocks, make_source, meshcat, observers=[observe])
+    def show_on_page(text):
+        if teleops and teleops[0].page is not None:
+            teleops[0].page.set_status(text)
+
+    teleops = []
+    teleop = build_teleop(scenario, blocks, make_source, meshcat, observers=[observe],
+                          wrist_meshcat=wrist_meshcat)
+    teleops.append(teleop)
     simulator = teleop.create_simulator()
+    if on_ready is not None:
+        on_ready(teleop)
     simulator.set_target_realtime_rate(realtime_rate)
 
     recorder = recorders[0]
@@ -124,5 +137,7 @@ def run_trial(scenario: Scenario, spec: TrialSpec, make_source: SourceFactory, l
         reader = getattr(teleop.source, "reader", None)  # a SpaceMouse's background thread
         if reader is not None:
             reader.stop()
+        if teleop.page is not None:
+            teleop.page.stop()
     t_end = min(simulator.get_context().get_time(), spec.time_limit)
     return TrialResult(path, detector.success, t_end, recorder.events)

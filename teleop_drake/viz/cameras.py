@@ -7,12 +7,14 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import EventStatus, LeafSystem
 
-from teleop_drake.control.twist_integrator import WORKSPACE_VIEW
+from teleop_drake.control.twist_integrator import WORKSPACE_VIEW, WRIST_VIEW
 
-# Wrist camera in the gripper frame G: behind the hand along -z_G and a little toward -x_G (so the
-# image's up is +x_G, matching the wrist control frame), looking ahead along the approach axis.
-P_GC_WRIST = np.array([-0.12, 0.0, -0.32])
-P_GT_WRIST = np.array([0.0, 0.0, 0.15])
+# Wrist camera in the gripper frame G: beside the hand (13 cm toward -x_G, clear of the hand and
+# link 7, which a camera straight behind the hand sees instead of the table) and 6 cm behind the
+# fingertips, looking ahead along the approach axis; the image's up is +x_G, matching the wrist
+# control frame.
+P_GC_WRIST = np.array([-0.13, 0.0, -0.06])
+P_GT_WRIST = np.array([0.0, 0.0, 0.20])
 
 
 class ViewCamera(LeafSystem):
@@ -21,27 +23,41 @@ class ViewCamera(LeafSystem):
     The workspace camera is set once each time that view is selected (so the operator can still
     orbit it with the mouse); the wrist camera follows the gripper every `period`.
 
-    Input ports: view (1): 0 workspace, 1 wrist; X_WG (AbstractValue[RigidTransform]).
+    By default (`view=None`) the view comes from the `view` input port, for one Meshcat whose
+    camera switches. With `view=WORKSPACE_VIEW` or `view=WRIST_VIEW` this Meshcat always shows
+    that view and there is no `view` port: the two-view setup (see `two_view.py`) gives each view
+    its own Meshcat, so both cameras stay put while the operator swaps which one is in front.
+
+    Input ports: view (1): 0 workspace, 1 wrist (only when `view` is None);
+    X_WG (AbstractValue[RigidTransform]).
     State (discrete): [view last applied to Meshcat] (-1 before the first).
     """
 
-    def __init__(self, meshcat, period: float, camera_position, camera_target):
+    def __init__(self, meshcat, period: float, camera_position, camera_target,
+                 view: float | None = None):
         super().__init__()
+        if view not in (None, WORKSPACE_VIEW, WRIST_VIEW):
+            raise ValueError(f"view must be None, {WORKSPACE_VIEW} or {WRIST_VIEW}, not {view!r}")
         self._meshcat = meshcat
         self._workspace = (np.asarray(camera_position, float), np.asarray(camera_target, float))
-        self.DeclareVectorInputPort("view", 1)
+        self._fixed_view = view
+        if view is None:
+            self.DeclareVectorInputPort("view", 1)
         self.DeclareAbstractInputPort("X_WG", AbstractValue.Make(RigidTransform()))
         self._applied = self.DeclareDiscreteState([-1.0])
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
 
     def _update(self, context, discrete_state):
-        view = self.get_input_port(0).Eval(context)[0]
+        if self._fixed_view is None:
+            view = self.GetInputPort("view").Eval(context)[0]
+        else:
+            view = self._fixed_view
         applied = context.get_discrete_state(self._applied)[0]
         if view == WORKSPACE_VIEW:
             if applied != view:
                 self._meshcat.SetCameraPose(*self._workspace)
         else:
-            X_WG = self.get_input_port(1).Eval(context)
+            X_WG = self.GetInputPort("X_WG").Eval(context)
             self._meshcat.SetCameraPose(X_WG @ P_GC_WRIST, X_WG @ P_GT_WRIST)
         discrete_state.set_value(self._applied, [view])
         return EventStatus.Succeeded()

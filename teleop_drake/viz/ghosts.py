@@ -26,6 +26,36 @@ RAY_COLORS = {"ok": Rgba(1.0, 0.9, 0.2, 0.9), "nothing": Rgba(0.9, 0.15, 0.1, 0.
 REACHED_DISTANCE = 0.01  # pose distance at which the gripper "is" at the ghost: hide it
 
 
+class _AllMeshcats:
+    """The few Meshcat calls the drawing makes, sent to each of several Meshcats (the two-view
+    setup draws the same ray and ghost in the workspace and the wrist view)."""
+
+    def __init__(self, meshcats):
+        self.meshcats = meshcats
+
+    def SetObject(self, *args):
+        for m in self.meshcats:
+            m.SetObject(*args)
+
+    def SetTransform(self, *args):
+        for m in self.meshcats:
+            m.SetTransform(*args)
+
+    def SetProperty(self, *args):
+        for m in self.meshcats:
+            m.SetProperty(*args)
+
+
+def _as_meshcat_list(meshcat) -> list:
+    """[meshcat] for one Meshcat, else the Meshcats of the sequence `meshcat`."""
+    if hasattr(meshcat, "SetObject"):  # a Meshcat (pybind objects are no Sequence)
+        return [meshcat]
+    meshcats = list(meshcat)
+    if not meshcats:
+        raise ValueError("AssistanceVisualizer needs at least one Meshcat")
+    return meshcats
+
+
 def _z_frame(z) -> RotationMatrix:
     """Any rotation whose z axis is `z`."""
     return RotationMatrix(se3.nearest_frame_with_z(z, np.eye(3)))
@@ -34,6 +64,8 @@ def _z_frame(z) -> RotationMatrix:
 class AssistanceVisualizer(LeafSystem):
     """Draws the suggestion in Meshcat every `period` (a publish event) and on ForcedPublish.
 
+    `meshcat` is one Meshcat or a sequence of them; each gets the same objects and updates.
+
     Input ports: suggestion (AbstractValue[Suggestion]); X_WG (AbstractValue[RigidTransform]).
     State (discrete): the index of the block whose placement ghost is shown (-1: none).
     """
@@ -41,7 +73,7 @@ class AssistanceVisualizer(LeafSystem):
     def __init__(self, meshcat, period: float = 1.0 / 30.0, finger_opening: float = 0.04,
                  blocks=()):
         super().__init__()
-        self._meshcat = meshcat
+        self._meshcat = _AllMeshcats(_as_meshcat_list(meshcat))
         self._block_names = [b.name for b in blocks]
         self.DeclareAbstractInputPort("suggestion", AbstractValue.Make(NO_SUGGESTION))
         self.DeclareAbstractInputPort("X_WG", AbstractValue.Make(RigidTransform()))
