@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import logging
 import sys
 import time
@@ -388,6 +389,9 @@ def study_command(args) -> int:
         print(f"trial_log={result.path} success={'true' if result.success else 'false'} "
               f"sim_seconds={result.duration:.2f}")
         choice.device = None  # the trial closed it; the next reader opens the SpaceMouse again
+        # The finished trial's diagram is cyclic garbage: collect it here, on the main thread, not
+        # in whichever thread the collector next runs (Drake objects must die where they were made).
+        gc.collect()
     return 0
 
 
@@ -412,8 +416,12 @@ def announce(teleop, input_kind: str) -> None:
     """Where to point the browser (the two-view page, or the one Meshcat), and the keys."""
     if teleop.meshcat is None:
         return
-    url = teleop.page.url if teleop.page is not None else teleop.meshcat.web_url()
-    print(f"teleop-drake: open {url} in a browser.", file=sys.stderr)
+    if teleop.page is not None:
+        print(f"teleop-drake: two views at {teleop.page.url} — open it in a browser.",
+              file=sys.stderr)
+    else:
+        print(f"teleop-drake: Meshcat at {teleop.meshcat.web_url()} — open it in a browser.",
+              file=sys.stderr)
     if input_kind == "keyboard":
         print("teleop-drake: keyboard: click the Meshcat page, then W/S A/D R/F move, "
               "I/K U/O J/L rotate, G gripper, Space assist, V view, H home, Esc stop.",

@@ -23,6 +23,7 @@ from pydrake.systems.primitives import (
 )
 
 from teleop_drake.assist.grasp import GraspPlanner
+from teleop_drake.assist.implicit import ImplicitPlanner
 from teleop_drake.assist.place import PlacementPlanner
 from teleop_drake.assist.reach import ReachabilityChecker
 from teleop_drake.assist.system import Assistance
@@ -220,9 +221,9 @@ def build_teleop(
         "view": integrator.GetOutputPort("view"),
     }
     assistance = None
-    if scenario.assist.condition == "exp":
-        assistance, driver = _add_explicit_assistance(builder, scenario, scene, source, integrator,
-                                                      gripper, sensor, meshcats)
+    if scenario.assist.condition in ("exp", "imp"):
+        assistance, driver = _add_assistance(builder, scenario, scene, source, integrator, gripper,
+                                             sensor, meshcats)
         builder.Connect(driver.GetOutputPort("q_nominal"), diff_ik.GetInputPort("q_nominal"))
         ports["suggestion"] = assistance.GetOutputPort("suggestion")
         ports["assist_engaged"] = driver.GetOutputPort("assist_engaged")
@@ -288,21 +289,32 @@ def make_collision_filter(device: str):
     return WarpCollisionFilter(None if device == "auto" else device)
 
 
-def _add_explicit_assistance(builder, scenario, scene, source, integrator, gripper, sensor, meshcats):
-    """The exp condition: Assistance (ray, anchor, candidates, filter, snap) -> AssistDriver ->
-    TwistIntegrator, and the ray and ghost in Meshcat. Returns (assistance, driver)."""
+def _add_assistance(builder, scenario, scene, source, integrator, gripper, sensor, meshcats):
+    """Assistance -> AssistDriver -> TwistIntegrator, and the ghost in Meshcat. In exp the
+    Assistance points (ray, anchor, candidates, filter, snap; the ray is drawn too); in imp it
+    infers the goal from the motion, so it also watches the operator's input. Returns (assistance,
+    driver)."""
     a = scenario.assist
     collision_filter = make_collision_filter(a.device)
     plant = scene.plant
     fingers = finger_body_indices(scene)
     reach = ReachabilityChecker(q_nominal=scenario.robot.q0) if a.check_reachability else None
+    if a.condition == "imp":
+        planners = (None, None)
+        implicit = ImplicitPlanner(collision_filter, a.grasp, a.place, reach)
+    else:
+        planners = (GraspPlanner(collision_filter, a.grasp, reach),
+                    PlacementPlanner(collision_filter, a.place, reach))
+        implicit = None
     assistance = builder.AddNamedSystem(
         "assistance",
-        Assistance(GraspPlanner(collision_filter, a.grasp, reach),
-                   PlacementPlanner(collision_filter, a.place, reach),
-                   [b.index() for b in scene.block_bodies], [b.size for b in scene.blocks],
-                   scenario.table.size, scenario.table.center_xy, fingers, a.period),
+        Assistance(*planners, [b.index() for b in scene.block_bodies], [b.size for b in scene.blocks],
+                   scenario.table.size, scenario.table.center_xy, fingers, a.period,
+                   implicit=implicit),
     )
+    if implicit is not None:
+        builder.Connect(source.GetOutputPort("twist"), assistance.GetInputPort("twist"))
+        builder.Connect(source.GetOutputPort("buttons"), assistance.GetInputPort("buttons"))
     driver = builder.AddNamedSystem(
         "assist_driver", AssistDriver(scenario.control.period, scenario.robot.q0)
     )

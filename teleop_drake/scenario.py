@@ -22,7 +22,7 @@ from teleop_drake.assist.place import PlaceConfig
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "models" / "scenarios"
 CLUTTER_CONFIGS = ("1", "2", "3", "random")
-CONDITIONS = ("con", "exp")
+CONDITIONS = ("con", "imp", "exp")
 
 
 class ScenarioError(ValueError):
@@ -129,7 +129,7 @@ class MeshcatConfig:
 class AssistConfig:
     """Assistance: which condition runs, how often, on which device, and the grasp search."""
 
-    condition: str = "exp"  # "con": none; "exp": explicit pointing
+    condition: str = "exp"  # "con": none; "imp": inferred from the motion; "exp": explicit pointing
     period: float = 1.0 / 30.0
     device: str = "auto"  # collision kernels on "cpu", "cuda", or "auto" (cuda when available)
     linear_speed: float = 0.12  # m/s while assist drives

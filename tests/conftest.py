@@ -1,3 +1,4 @@
+import gc
 import os
 from pathlib import Path
 
@@ -5,6 +6,16 @@ import pytest
 
 # Warp compiles kernels into a cache; keep it in the checkout (git-ignored), not in the home folder.
 os.environ.setdefault("WARP_CACHE_PATH", str(Path(__file__).resolve().parent.parent / ".warp_cache"))
+
+
+@pytest.fixture(autouse=True)
+def collect_garbage_on_the_main_thread():
+    """Drake's Meshcat must be destroyed on the thread that made it, or it aborts the process. A
+    Meshcat in a reference cycle (diagram <-> Python systems) dies whenever the cyclic garbage
+    collector runs, which may be in another thread (the two-view page's HTTP server), so each test
+    collects its garbage here, on the main thread."""
+    yield
+    gc.collect()
 
 
 @pytest.fixture

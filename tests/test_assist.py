@@ -258,3 +258,78 @@ def test_pointing_just_past_a_block_keeps_its_grasp_and_farther_drops_it():
     assert just_past is on_block  # 9 mm past the edge, 2.5 cm across from the last hit: kept
     far = planner.suggest(R_WG, np.array([0.5, 0.08, 0.2]), scene, previous=on_block)
     assert not far.valid and far.hit.box_id == -1
+
+
+def test_assistance_in_imp_mode_offers_the_inferred_goal():
+    """The Assistance system with an ImplicitPlanner, on fixed inputs: the grasp offered follows
+    the gripper's heading, the window restarts after 2 s without input (held buttons count as
+    input), and a pick starts a window with placements for the held block."""
+    from pydrake.systems.analysis import Simulator
+
+    from teleop_drake.assist.collision.warp_filter import WarpCollisionFilter
+    from teleop_drake.assist.grasp import GraspPlanner
+    from teleop_drake.assist.implicit import ImplicitPlanner
+    from teleop_drake.assist.system import Assistance
+
+    cube = np.full(3, 0.032)
+    blocks = [RigidTransform([0.45, -0.12, 0.016]), RigidTransform([0.45, 0.12, 0.016])]
+    fingers = [RigidTransform(), RigidTransform()]  # bodies 2 and 3, read only while closed
+    collision_filter = WarpCollisionFilter("cpu")
+    explicit = Assistance(GraspPlanner(collision_filter), None, [0, 1], [cube, cube], [1.3, 1.4, 0.05],
+                          [0.4, 0.0], [2, 3])
+    assert not explicit.HasInputPort("twist")  # the explicit system is unchanged
+    planner = ImplicitPlanner(collision_filter)
+    assistance = Assistance(None, None, [0, 1], [cube, cube], [1.3, 1.4, 0.05], [0.4, 0.0], [2, 3],
+                            implicit=planner)
+    context = assistance.CreateDefaultContext()
+    R_WG = RotationMatrix(np.diag([1.0, -1.0, -1.0]))
+    X_start = RigidTransform(R_WG, [0.45, -0.12, 0.22])
+
+    def inputs(X_WG, twist=None, closed=0.0, body_poses=blocks + fingers, buttons=None):
+        assistance.GetInputPort("X_WG").FixValue(context, X_WG)
+        assistance.GetInputPort("body_poses").FixValue(context, body_poses)
+        assistance.GetInputPort("gripper_closed").FixValue(context, [closed])
+        assistance.GetInputPort("twist").FixValue(context, np.zeros(6) if twist is None else twist)
+        if buttons is not None:
+            assistance.GetInputPort("buttons").FixValue(context, buttons)
+
+    def suggestion():
+        return assistance.GetOutputPort("suggestion").Eval(context)
+
+    inputs(X_start)
+    simulator = Simulator(assistance, context)
+    simulator.AdvanceTo(0.1)
+    assert suggestion().kind == "grasp" and suggestion().target_id == 0 and suggestion().snapped
+    # Head for block 1's top grasp, twist on: its grasp is offered before arrival.
+    X_goal = RigidTransform(R_WG, [0.45, 0.12, 0.017])
+    for i in range(1, 11):
+        inputs(RigidTransform(R_WG, X_start.translation() + i / 10 * (X_goal.translation()
+                                                                     - X_start.translation())),
+               twist=np.array([0, 0, 0, 0, 0.5, -0.5]))
+        simulator.AdvanceTo(0.1 + 0.1 * i)
+        if i >= 7:
+            assert suggestion().target_id == 1, i
+    np.testing.assert_allclose(planner.p_WS, X_start.translation())
+    # Still, assist held (twist zero): no restart; released: S := U after 2 s.
+    inputs(X_goal, buttons=[1.0, 0, 0, 0])
+    simulator.AdvanceTo(3.6)
+    np.testing.assert_allclose(planner.p_WS, X_start.translation())
+    inputs(X_goal, buttons=[0.0, 0, 0, 0])
+    simulator.AdvanceTo(5.5)
+    np.testing.assert_allclose(planner.p_WS, X_start.translation())
+    simulator.AdvanceTo(5.7)
+    np.testing.assert_allclose(planner.p_WS, X_goal.translation())
+    # Closed on block 1 (fingers 16 mm each side, the block between the pads): placements.
+    X_lifted = RigidTransform(R_WG, [0.45, 0.12, 0.2])
+    p_block = X_lifted.translation() + [0, 0, -0.001]
+    y = R_WG.matrix()[:, 1]
+    held_poses = [blocks[0], RigidTransform(p_block),
+                  RigidTransform(p_block + 0.016 * y), RigidTransform(p_block - 0.016 * y)]
+    inputs(X_lifted, closed=1.0, body_poses=held_poses)
+    simulator.AdvanceTo(5.8)
+    held = assistance.GetOutputPort("held").Eval(context)
+    assert held is not None and held.box == 1
+    offer = suggestion()
+    assert offer.kind == "place" and offer.held_id == 1 and offer.snapped and offer.n_free > 0
+    np.testing.assert_allclose(planner.p_WS, X_lifted.translation())  # the pick restarted it
+    assert assistance.reachability_checks(context) == 0  # no checker given

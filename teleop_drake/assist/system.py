@@ -9,6 +9,7 @@ from pydrake.systems.framework import LeafSystem
 
 from teleop_drake.assist.collision.types import Boxes
 from teleop_drake.assist.grasp import NO_SUGGESTION, TABLE_ID, GraspPlanner, Suggestion
+from teleop_drake.assist.implicit import ImplicitPlanner
 from teleop_drake.assist.place import Held, PlacementPlanner, support_facet
 
 # A block counts as held when the fingers, commanded closed, stopped on something (neither shut
@@ -19,13 +20,18 @@ PAD_REGION = np.array([0.03, 0.06, 0.07])  # |x|, |y|, |z| of the block centre i
 
 class Assistance(LeafSystem):
     """Offers a grasp where the gripper points, or, while it holds a block, a placement for it;
-    `period` seconds apart (default 30 Hz).
+    `period` seconds apart (default 30 Hz). Given `implicit` (the imp condition), the offer is the
+    implicit planner's inferred goal instead, and the grasp and placement planners go unused.
 
     Input ports:
         X_WG (AbstractValue[RigidTransform]): the measured gripper pose.
         body_poses (AbstractValue[list[RigidTransform]]): from the plant.
         gripper_closed (1): 1 while the gripper is commanded closed.
         q_arm (7): the arm's measured joint positions, the seed of the reachability checks.
+        twist (6), imp only: the operator's twist (the source's `twist` port); above the implicit
+            planner's `input_threshold` in norm it counts as input.
+        buttons (4), imp only, optional: the source's buttons; any held counts as input too (so
+            holding assist, twist still, does not restart the motion window).
     Output ports:
         suggestion (AbstractValue[Suggestion]): pose, kind, snapped, target, counts, timing.
         held (AbstractValue[object]): the Held record of the block in the gripper, or None.
@@ -36,12 +42,13 @@ class Assistance(LeafSystem):
         that slips is placed from where it now sits.
     """
 
-    def __init__(self, grasp_planner: GraspPlanner, place_planner: PlacementPlanner | None,
+    def __init__(self, grasp_planner: GraspPlanner | None, place_planner: PlacementPlanner | None,
                  block_body_indices, block_sizes, table_size, table_center_xy, finger_body_indices,
-                 period: float = 1.0 / 30.0):
+                 period: float = 1.0 / 30.0, implicit: ImplicitPlanner | None = None):
         super().__init__()
         self._grasp = grasp_planner
         self._place = place_planner
+        self.implicit = implicit
         self._block_bodies = np.asarray(block_body_indices, dtype=int)
         self._fingers = tuple(int(i) for i in finger_body_indices)
         n = len(self._block_bodies)
@@ -53,6 +60,9 @@ class Assistance(LeafSystem):
         self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
         self.DeclareVectorInputPort("gripper_closed", 1)
         self.DeclareVectorInputPort("q_arm", 7)
+        if implicit is not None:
+            self.DeclareVectorInputPort("twist", 6)
+            self.DeclareVectorInputPort("buttons", 4)
         self._suggestion = self.DeclareAbstractState(AbstractValue.Make(NO_SUGGESTION))
         self._held = self.DeclareAbstractState(AbstractValue.Make(None))
         self._checks = self.DeclareAbstractState(AbstractValue.Make(0))
@@ -99,7 +109,9 @@ class Assistance(LeafSystem):
         q_port = self.GetInputPort("q_arm")
         q_seed = q_port.Eval(context).copy() if q_port.HasValue(context) else None
         held = self._held_block(X_WG, body_poses, scene, held) if closed else None
-        if held is not None and self._place is not None:
+        if self.implicit is not None:
+            suggestion = self._implicit_suggestion(context, R_WG, p_WG, scene, closed, held, q_seed)
+        elif held is not None and self._place is not None:
             suggestion = self._place.suggest(held, R_WG, p_WG, scene, q_seed)
         elif closed:
             suggestion = NO_SUGGESTION
@@ -109,6 +121,19 @@ class Assistance(LeafSystem):
         state.get_mutable_abstract_state(self._suggestion).set_value(suggestion)
         state.get_mutable_abstract_state(self._held).set_value(held)
         state.get_mutable_abstract_state(self._checks).set_value(checks)
+
+    def _implicit_suggestion(self, context, R_WG, p_WG, scene, closed, held, q_seed) -> Suggestion:
+        """The implicit planner's offer; closed on nothing, none (as explicit), though the motion
+        window is still tracked."""
+        twist = self.GetInputPort("twist").Eval(context)
+        buttons = self.GetInputPort("buttons")
+        pressed = buttons.HasValue(context) and bool(np.any(buttons.Eval(context) > 0.5))
+        active = pressed or np.linalg.norm(twist) > self.implicit.config.input_threshold
+        t = context.get_time()
+        if closed and held is None:
+            self.implicit.track(t, R_WG, p_WG, active, None)
+            return NO_SUGGESTION
+        return self.implicit.update(t, R_WG, p_WG, active, scene, held, q_seed)
 
 
 def suggestion_pose(suggestion: Suggestion) -> RigidTransform:

@@ -107,14 +107,12 @@ def run_trial(scenario: Scenario, spec: TrialSpec, make_source: SourceFactory, l
             builder.AddNamedSystem("countdown", Countdown(spec.time_limit, spec.task, meshcat,
                                                           show_on_page, lambda: detector.success))
 
-    def show_on_page(text):
-        if teleops and teleops[0].page is not None:
-            teleops[0].page.set_status(text)
+    def show_on_page(text):  # called while simulating, once `teleop` exists
+        if teleop.page is not None:
+            teleop.page.set_status(text)
 
-    teleops = []
     teleop = build_teleop(scenario, blocks, make_source, meshcat, observers=[observe],
                           wrist_meshcat=wrist_meshcat)
-    teleops.append(teleop)
     simulator = teleop.create_simulator()
     if on_ready is not None:
         on_ready(teleop)
@@ -132,6 +130,7 @@ def run_trial(scenario: Scenario, spec: TrialSpec, make_source: SourceFactory, l
     simulator.set_monitor(monitor)
     try:
         simulator.AdvanceTo(spec.time_limit + 2 * spec.log_period)
+        t_end = simulator.get_context().get_time()
     finally:
         writer.close()
         reader = getattr(teleop.source, "reader", None)  # a SpaceMouse's background thread
@@ -139,5 +138,4 @@ def run_trial(scenario: Scenario, spec: TrialSpec, make_source: SourceFactory, l
             reader.stop()
         if teleop.page is not None:
             teleop.page.stop()
-    t_end = min(simulator.get_context().get_time(), spec.time_limit)
-    return TrialResult(path, detector.success, t_end, recorder.events)
+    return TrialResult(path, detector.success, min(t_end, spec.time_limit), recorder.events)
