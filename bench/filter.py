@@ -171,6 +171,44 @@ def run_place_benchmarks(devices, bench_scene, reach=None):
     return records
 
 
+def run_implicit_benchmarks(devices, bench_scene, reach=None):
+    """One imp update (collision filter over the whole snap set, scores, and with `reach` the IK
+    of the best few) while the gripper moves through the anchors' pointing poses at 30 Hz,
+    empty-handed and holding a cube (placements)."""
+    from teleop_drake.assist.collision.types import Boxes
+    from teleop_drake.assist.implicit import ImplicitPlanner
+    from teleop_drake.assist.place import Held
+
+    base = bench_scene.boxes
+    held_box = len(base)  # a held cube, an extra box the planner ignores by id
+    holding_scene = Boxes(np.vstack([base.centers, [0.5, 0.0, 1.0]]),
+                          np.concatenate([base.rotations, np.eye(3)[None]]),
+                          np.vstack([base.half_extents, [0.016] * 3]), np.append(base.ids, 1000))
+    held = Held(held_box, np.eye(3), np.array([0.0, 0.0, 0.0]), 2, 1.0)
+    poses = pointing_poses(bench_scene.anchors)
+    records = []
+    for device in devices:
+        for stage, scene, holding in (("imp_update", base, None),
+                                      ("imp_place_update", holding_scene, held)):
+            if reach is not None:
+                stage += "_reach"
+            planner = ImplicitPlanner(make_filter("warp", device), reach=reach)
+            times, offered, goals = [], 0, 0
+            for k in range(60):
+                R, p = poses[k % len(poses)]
+                t = time.perf_counter()
+                s = planner.update(k / 30.0, R, p, True, scene, holding)
+                times.append(time.perf_counter() - t)
+                offered += s.valid
+                goals = len(planner.last.goals) if planner.last is not None else goals
+            times = times[1:]  # the first builds buffers and loads kernels
+            records.append({"stage": stage, "method": "warp", "device": device, "n": goals,
+                            "median_ms": statistics.median(times) * 1000, "repeats": len(times),
+                            "offered": offered / 60})
+            print(f"{stage} warp {device} goals={goals} {records[-1]['median_ms']:.2f} ms")
+    return records
+
+
 def run_smoothness(device: str, bench_scene, step: float = 0.0005):
     """Sweep the gripper sideways 20 cm above a task block, across it, and measure the suggestion's
     jumps (pose distance d) per millimetre of cursor motion where consecutive suggestions exist."""
@@ -252,11 +290,13 @@ def main(argv=None):
     if "warp" in methods:
         records += [run_smoothness(d, bench_scene) for d in devices]
         records += run_place_benchmarks(devices, bench_scene)
+        records += run_implicit_benchmarks(devices, bench_scene)
         if importlib.util.find_spec("frankik") is not None:  # not on the GPU machine
             from teleop_drake.assist.reach import ReachabilityChecker
 
             records += run_reach_update_benchmarks(devices, bench_scene)
             records += run_place_benchmarks(devices, bench_scene, ReachabilityChecker())
+            records += run_implicit_benchmarks(devices, bench_scene, ReachabilityChecker())
     for r in records:
         r["machine"] = info
     print(f"\nmachine: {info}")
