@@ -30,7 +30,7 @@ if [[ ! -x .venv/bin/python ]]; then
   "$python" -m venv .venv
 fi
 extras=""
-((want_test)) && extras="[dev]"
+((want_test)) && extras="[dev,ray]"  # the tests run the Ray runner on a local instance
 # Reinstall only when pyproject.toml changed since the last successful install.
 hash=$(sha1sum pyproject.toml | cut -c1-12)
 stamp=".venv/.installed-${hash}${extras:+-dev}"

@@ -20,15 +20,25 @@ class UsageError(RuntimeError):
     """A problem the user can fix; printed as one line, exit status 2."""
 
 
+DELEGATED = {"simstudy": "teleop_drake.study.simstudy", "analyze": "teleop_drake.study.analysis"}
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    if argv and argv[0] in DELEGATED:
+        return _run(lambda: _delegate(DELEGATED[argv[0]], argv[1:]))
     parser = make_parser()
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     if not hasattr(args, "func"):
         parser.print_help()
         return 2
+    return _run(lambda: args.func(args))
+
+
+def _run(command) -> int:
     try:
-        return args.func(args)
+        return command()
     except (UsageError, ScenarioError) as e:
         print(f"teleop-drake: error: {e}", file=sys.stderr)
         return 2
@@ -105,12 +115,30 @@ def make_parser() -> argparse.ArgumentParser:
     demo.add_argument("--device", default=None, choices=("auto", "cpu", "cuda"))
     demo.set_defaults(func=demo_command)
 
+    # These two parse their own arguments (main() hands them over before parsing): listed here
+    # for the help text only.
+    commands.add_parser("simstudy", help="the study in silico: synthetic operators run trials in "
+                                         "parallel (simstudy --help)")
+    commands.add_parser("analyze", help="statistics, plots and a Markdown report of a study "
+                                        "(analyze --help)")
+
     bench = commands.add_parser("bench", help="benchmarks (see bench/ and BENCHMARKS.md)")
     bench.add_argument("name", choices=("filter", "realtime"))
     bench.add_argument("rest", nargs=argparse.REMAINDER,
                        help="arguments for the benchmark, e.g. --device cpu --json OUT")
     bench.set_defaults(func=bench_command)
     return parser
+
+
+def _delegate(module: str, argv: list[str]) -> int:
+    """Runs `module.main(argv)`, turning its ValueError (a bad argument or input) into a usage
+    error."""
+    import importlib
+
+    try:
+        return importlib.import_module(module).main(argv)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
 
 
 def demo_command(args) -> int:

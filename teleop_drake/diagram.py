@@ -196,6 +196,10 @@ def build_teleop(
     builder.Connect(sensor.GetOutputPort("X_WG"), integrator.GetInputPort("X_WG_measured"))
     if source.HasInputPort("X_WG"):  # a closed-loop scripted operator watches the gripper
         builder.Connect(sensor.GetOutputPort("X_WG"), source.GetInputPort("X_WG"))
+    if hasattr(source, "bind_scene"):  # the synthetic operator also watches the blocks
+        source.bind_scene(scene)
+        builder.Connect(plant.get_body_poses_output_port(), source.GetInputPort("body_poses"))
+        builder.Connect(gripper.GetOutputPort("closed"), source.GetInputPort("gripper_closed"))
     builder.Connect(integrator.GetOutputPort("X_WG_goal"), pose_filter.GetInputPort("X_in"))
     builder.Connect(pose_filter.GetOutputPort("X_out"), diff_ik.GetInputPort("X_AE_desired"))
     builder.Connect(diff_ik.GetOutputPort("joint_positions"), interpolator.get_input_port())
@@ -227,6 +231,8 @@ def build_teleop(
         builder.Connect(driver.GetOutputPort("q_nominal"), diff_ik.GetInputPort("q_nominal"))
         ports["suggestion"] = assistance.GetOutputPort("suggestion")
         ports["assist_engaged"] = driver.GetOutputPort("assist_engaged")
+        if source.HasInputPort("suggestion"):  # the synthetic operator looks at the ghost
+            builder.Connect(ports["suggestion"], source.GetInputPort("suggestion"))
     else:
         home = builder.AddNamedSystem("home_posture", ConstantVectorSource(q0))
         builder.Connect(home.get_output_port(), diff_ik.GetInputPort("q_nominal"))

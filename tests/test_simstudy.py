@@ -1,0 +1,355 @@
+"""The synthetic study's batch runner: the plan (paired seeds, interleaved order), resume after an
+interruption, a truncated log or a failure, the process pool and Ray giving the summary of a plain
+run, the atomic log of a simulated trial, and the command end to end in the real simulation.
+
+The runner's semantics are tested with fake trial functions (module level, so that spawned workers
+and Ray can unpickle them) that write small but real trial logs, so metrics and summaries are real.
+"""
+
+import os
+import sys
+import time
+import types
+import uuid
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from teleop_drake.study import simstudy
+from teleop_drake.study.simstudy import SimTrial, is_done, plan_trials, run_study
+from teleop_drake.study.trial_log import TrialLogWriter, encode_events, read_trial_log
+
+CONDITIONS = ("con", "imp", "exp")
+
+
+# Fake trials ----------------------------------------------------------------------------------------
+def _record_call(trial: SimTrial, out_dir: Path) -> None:
+    calls = Path(out_dir) / "calls"
+    calls.mkdir(parents=True, exist_ok=True)
+    (calls / f"{trial.name}.{os.getpid()}.{uuid.uuid4().hex}").touch()
+
+
+def calls(out_dir: Path) -> list[str]:
+    """Names of the trials run so far in `out_dir`, one entry per run."""
+    folder = Path(out_dir) / "calls"
+    return sorted(p.name.split(".")[0] for p in folder.iterdir()) if folder.exists() else []
+
+
+def write_fake_log(trial: SimTrial, path: Path, rows: int | None = None, close: bool = True) -> None:
+    """A few rows of a trial log with events chosen from the seed and the condition."""
+    rng = np.random.default_rng([trial.seed, CONDITIONS.index(trial.condition)])
+    n = int(rng.integers(4, 9)) if rows is None else rows
+    success = bool(rng.random() < 0.6)
+    events = {1: [{"code": "pickt", "block": "blue_0"}], 3: [{"code": "place", "block": "blue_0"}]}
+    if trial.condition != "con":
+        events[1].insert(0, {"code": "assist_on"})
+        events[2] = [{"code": "assist_off"}]
+    if rng.random() < 0.3:
+        events.setdefault(2, []).append({"code": "erair"})
+    if success:
+        events.setdefault(n - 1, []).extend([{"code": "tower", "color": "blue"}, {"code": "success"}])
+    metadata = {"participant": f"sim-{trial.skill}", "condition": trial.condition, "config": trial.config,
+                "seed": trial.seed, "trial": trial.name, "time_limit": trial.time_limit}
+    writer = TrialLogWriter(path, metadata, flush_period=0.2)
+    for k in range(n):
+        t = 0.25 * k
+        writer.append({"t": t, "x": float(rng.normal()), "events": encode_events(events.get(k, []), t)})
+    if close:
+        writer.close()
+
+
+def fake_trial(trial: SimTrial, out_dir) -> dict:
+    """Writes its log to a temporary name and renames it, as run_sim_trial does."""
+    _record_call(trial, out_dir)
+    final = trial.log_path(out_dir)
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp = final.with_name(f".{final.name}.tmp")
+    write_fake_log(trial, tmp)
+    os.replace(tmp, final)
+    return {"wall_s": 0.01}
+
+
+def flaky_trial(trial: SimTrial, out_dir) -> dict:
+    """fake_trial, except that it fails while a marker file `fail_<name>` is in out_dir."""
+    if (Path(out_dir) / f"fail_{trial.name}").exists():
+        _record_call(trial, out_dir)
+        raise RuntimeError(f"synthetic failure of {trial.name}")
+    return fake_trial(trial, out_dir)
+
+
+INTERRUPT_AFTER = 5
+
+
+def interrupting_trial(trial: SimTrial, out_dir) -> dict:
+    """fake_trial until INTERRUPT_AFTER trials have run; then Ctrl-C, half way through writing."""
+    if len(calls(out_dir)) >= INTERRUPT_AFTER:
+        write_fake_log(trial, trial.log_path(out_dir), close=False)  # even a stray half log
+        raise KeyboardInterrupt
+    return fake_trial(trial, out_dir)
+
+
+def small_plan(n: int = 2) -> list[SimTrial]:
+    return plan_trials(n, CONDITIONS, ["1", "2"], ["novice"], base_seed=7, time_limit=30.0)
+
+
+def summary(out_dir: Path) -> str:
+    return (Path(out_dir) / "summary.csv").read_text()
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory) -> tuple[list[SimTrial], str]:
+    """The 12-trial fake study run straight through, in this process."""
+    trials = small_plan()
+    out = tmp_path_factory.mktemp("reference")
+    rows = run_study(trials, out, trial_fn=fake_trial, progress=False)
+    assert len(rows) == 12 and not any(row["error"] for row in rows)
+    return trials, summary(out)
+
+
+# The plan -------------------------------------------------------------------------------------------
+def test_plan_counts_pairs_seeds_across_conditions_and_interleaves():
+    trials = plan_trials(4, CONDITIONS, ["1", "2", "3"], ["novice", "expert"], base_seed=3)
+    assert len(trials) == 4 * 3 * 3 * 2
+    assert len({t.name for t in trials}) == len(trials)
+    cells = {}
+    for t in trials:
+        cells.setdefault((t.condition, t.config, t.skill), []).append(t)
+    assert len(cells) == 18 and all(len(v) == 4 for v in cells.values())
+    # Paired: one seed per (config, skill, index), whatever the condition...
+    seeds = {}
+    for t in trials:
+        seeds.setdefault((t.config, t.skill, t.index), set()).add(t.seed)
+    assert all(len(s) == 1 for s in seeds.values())
+    # ...distinct across the repetitions of a (config, skill).
+    for config in "123":
+        for skill in ("novice", "expert"):
+            assert len({seeds[config, skill, i].pop() for i in range(4)}) == 4
+    # Deterministic, and the base seed matters.
+    assert trials == plan_trials(4, CONDITIONS, ["1", "2", "3"], ["novice", "expert"], base_seed=3)
+    assert {t.seed for t in trials} & {t.seed for t in plan_trials(4, CONDITIONS, ["1", "2", "3"],
+                                                                   ["novice", "expert"], 4)} == set()
+    # Index-major: any prefix covers the cells evenly.
+    assert [t.index for t in trials] == sorted(t.index for t in trials)
+    first = trials[:18]
+    assert {(t.condition, t.config, t.skill) for t in first} == set(cells)
+    # More trials per cell extend the plan without changing the first ones.
+    assert plan_trials(6, CONDITIONS, ["1", "2", "3"], ["novice", "expert"], base_seed=3)[:72] == trials
+    assert all(0 <= t.seed < 2**31 for t in trials)
+
+
+def test_trial_names_and_log_paths(tmp_path):
+    trial = SimTrial("exp", "2", "expert", 12345, 7)
+    assert trial.name == "sim_exp_c2_expert_r007_s12345"
+    assert trial.log_path(tmp_path) == tmp_path / "trials" / "sim_exp_c2_expert_r007_s12345.arrows"
+    assert trial.time_limit == 420.0 and trial.scenario == "default"
+    with pytest.raises(ValueError, match="repeated"):
+        plan_trials(1, ["con", "con"], ["1"], ["novice"])
+
+
+# Resume ---------------------------------------------------------------------------------------------
+def test_an_interrupted_study_resumes_and_ends_with_the_uninterrupted_summary(tmp_path, reference):
+    trials, expected = reference
+    with pytest.raises(KeyboardInterrupt):
+        run_study(trials, tmp_path, trial_fn=interrupting_trial, progress=False)
+    assert len(calls(tmp_path)) == INTERRUPT_AFTER
+    # What was done is summarised; the trial killed half way left nothing that looks finished.
+    assert len(summary(tmp_path).splitlines()) == 1 + INTERRUPT_AFTER
+    interrupted = trials[INTERRUPT_AFTER]
+    assert read_trial_log(interrupted.log_path(tmp_path)).truncated and not is_done(interrupted, tmp_path)
+    # Index-major: the first trials done cover every condition.
+    assert {t.condition for t in trials[:INTERRUPT_AFTER]} == set(CONDITIONS)
+
+    rows = run_study(trials, tmp_path, trial_fn=fake_trial, progress=False)
+    assert len(calls(tmp_path)) == len(trials)  # each trial ran exactly once
+    assert sorted(calls(tmp_path)) == sorted(t.name for t in trials)
+    assert summary(tmp_path) == expected
+    assert [row["trial"] for row in rows] == sorted(t.name for t in trials)
+    assert "wall_s" not in summary(tmp_path).splitlines()[0]
+    timings = (tmp_path / "timings.csv").read_text().splitlines()
+    assert timings[0] == "trial,status,wall_s" and len(timings) == 1 + len(trials)
+    assert not (tmp_path / ".partial").exists()
+
+    # Done: running it again runs nothing and gives the same summary.
+    run_study(trials, tmp_path, trial_fn=fake_trial, progress=False)
+    assert len(calls(tmp_path)) == len(trials) and summary(tmp_path) == expected
+    import json
+
+    study = json.loads((tmp_path / "study.json").read_text())
+    assert [t["name"] for t in study["trials"]] == [t.name for t in trials]
+    assert study["parameters"]["conditions"] == list(CONDITIONS)
+
+
+def test_a_truncated_log_is_run_again_and_a_failed_trial_is_recorded_then_retried(tmp_path, reference,
+                                                                                  capsys):
+    trials, expected = reference
+    truncated, failing = trials[2], trials[9]
+    for trial in trials[:6]:  # a first session that got half way...
+        fake_trial(trial, tmp_path)
+    path = truncated.log_path(tmp_path)  # ...and one log cut in the middle of a batch
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    (tmp_path / f"fail_{failing.name}").touch()
+    before = len(calls(tmp_path))
+
+    rows = run_study(trials, tmp_path, trial_fn=flaky_trial, progress=False)
+    assert len(calls(tmp_path)) - before == 6 + 1  # the six missing, and the truncated one again
+    assert calls(tmp_path).count(truncated.name) == 2
+    by_name = {row["trial"]: row for row in rows}
+    assert by_name[failing.name]["error"] == f"RuntimeError: synthetic failure of {failing.name}"
+    assert "completion" not in by_name[failing.name]
+    assert all(row["error"] is None for name, row in by_name.items() if name != failing.name)
+    assert f"{failing.name} FAILED" in capsys.readouterr().err  # reported even without progress
+    lines = summary(tmp_path).splitlines()
+    assert "error" in lines[0].split(",") and len(lines) == 1 + len(trials)
+    assert not failing.log_path(tmp_path).exists()
+
+    (tmp_path / f"fail_{failing.name}").unlink()
+    count = len(calls(tmp_path))
+    run_study(trials, tmp_path, trial_fn=flaky_trial, progress=False)
+    assert len(calls(tmp_path)) == count + 1 and calls(tmp_path).count(failing.name) == 2
+    assert summary(tmp_path) == expected
+
+
+def test_a_trial_function_that_leaves_no_log_is_a_failure(tmp_path):
+    (trial,) = plan_trials(1, ["con"], ["1"], ["novice"])
+    (row,) = run_study([trial], tmp_path, trial_fn=_record_call, progress=False)
+    assert row["error"].startswith("the trial function left no complete log")
+
+
+# Parallel -------------------------------------------------------------------------------------------
+def test_a_process_pool_gives_the_summary_of_a_plain_run(tmp_path, reference):
+    trials, expected = reference
+    failing = trials[4]
+    plain, pooled = tmp_path / "plain", tmp_path / "pooled"
+    for out in (plain, pooled):
+        out.mkdir()
+        (out / f"fail_{failing.name}").touch()
+    run_study(trials, plain, workers=1, trial_fn=flaky_trial, progress=False)
+    rows = run_study(trials, pooled, workers=2, trial_fn=flaky_trial, progress=False)
+    assert summary(pooled) == summary(plain)
+    assert {row["trial"]: row["error"] for row in rows}[failing.name].endswith(failing.name)
+    assert str(os.getpid()) not in {name.split(".")[1] for name in os.listdir(pooled / "calls")}
+    (pooled / f"fail_{failing.name}").unlink()
+    run_study(trials, pooled, workers=2, trial_fn=flaky_trial, progress=False)
+    assert summary(pooled) == expected
+
+
+def test_ray_gives_the_summary_of_the_process_pool(tmp_path, reference, monkeypatch):
+    try:
+        import ray
+    except ImportError:
+        message = "ray is not installed (pip install 'teleop_drake[ray]')"
+        if os.environ.get("CI") == "true":  # scripts/test.sh installs it: CI must run this
+            pytest.fail(message)
+        pytest.skip(message)
+    trials, expected = reference
+    # Ray's workers import this module to unpickle the fake trial function.
+    here = str(Path(__file__).resolve().parent)
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([here, os.environ.get("PYTHONPATH", "")]))
+    monkeypatch.setenv("RAY_USAGE_STATS_ENABLED", "0")
+    try:
+        start = time.perf_counter()
+        rows = run_study(trials, tmp_path, workers=2, trial_fn=fake_trial, progress=False,
+                         ray_address="local")
+        print(f"ray study: {time.perf_counter() - start:.1f} s", file=sys.stderr)
+    finally:
+        ray.shutdown()
+    assert not any(row["error"] for row in rows), [row["error"] for row in rows]
+    assert summary(tmp_path) == expected
+    assert not ray.is_initialized()
+
+
+def test_ray_missing_names_the_extra(monkeypatch, tmp_path):
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
+    with pytest.raises(RuntimeError, match=r"pip install 'teleop_drake\[ray\]'"):
+        run_study(small_plan(1)[:1], tmp_path, trial_fn=fake_trial, progress=False, ray_address="local")
+
+
+# A simulated trial ----------------------------------------------------------------------------------
+@pytest.fixture
+def fake_synthetic(monkeypatch):
+    """A stand-in teleop_drake.study.synthetic whose operator does nothing, recording its calls."""
+    from teleop_drake.inputs.base import NUM_BUTTONS
+    from teleop_drake.inputs.scripted import ScriptedSource
+
+    made = []
+
+    def make_synthetic_factory(blocks, condition, skill, seed):
+        made.append((len(blocks), condition, skill, seed))
+        idle = lambda t: (np.zeros(6), np.zeros(NUM_BUTTONS))  # noqa: E731
+        return lambda scenario, meshcat: ScriptedSource(idle, scenario.control.period)
+
+    module = types.ModuleType("teleop_drake.study.synthetic")
+    module.make_synthetic_factory = make_synthetic_factory
+    module.SKILLS = {"novice": {}, "intermediate": {}, "expert": {}}
+    monkeypatch.setitem(sys.modules, "teleop_drake.study.synthetic", module)
+    return made
+
+
+def test_a_simulated_trial_reaches_its_log_path_only_when_it_ends(tmp_path, fake_synthetic, monkeypatch):
+    import teleop_drake.diagram
+    import teleop_drake.study.trial as trial_module
+
+    monkeypatch.setattr(teleop_drake.diagram, "make_blocks", lambda scenario, config, seed=None: [])
+    seen = []
+
+    def run_trial(scenario, spec, make_source, log_dir, blocks=None, **_):
+        seen.append((scenario.assist.device, scenario.assist.condition, spec, Path(log_dir)))
+        path = Path(log_dir) / spec.log_name()
+        sim = SimTrial(spec.condition, spec.config, spec.participant[4:], spec.seed,
+                       int(spec.trial.split("_r")[1][:3]), spec.time_limit)
+        assert sim.name == spec.trial
+        write_fake_log(sim, path, rows=6, close=spec.time_limit < 100)
+        if spec.time_limit >= 100:
+            raise RuntimeError("the simulation diverged")
+        return trial_module.TrialResult(path, False, 1.25, [])
+
+    monkeypatch.setattr(trial_module, "run_trial", run_trial)
+    trial = SimTrial("imp", "2", "expert", 99, 3, time_limit=20.0)
+    row = simstudy.run_sim_trial(trial, tmp_path)
+    device, condition, spec, log_dir = seen[0]
+    assert (device, condition) == ("cpu", "imp")
+    assert (spec.participant, spec.trial, spec.seed, spec.time_limit) == ("sim-expert", trial.name, 99, 20.0)
+    assert spec.task.colors == ("blue", "pink") and spec.task.height == 3
+    assert fake_synthetic == [(0, "imp", "expert", 99)]
+    assert log_dir != trial.log_path(tmp_path).parent  # written elsewhere first...
+    assert is_done(trial, tmp_path)  # ...then moved into place
+    assert list((tmp_path / "trials").iterdir()) == [trial.log_path(tmp_path)]
+    assert not any((tmp_path / ".partial").iterdir())
+    assert row["trial"] == trial.name and row["skill"] == "expert" and row["seed"] == 99
+    assert row["file"] == f"trials/{trial.name}.arrows" and row["wall_s"] >= 0
+
+    broken = SimTrial("con", "1", "novice", 5, 0, time_limit=200.0)
+    with pytest.raises(RuntimeError, match="diverged"):
+        simstudy.run_sim_trial(broken, tmp_path, device="auto")
+    assert seen[1][0] == "auto"
+    assert not broken.log_path(tmp_path).exists() and not any((tmp_path / ".partial").iterdir())
+
+
+def test_the_command_runs_a_simulated_study(tmp_path, fake_synthetic, settled_blocks_config1, monkeypatch,
+                                            capsys):
+    """End to end in the real simulation (an idle operator, half a second per trial)."""
+    import teleop_drake.diagram
+
+    monkeypatch.setattr(teleop_drake.diagram, "make_blocks",
+                        lambda scenario, config, seed=None: settled_blocks_config1)
+    out = tmp_path / "study"
+    argv = ["--trials", "1", "--conditions", "con,exp", "--configs", "1", "--skill", "novice",
+            "--time-limit", "0.5", "--out", str(out), "--seed", "3"]
+    assert simstudy.main(argv) == 0
+    captured = capsys.readouterr()
+    assert "[2/2] sim_exp_c1_novice" in captured.err
+    assert "sim_con_c1_novice_r000" in captured.out  # the table
+    trials = plan_trials(1, ["con", "exp"], ["1"], ["novice"], base_seed=3, time_limit=0.5)
+    assert all(is_done(t, out) for t in trials)
+    log = read_trial_log(trials[0].log_path(out))
+    assert log.metadata["participant"] == "sim-novice" and log.metadata["trial"] == trials[0].name
+    assert log.metadata["seed"] == trials[0].seed == trials[1].seed
+    lines = summary(out).splitlines()
+    assert len(lines) == 3 and "error" in lines[0]
+    # Resumed: nothing to run.
+    assert simstudy.main(argv + ["--quiet"]) == 0
+    assert summary(out).splitlines() == lines
+    with pytest.raises(SystemExit):
+        simstudy.main(["--skill", "grandmaster", "--out", str(out)])
