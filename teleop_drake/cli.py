@@ -56,8 +56,8 @@ def make_parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=int, default=None, help="seed for --config random")
     run.add_argument(
         "--input", default="auto",
-        help="auto | spacemouse | keyboard | scripted | scripted:stack | replay:FILE "
-             "(auto: SpaceMouse if present)",
+        help="auto | spacemouse | keyboard | scripted | scripted:stack | synthetic[:SKILL] | "
+             "replay:FILE (auto: SpaceMouse if present)",
     )
     run.add_argument("--condition", default=None, choices=CONDITIONS,
                      help="assistance: con (none), imp (inferred goal) or exp (explicit pointing); "
@@ -174,8 +174,9 @@ def bench_command(args) -> int:
 
 @dataclass
 class InputChoice:
-    kind: str  # "spacemouse", "keyboard", "scripted", "scripted:stack", "replay"
+    kind: str  # "spacemouse", "keyboard", "scripted", "scripted:stack", "synthetic", "replay"
     replay_path: str | None = None
+    skill: str = "intermediate"  # the synthetic operator's
     device: object = None  # an opened SpaceMouse
 
 
@@ -184,6 +185,13 @@ def choose_input(spec: str, headless: bool) -> InputChoice:
 
     if spec.startswith("replay:"):
         return InputChoice("replay", replay_path=spec.split(":", 1)[1])
+    if spec == "synthetic" or spec.startswith("synthetic:"):
+        from teleop_drake.study.synthetic import SKILLS
+
+        skill = spec.split(":", 1)[1] if ":" in spec else "intermediate"
+        if skill not in SKILLS:
+            raise UsageError(f"unknown synthetic skill '{skill}'; use one of {', '.join(SKILLS)}.")
+        return InputChoice("synthetic", skill=skill)
     if spec in ("scripted", "scripted:stack", "keyboard"):
         if spec == "keyboard" and headless:
             raise UsageError("--input keyboard needs the browser; drop --headless, or use "
@@ -205,14 +213,14 @@ def choose_input(spec: str, headless: bool) -> InputChoice:
                   file=sys.stderr)
             return InputChoice(fallback)
     raise UsageError(
-        f"unknown --input '{spec}'; use auto, spacemouse, keyboard, scripted, scripted:stack or "
-        "replay:FILE."
+        f"unknown --input '{spec}'; use auto, spacemouse, keyboard, scripted, scripted:stack, "
+        "synthetic[:novice|intermediate|expert] or replay:FILE."
     )
 
 
 def make_source_factory(choice: InputChoice, blocks=None):
-    """The operator source for `choice`; `scripted:stack` plans from `blocks` (the settled clutter)
-    and the scenario's condition."""
+    """The operator source for `choice`; `scripted:stack` and `synthetic` work from `blocks` (the
+    settled clutter) and the scenario's condition."""
     from teleop_drake.inputs.keyboard import KeyboardSource
     from teleop_drake.inputs.replay import OperatorLogError, ReplaySource
     from teleop_drake.inputs.scripted import ScriptedSource, demo_script
@@ -229,6 +237,11 @@ def make_source_factory(choice: InputChoice, blocks=None):
         i = scenario.input
         if choice.kind == "scripted":
             return ScriptedSource(demo_script, period)
+        if choice.kind == "synthetic":
+            from teleop_drake.study.synthetic import make_synthetic_factory
+
+            return make_synthetic_factory(blocks, scenario.assist.condition, choice.skill)(
+                scenario, meshcat)
         if choice.kind == "scripted:stack":
             from teleop_drake.study.scripted_stack import stack_script
 
