@@ -58,7 +58,10 @@ GRASP_DEPTH = 0.015  # m the gripper centre goes below a block's top
 ARRIVED = 0.006  # m: close enough to a pose the operator had in mind
 ARRIVED_ANGLE = np.deg2rad(4)
 HOVER_ANGLE = np.deg2rad(15)  # lining up above a target: the yaw is fixed on the way down
-MAX_ATTEMPTS = 3
+MAX_ATTEMPTS = 4  # failed attempts on a block before it is given up (for this round)
+ROUNDS = 2  # rounds over the given-up blocks (the clutter changes as others are taken)
+OPEN_FINGER = 0.04  # m from the gripper centre to an open finger, along y_G
+PUSH = 0.04  # m a nudge pushes a block
 
 
 @dataclass
@@ -76,9 +79,10 @@ class Seen:
 
 @dataclass
 class Mind:
-    """What the operator is doing and remembers (abstract state)."""
+    """What the operator is doing and remembers (abstract state). Its randomness is drawn from a
+    generator seeded by (seed, step), so the state holds no generator to mutate."""
 
-    rng: np.random.Generator
+    seed: int
     bases: dict  # colour -> base block
     todo: list  # [(colour, block)] still to bring to their towers, in order
     attempts: dict = field(default_factory=dict)  # block -> failed attempts
@@ -94,6 +98,29 @@ class Mind:
     press_until: float = -1.0
     history: list = field(default_factory=list)  # (t, X_WG) seen, for the reaction delay
     noise: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    rounds: int = 1
+    push: tuple | None = None  # a nudge: (start point, unit direction) in the world
+    step: int = 0
+    rng: np.random.Generator | None = None  # this update's draws; not carried between updates
+
+    def __deepcopy__(self, memo) -> Mind:
+        """Drake clones abstract state with deepcopy at every update; copying the containers is
+        enough (the poses in them are never mutated) and ~20x cheaper than a generic deepcopy."""
+        new = copy.copy(self)
+        new.todo, new.history = list(self.todo), list(self.history)
+        new.attempts = dict(self.attempts)
+        new.stacked = {c: list(v) for c, v in self.stacked.items()}
+        new.aim, new.noise = self.aim.copy(), self.noise.copy()
+        new.rng = None
+        return new
+
+    def next(self) -> Mind:
+        """The state for the next update (the old one stays as it was), with a generator for this
+        step's draws."""
+        new = copy.deepcopy(self)
+        new.step = self.step + 1
+        new.rng = np.random.default_rng((self.seed, new.step))
+        return new
 
 
 def block_top(p_WB, R_WB, size) -> np.ndarray:
@@ -179,8 +206,7 @@ class SyntheticOperator(LeafSystem):
             if mine:
                 bases[colour] = mine[0]
                 todo += [(colour, k) for k in mine[1:]]
-        return Mind(np.random.default_rng(self._seed), bases, todo,
-                    stacked={c: [] for c in bases})
+        return Mind(self._seed, bases, todo, stacked={c: [] for c in bases})
 
     def _tower_top(self, mind: Mind, seen: Seen, colour: str) -> np.ndarray:
         top = [mind.bases[colour], *mind.stacked[colour]][-1]
@@ -204,7 +230,7 @@ class SyntheticOperator(LeafSystem):
         t = context.get_time()
         seen = self._look(context)
         mind = context.get_abstract_state(self._mind).get_value()
-        mind = self._first_mind(seen) if mind is None else copy.deepcopy(mind)
+        mind = (self._first_mind(seen) if mind is None else mind).next()
         mind.history.append((t, seen.X_WG))
         while len(mind.history) > 1 and mind.history[1][0] <= t - self._skill.delay:
             mind.history.pop(0)
@@ -237,6 +263,10 @@ class SyntheticOperator(LeafSystem):
                 and np.linalg.norm(rotation_log(mind.goal.rotation() @ X.rotation().inverse()))
                 < angle)
 
+    def _still(self, mind: Mind, seen: Seen) -> bool:
+        """The gripper has (nearly) stopped: under 1 mm of motion over the reaction delay."""
+        return np.linalg.norm(seen.X_WG.translation() - mind.history[0][1].translation()) < 0.001
+
     def _go(self, mind: Mind, phase: str, t: float) -> None:
         mind.phase, mind.phase_since = phase, t
 
@@ -264,6 +294,10 @@ class SyntheticOperator(LeafSystem):
         if mind.phase == "choose":
             mind.assist = False
             todo = [(c, b) for c, b in mind.todo if mind.attempts.get(b, 0) < MAX_ATTEMPTS]
+            if not todo and mind.todo and mind.rounds < ROUNDS:  # try the hard ones again
+                mind.rounds += 1
+                mind.attempts = {}
+                todo = list(mind.todo)
             if not todo:
                 mind.goal = None
                 self._go(mind, "done", t)
@@ -278,15 +312,21 @@ class SyntheticOperator(LeafSystem):
                 self._go(mind, "assist_grasp", t)
             elif self._arrived(mind, seen, 0.02, HOVER_ANGLE) or elapsed > 15.0:
                 self._go(mind, "point_grasp" if self._condition == "exp" else "descend", t)
+        elif mind.phase.startswith("nudge"):
+            self._nudge(mind, seen, t, elapsed)
         elif mind.phase == "point_grasp":  # exp: pointing at it, waiting for its ghost
             if self._ghost_on_block(seen, k) and elapsed > s.delay:
                 self._go(mind, "assist_grasp", t)
-            elif elapsed > s.patience:  # nothing offered there: aim again, then give up on it
-                self._fail(mind, t)
-        elif mind.phase == "assist_grasp":
+            elif elapsed > s.patience:  # nothing offered there: nudge it, aim again, give up
+                self._fail(mind, t, seen)
+        elif mind.phase == "assist_grasp":  # until the robot has stopped at the block
             mind.assist = True
-            if seen.ghost_p_WG is not None and np.linalg.norm(
-                    seen.X_WG.translation() - seen.ghost_p_WG) < ARRIVED and elapsed > 1.0:
+            to_ghost = (np.inf if seen.ghost_p_WG is None
+                        else np.linalg.norm(seen.X_WG.translation() - seen.ghost_p_WG))
+            # There when at the ghost, or stopped next to it (the ghost shifts a little as the
+            # pointing gripper comes closer).
+            if (to_ghost < ARRIVED or (to_ghost < 0.02 and self._still(mind, seen))) \
+                    and elapsed > 1.5:
                 mind.assist = False
                 self._toggle_gripper(mind, t)
                 self._go(mind, "closing", t)
@@ -314,7 +354,7 @@ class SyntheticOperator(LeafSystem):
                     self._go(mind, "to_tower", t)
                 else:
                     self._toggle_gripper(mind, t)  # open again and retry
-                    self._fail(mind, t)
+                    self._fail(mind, t, seen)
         elif mind.phase == "to_tower":
             top = self._tower_top(mind, seen, mind.colour)
             base = mind.bases[mind.colour]
@@ -330,11 +370,7 @@ class SyntheticOperator(LeafSystem):
                 self._go(mind, "lower", t)  # no ghost there: place it by hand
         elif mind.phase == "assist_place":
             mind.assist = True
-            still = elapsed > 1.0 and np.linalg.norm(
-                seen.X_WG.translation() - mind.history[0][1].translation()) < 0.002
-            if still and seen.ghost_kind == "none" or elapsed > 12.0 or (
-                    still and seen.ghost_p_WG is not None
-                    and np.linalg.norm(seen.X_WG.translation() - seen.ghost_p_WG) < ARRIVED):
+            if (self._still(mind, seen) and elapsed > 1.5) or elapsed > 12.0:
                 mind.assist = False
                 self._toggle_gripper(mind, t)
                 self._go(mind, "releasing", t)
@@ -365,15 +401,44 @@ class SyntheticOperator(LeafSystem):
                 else:
                     self._fail(mind, t)
 
-    def _fail(self, mind: Mind, t: float) -> None:
-        """This attempt failed: count it; the block stays on the list (picked from where it lies)."""
+    def _fail(self, mind: Mind, t: float, seen: Seen | None = None) -> None:
+        """This attempt failed: count it; the block stays on the list (picked from where it lies).
+        After every second failure on a block it is nudged out of its neighbours' way first."""
         mind.assist = False
         mind.attempts[mind.block] = mind.attempts.get(mind.block, 0) + 1
         if mind.closed:  # opened in the same press as the retry
             self._toggle_gripper(mind, t)
         X = mind.history[-1][1]
         mind.goal = RigidTransform(X.rotation(), X.translation() + [0, 0, 0.05])
-        self._go(mind, "choose", t)
+        if seen is not None and mind.attempts[mind.block] % 2 == 1:
+            self._plan_nudge(mind, seen)
+            self._go(mind, "nudge_above", t)
+        else:
+            self._go(mind, "choose", t)
+
+    def _plan_nudge(self, mind: Mind, seen: Seen) -> None:
+        """Push the block away from its nearest neighbour: a finger leads (y_G along the push)."""
+        k = mind.block
+        d = seen.p_WB[k, :2] - np.delete(seen.p_WB[:, :2], k, axis=0)
+        away = d[np.argmin(np.linalg.norm(d, axis=1))]
+        direction = np.r_[away / max(np.linalg.norm(away), 1e-9), 0.0]
+        reach = self._sizes[k].max() / 2 + OPEN_FINGER + 0.015
+        mind.push = (seen.p_WB[k] - reach * direction, direction)
+
+    def _nudge(self, mind: Mind, seen: Seen, t: float, elapsed: float) -> None:
+        start, direction = mind.push
+        yaw = float(np.arctan2(direction[1], direction[0])) - np.pi / 2  # y_G along the push
+        R = RotationMatrix.MakeZRotation(yaw) @ RotationMatrix(R_DOWN)
+        top = block_top(seen.p_WB[mind.block], seen.R_WB[mind.block], self._sizes[mind.block])
+        low = start  # the gripper centre level with the block's centre
+        steps = {"nudge_above": (low + [0, 0, top[2] - low[2] + 0.08], "nudge_down"),
+                 "nudge_down": (low, "nudge_push"),
+                 "nudge_push": (low + PUSH * direction, "nudge_up"),
+                 "nudge_up": (low + PUSH * direction + [0, 0, 0.12], "choose")}
+        goal, after = steps[mind.phase]
+        mind.goal = RigidTransform(R, goal)
+        if self._arrived(mind, seen, 0.01, HOVER_ANGLE) or elapsed > 6.0:
+            self._go(mind, after, t)
 
 
 def make_synthetic_factory(blocks, condition: str, skill: str = "intermediate", seed: int = 0):
