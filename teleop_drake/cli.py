@@ -305,21 +305,53 @@ def run_command(args) -> int:
                          trial="run", time_limit=args.duration or 420.0)
         return run_logged_trial(scenario, spec, factory, args.log_dir, (meshcat, wrist), blocks,
                                 choice)
-    teleop = build_teleop(scenario, blocks, factory, meshcat, record_path=args.record,
-                          wrist_meshcat=wrist)
-    simulator = teleop.create_simulator()
-    try:
-        if args.headless:
-            start = time.perf_counter()
-            simulator.AdvanceTo(args.duration)
-            wall = time.perf_counter() - start
-            print(f"real_time_rate={args.duration / wall:.3f} sim_seconds={args.duration:.3f}")
+    record = args.record
+    while True:  # once per condition: the session may switch conditions (buttons in Meshcat)
+        teleop = build_teleop(scenario, blocks, factory, meshcat, record_path=record,
+                              wrist_meshcat=wrist)
+        simulator = teleop.create_simulator()
+        try:
+            if args.headless:
+                start = time.perf_counter()
+                simulator.AdvanceTo(args.duration)
+                wall = time.perf_counter() - start
+                print(f"real_time_rate={args.duration / wall:.3f} sim_seconds={args.duration:.3f}")
+                return 0
+            switch_to = run_interactive(teleop, simulator, args.duration, choice.kind)
+        finally:
+            reader = getattr(teleop.source, "reader", None)
+            if reader is not None:
+                reader.stop()
+                choice.device = None  # closed; the next reader opens the SpaceMouse again
+            if teleop.page is not None:
+                teleop.page.stop()
+        if switch_to is None:
             return 0
-        return run_interactive(teleop, simulator, args.duration, choice.kind)
-    finally:
-        reader = getattr(teleop.source, "reader", None)
-        if reader is not None:
-            reader.stop()
+        # The blocks stay where they are; the robot starts again from its home posture.
+        blocks = current_blocks(teleop, simulator)
+        scenario.assist.condition = switch_to
+        if record is not None:  # each condition's input in its own file, none overwritten
+            from pathlib import Path
+
+            record = Path(args.record).with_suffix(f".{switch_to}{Path(args.record).suffix}")
+        print(f"teleop-drake: switching to condition {switch_to}"
+              f"{'' if record is None else f' (recording to {record})'}.", file=sys.stderr)
+        for m in (meshcat, wrist):
+            if m is not None:
+                m.Delete()
+                m.DeleteAddedControls()
+        factory = make_source_factory(choice, blocks)
+        gc.collect()  # the old diagram, on the main thread (Drake objects die where made)
+
+
+def current_blocks(teleop, simulator):
+    """The blocks at their poses in the simulation now."""
+    from teleop_drake.scene import BlockSpec
+
+    plant = teleop.plant
+    context = plant.GetMyContextFromRoot(simulator.get_context())
+    return [BlockSpec(b.name, b.color, b.size, plant.EvalBodyPoseInWorld(context, body))
+            for b, body in zip(teleop.scene.blocks, teleop.scene.block_bodies)]
 
 
 def metrics_command(args) -> int:
@@ -469,21 +501,32 @@ def announce(teleop, input_kind: str) -> None:
               file=sys.stderr)
 
 
-def run_interactive(teleop, simulator, duration: float | None, input_kind: str) -> int:
+def run_interactive(teleop, simulator, duration: float | None, input_kind: str) -> str | None:
+    """Runs in real time until stopped (returns None) or until a "Condition: X" button asks for
+    another condition (returns X)."""
+    from teleop_drake.scenario import CONDITIONS
+
     meshcat = teleop.meshcat
     meshcat.AddButton("Stop session", "Escape")
+    current = teleop.scenario.assist.condition
+    switches = {f"Condition: {c}": c for c in CONDITIONS if c != current}
+    for name in switches:
+        meshcat.AddButton(name)
     announce(teleop, input_kind)
-    print("teleop-drake: Ctrl-C or the 'Stop session' button ends the session.", file=sys.stderr)
+    print(f"teleop-drake: condition {current}; Ctrl-C or the 'Stop session' button ends the "
+          "session, the 'Condition' buttons switch.", file=sys.stderr)
     simulator.set_target_realtime_rate(1.0)
     context = simulator.get_context()
-    while meshcat.GetButtonClicks("Stop session") == 0:
+    switch_to = None
+    while meshcat.GetButtonClicks("Stop session") == 0 and switch_to is None:
         if duration is not None and context.get_time() >= duration:
             break
         simulator.AdvanceTo(context.get_time() + 0.1)
+        switch_to = next((c for name, c in switches.items() if meshcat.GetButtonClicks(name)), None)
     rate = simulator.get_actual_realtime_rate()
-    print(f"teleop-drake: session ended at t={context.get_time():.1f} s "
-          f"(real-time rate {rate:.2f}).", file=sys.stderr)
-    return 0
+    print(f"teleop-drake: {'condition' if switch_to else 'session'} ended at "
+          f"t={context.get_time():.1f} s (real-time rate {rate:.2f}).", file=sys.stderr)
+    return switch_to
 
 
 if __name__ == "__main__":

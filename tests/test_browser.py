@@ -1,5 +1,6 @@
-"""End to end in a real browser: `teleop-drake run --input keyboard` draws the scene in Meshcat, and
-W pressed in the page drives the operator twist (seen in the --record log)."""
+"""End to end in a real browser: `teleop-drake run --input keyboard` draws the scene in Meshcat,
+W pressed in the page drives the operator twist (seen in the --record log), and the page's
+"Condition" buttons switch the assistance within the session."""
 
 import json
 import os
@@ -122,6 +123,20 @@ def test_keyboard_session_in_browser(tmp_path, chromium):
                 page.wait(0.2)
             assert forward, f"no twist[4] > 0 after pressing W; stderr:\n{''.join(stderr)}"
             assert forward[0]["t"] > before[-1]["t"]
+
+            # Meshcat's control panel has a button per other condition; clicking one rebuilds
+            # the diagram with the blocks where they lie.
+            click = """(() => { const b = [...document.querySelectorAll('*')].filter(
+                e => e.children.length === 0 && e.textContent.trim() === 'Condition: con');
+                if (!b.length) return false; b[0].click(); return true; })()"""
+            deadline = time.monotonic() + 10
+            while not page.evaluate(click) and time.monotonic() < deadline:
+                page.wait(0.5)
+            deadline = time.monotonic() + 60
+            while not any("condition con;" in line for line in stderr):
+                assert time.monotonic() < deadline, "".join(stderr)
+                page.wait(0.5)
+            assert any("switching to condition con" in line for line in stderr)
 
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=15) == 0, "".join(stderr)
