@@ -79,3 +79,21 @@ def test_in_con_it_grasps_by_itself_without_assist(scenario, settled_blocks_conf
     codes = [e["code"] for e in result.events]
     assert "pickt" in codes, codes
     assert "assist_on" not in codes  # there is nothing to engage in con
+
+
+def test_in_exp_it_completes_a_tower_on_configuration_1(scenario, settled_blocks_config1, tmp_path):
+    """The issue's acceptance test, and the suite's longest (about 155 simulated seconds): in the
+    dense clutter of configuration 1 two blocks have no ghost from above; the operator points at
+    their sides, nudges, comes back, and the pink tower stands at about 155 s with seed 1. The
+    trial ends at the tower (the task asks for the pink one only)."""
+    from teleop_drake.study.synthetic import make_synthetic_factory
+    from teleop_drake.study.trial import TrialSpec, run_trial
+
+    scenario.assist.device = "cpu"
+    spec = TrialSpec("exp", "1", trial="tower", task=TaskSpec(("pink",), 3), time_limit=175.0)
+    result = run_trial(scenario, spec, make_synthetic_factory(settled_blocks_config1, "exp",
+                                                              "intermediate", 1),
+                       tmp_path, blocks=settled_blocks_config1)
+    towers = [e for e in result.events if e["code"] == "tower"]
+    assert result.success and towers and towers[0]["color"] == "pink", \
+        [e for e in result.events if e["code"] not in ("suggestion", "snap")]

@@ -87,7 +87,8 @@ class PostureDiffIK(LeafSystem):
     Input ports: X_AE_desired (AbstractValue[RigidTransform]): the gripper goal in the world;
         q_nominal (7): the posture the null space is pulled toward.
     Output ports: joint_positions (7).
-    State (discrete): the commanded positions (7); the last solver status (1), logged on change.
+    State (discrete): the commanded positions (7); the last solver status (1); a warning is logged
+        when it starts or stops being "solution found".
     """
 
     def __init__(self, arm_plant: MultibodyPlant, period: float, q_nominal,
@@ -121,8 +122,11 @@ class PostureDiffIK(LeafSystem):
             self._plant, self._arm_context, X_WE_desired, self._frame_E, params)
         if result.status != DifferentialInverseKinematicsStatus.kNoSolutionFound:
             discrete_state.set_value(self._q, q + self._period * result.joint_velocities)
-        status = float(int(result.status))
-        if status != context.get_discrete_state(self._status)[0]:
+        # Logged when solving starts or stops succeeding, not on every flip between "stuck" and
+        # "no solution" (near a joint limit the two alternate every few steps).
+        ok = result.status == DifferentialInverseKinematicsStatus.kSolutionFound
+        was_ok = context.get_discrete_state(self._status)[0] == SOLUTION_FOUND
+        if ok != was_ok:
             logging.getLogger(__name__).warning(
                 "differential IK status became %s at t=%.3f s", result.status.name, context.get_time())
-        discrete_state.set_value(self._status, [status])
+        discrete_state.set_value(self._status, [SOLUTION_FOUND if ok else float(int(result.status))])

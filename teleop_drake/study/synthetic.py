@@ -317,7 +317,15 @@ class SyntheticOperator(LeafSystem):
         elif mind.phase == "point_grasp":  # exp: pointing at it, waiting for its ghost
             if self._ghost_on_block(seen, k) and elapsed > s.delay:
                 self._go(mind, "assist_grasp", t)
+            elif elapsed > s.patience and mind.attempts.get(k, 0) % 2 == 0:
+                self._go(mind, "point_side", t)  # nothing from above: try its most open side
             elif elapsed > s.patience:  # nothing offered there: nudge it, aim again, give up
+                self._fail(mind, t, seen)
+        elif mind.phase == "point_side":
+            mind.goal = self._side_pointing(seen, k)
+            if self._ghost_on_block(seen, k) and elapsed > 1.0:
+                self._go(mind, "assist_grasp", t)
+            elif elapsed > s.patience + 4.0:  # the way there, then waiting
                 self._fail(mind, t, seen)
         elif mind.phase == "assist_grasp":  # until the robot has stopped at the block
             mind.assist = True
@@ -415,6 +423,19 @@ class SyntheticOperator(LeafSystem):
             self._go(mind, "nudge_above", t)
         else:
             self._go(mind, "choose", t)
+
+    def _side_pointing(self, seen: Seen, k: int) -> RigidTransform:
+        """Pointing at block k's side that faces away from its nearest neighbour, from 20 cm out
+        and a little above (the approach tilted 30 degrees down), fingers closing horizontally."""
+        d = seen.p_WB[k, :2] - np.delete(seen.p_WB[:, :2], k, axis=0)
+        away = d[np.argmin(np.linalg.norm(d, axis=1))]
+        out = np.r_[away / max(np.linalg.norm(away), 1e-9), 0.0]
+        tilt = np.deg2rad(30)
+        z = -np.cos(tilt) * out + np.sin(tilt) * np.array([0.0, 0.0, -1.0])
+        y = np.cross([0.0, 0.0, 1.0], out)
+        R = np.column_stack([np.cross(y, z), y, z])
+        target = seen.p_WB[k] + out * self._sizes[k].min() / 2
+        return RigidTransform(RotationMatrix(R), target - 0.20 * z)
 
     def _plan_nudge(self, mind: Mind, seen: Seen) -> None:
         """Push the block away from its nearest neighbour: a finger leads (y_G along the push)."""
