@@ -105,6 +105,8 @@ def make_parser() -> argparse.ArgumentParser:
     study.add_argument("--plan", action="store_true", help="print the session plan and exit")
     study.add_argument("--port", type=int, default=None, help="Meshcat port")
     study.add_argument("--views", default="two", choices=("one", "two"), help="as for run")
+    study.add_argument("--no-questionnaires", action="store_true",
+                       help="skip the questionnaires after each condition and at the end")
     study.set_defaults(func=study_command)
 
     demo = commands.add_parser("demo", help="headless scripted demos")
@@ -428,6 +430,13 @@ def study_command(args) -> int:
         meshcat, wrist = start_views(load_scenario(args.scenario), args.port, args.views)
     from teleop_drake.diagram import make_blocks
 
+    answers = None
+    if meshcat is not None and not args.no_questionnaires:
+        from teleop_drake.study.questionnaire import AnswerStore
+
+        out.mkdir(parents=True, exist_ok=True)
+        answers = AnswerStore(out / f"p{args.participant}_questionnaires.arrows",
+                              {"participant": args.participant, "system_names": plan.system_names})
     for spec in plan.trials:
         path = out / spec.log_name()
         if path.exists():
@@ -465,7 +474,26 @@ def study_command(args) -> int:
         # The finished trial's diagram is cyclic garbage: collect it here, on the main thread, not
         # in whichever thread the collector next runs (Drake objects must die where they were made).
         gc.collect()
+        if answers is not None and spec.trial.endswith("-trial"):
+            ask(answers, args.participant, "after_condition", meshcat.port() + 3, name, spec.condition)
+    if answers is not None:
+        ask(answers, args.participant, "end_of_session", meshcat.port() + 3)
+        answers.close()
     return 0
+
+
+def ask(store, participant, stage: str, port: int, system_name: str = "", condition: str = ""):
+    """Serves a stage's questionnaire pages on localhost and waits until they are all submitted
+    (pages already submitted, e.g. before a crash, are skipped)."""
+    from teleop_drake.study.questionnaire import questionnaire_for
+    from teleop_drake.study.questionnaire_page import QuestionnaireServer
+
+    pages = questionnaire_for(stage, system_name, condition)
+    with QuestionnaireServer(store, participant, pages, port=port) as server:
+        if not server.wait_done(0):
+            print(f"teleop-drake: questionnaire at {server.url}: ask the participant to fill it in.",
+                  file=sys.stderr)
+            server.wait_done()
 
 
 def run_logged_trial(scenario, spec, factory, log_dir, views, blocks, choice) -> int:

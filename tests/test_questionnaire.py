@@ -212,3 +212,40 @@ def test_browser_fills_and_submits(tmp_path, chromium):
     assert answers.value(END_OF_SESSION, "", "EQ5") == "it felt direct"
     assert answers.submitted == {(AFTER_CONDITION, "imp", "tlx"), (END_OF_SESSION, "", "preferences")}
     assert answers.systems == {"imp": "System C"}
+
+
+def test_the_session_runner_waits_for_the_questionnaire_and_skips_it_once_done(tmp_path):
+    """`teleop-drake study` calls cli.ask after each condition: it serves the pages and returns
+    only when all are submitted; asked again (a resumed session), it returns at once."""
+    import socket
+    import threading
+    import time
+
+    from teleop_drake.cli import ask
+
+    with socket.socket() as s:
+        s.bind(("localhost", 0))
+        port = s.getsockname()[1]
+    store = AnswerStore(tmp_path / "answers.arrows", {"participant": 3})
+    done = threading.Event()
+    runner = threading.Thread(target=lambda: (ask(store, 3, AFTER_CONDITION, port, "System B",
+                                                  "con"), done.set()), daemon=True)
+    runner.start()
+    url = f"http://localhost:{port}/"
+    deadline = time.monotonic() + 10
+    while True:  # the server comes up in the runner's thread
+        try:
+            get(url)
+            break
+        except OSError:
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+    assert not done.is_set()
+    assert post(url + "submit", TLX_OK)[0] == 200  # the TLX page; then the open questions
+    assert post(url + "submit", {})[0] == 200
+    assert done.wait(5)
+    started = time.monotonic()
+    ask(store, 3, AFTER_CONDITION, port, "System B", "con")
+    assert time.monotonic() - started < 2
+    store.close()
+    assert load_answers(tmp_path / "answers.arrows").value(AFTER_CONDITION, "con", "Q1") == "2"
