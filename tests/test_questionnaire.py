@@ -249,3 +249,33 @@ def test_the_session_runner_waits_for_the_questionnaire_and_skips_it_once_done(t
     assert time.monotonic() - started < 2
     store.close()
     assert load_answers(tmp_path / "answers.arrows").value(AFTER_CONDITION, "con", "Q1") == "2"
+
+
+def test_metrics_of_a_session_directory_leave_the_answers_file_out(tmp_path):
+    from teleop_drake.study.metrics import metrics_for_logs
+    from teleop_drake.study.trial_log import TrialLogWriter, encode_events
+
+    with TrialLogWriter(tmp_path / "p3_1-trial_exp_c1.arrows", {"condition": "exp"}) as log:
+        log.append({"t": 0.05, "events": encode_events([{"t": 0.05, "code": "erair"}])})
+    store = AnswerStore(tmp_path / "p3_questionnaires.arrows", {"participant": 3})
+    store.close()
+    (row,) = metrics_for_logs([tmp_path])
+    assert row["condition"] == "exp" and row["pick_failures"] == 1
+
+
+def test_analyze_adds_the_questionnaires_to_the_report(tmp_path):
+    from teleop_drake.study.analysis import main
+    from teleop_drake.study.trial_log import TrialLogWriter, encode_events
+
+    for condition in ("con", "imp", "exp"):
+        with TrialLogWriter(tmp_path / f"p3_1-trial_{condition}_c1.arrows",
+                            {"condition": condition, "participant": "3"}) as log:
+            log.append({"t": 1.0, "events": encode_events([{"t": 0.5, "code": "erair"}])})
+    store = AnswerStore(tmp_path / "p3_questionnaires.arrows",
+                        {"participant": 3, "system_names": SYSTEMS})
+    for page in questionnaire_for(AFTER_CONDITION, "System A", "exp")[:1]:
+        store.save(3, page, TLX_OK, final=True)
+    store.close()
+    assert main([str(tmp_path), "--n-boot", "20"]) == 0
+    report = (tmp_path / "analysis" / "report.md").read_text()
+    assert "## Questionnaires" in report and "workload" in report

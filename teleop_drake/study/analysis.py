@@ -794,6 +794,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = Path(args.out) if args.out else base / "analysis"
     title = args.title or f"Study analysis: {source.resolve().name}"
     report = write_report(rows, out, title, command, args.n_boot, args.seed, args.include_warmups)
+    surveys = sorted(base.rglob("*_questionnaires.arrows")) if base.is_dir() else []
+    if surveys:  # a session study: the participants' answers join the report
+        from teleop_drake.study.questionnaire import load_answers
+        from teleop_drake.study.survey_analysis import survey_report
+
+        text = survey_report([load_answers(path) for path in surveys])
+        with open(report, "a") as f:
+            f.write(f"\n## Questionnaires\n\n{text}\n")
+        print(text)
     print(format_condition_table(condition_summary(rows, args.n_boot, args.seed, args.include_warmups)))
     print(f"wrote {report}, {out / COMPLETION_PNG} and {out / FAILURES_PNG}", file=sys.stderr)
     return 0

@@ -109,10 +109,13 @@ def _log_paths(paths: PathsLike) -> list[Path]:
 
 def metrics_for_logs(paths: PathsLike) -> list[dict[str, Any]]:
     """trial_metrics of each trial log (a directory stands for every ``*.arrows`` file under it,
-    sorted), with "file" and "truncated" added. The duration is the t of the log's last row."""
+    sorted, questionnaire answer files left out), with "file" and "truncated" added. The duration
+    is the t of the log's last row."""
     rows = []
     for path in _log_paths(paths):
         log = read_trial_log(path)
+        if str(log.metadata.get("format", "")).startswith("teleop_drake questionnaire"):
+            continue  # a session's questionnaire answers sit beside its trial logs
         times = log.column("t") if "t" in log.table.column_names else []
         duration = float(times[-1]) if len(times) else 0.0
         rows.append({"file": str(path), "truncated": log.truncated,

@@ -215,6 +215,9 @@ SCHEMA_FIELDS = [
 _EOS = b"\xff\xff\xff\xff\x00\x00\x00\x00"
 
 
+ANSWERS_FORMAT = "teleop_drake questionnaire answers 1"
+
+
 class AnswerStore:
     """Append answer rows to an Arrow IPC stream file, one record batch per `save` call, each
     handed to the OS at once (a killed process loses nothing written). An existing store file is
@@ -226,7 +229,8 @@ class AnswerStore:
 
     def __init__(self, path: str | os.PathLike[str], metadata: dict[str, Any] | None = None):
         self.path = Path(path)
-        self.metadata = dict(metadata or {})
+        # The format tag tells these files from trial logs (metrics skips them).
+        self.metadata = {"format": ANSWERS_FORMAT, **dict(metadata or {})}
         self._lock = threading.Lock()
         self._schema = pa.schema([pa.field(n, t) for n, t in SCHEMA_FIELDS],
                                  metadata={METADATA_KEY: json.dumps(self.metadata).encode()})
