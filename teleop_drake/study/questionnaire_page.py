@@ -13,8 +13,6 @@ Only system names ("System A/B/C") reach the browser, never condition names.
 from __future__ import annotations
 
 import html
-import http.server
-import json
 import threading
 
 from teleop_drake.study.questionnaire import (
@@ -27,6 +25,7 @@ from teleop_drake.study.questionnaire import (
     missing_codes,
     validate,
 )
+from teleop_drake.viz.local_page import LocalPage
 
 _SCRIPT = """
 const form = document.getElementById('q');
@@ -67,25 +66,22 @@ fieldset { margin: 1em 0; border: 1px solid #ccc; }
 """
 
 
-class QuestionnaireServer:
+class QuestionnaireServer(LocalPage):
     """Serve `pages` (see `questionnaire.session_pages`) one at a time, storing answers in
-    `store`. Resumes at the first page the store has not seen submitted. ThreadingHTTPServer on
-    a daemon thread between `start` and `stop` (or ``with``)."""
+    `store`. Resumes at the first page the store has not seen submitted. Served by `LocalPage`
+    between `start` and `stop` (or ``with``)."""
 
     def __init__(self, store: AnswerStore, participant, pages: list[Page], host: str = "localhost",
                  port: int = 0):
+        super().__init__(host, port, thread_name="questionnaire-page")
         self.store = store
         self.participant = participant
         self.pages = list(pages)
-        self.host = host
-        self._port = port
         self._lock = threading.Lock()
         self._done = threading.Event()
         self._index = self._first_open_page()
         if self._index >= len(self.pages):
             self._done.set()
-        self._server: http.server.ThreadingHTTPServer | None = None
-        self._thread: threading.Thread | None = None
 
     def _first_open_page(self) -> int:
         for i, page in enumerate(self.pages):
@@ -161,86 +157,9 @@ class QuestionnaireServer:
         parts.append("</form>")
         return _document(page.title, "\n".join(parts))
 
-    # -- server ---------------------------------------------------------------------------------
-
-    def start(self) -> QuestionnaireServer:
-        if self._server is not None:
-            return self
-        server_self = self
-
-        class Handler(http.server.BaseHTTPRequestHandler):
-            def do_GET(self):
-                path = self.path.split("?", 1)[0]
-                if path in ("/", "/index.html"):
-                    self._reply(200, "text/html; charset=utf-8", server_self.html().encode())
-                elif path == "/state":
-                    self._json(200, server_self.state())
-                else:
-                    self._reply(404, "text/plain; charset=utf-8", b"not found\n")
-
-            def do_POST(self):
-                path = self.path.split("?", 1)[0]
-                if path not in ("/save", "/submit"):
-                    self._reply(404, "text/plain; charset=utf-8", b"not found\n")
-                    return
-                try:
-                    length = int(self.headers.get("Content-Length") or 0)
-                    answers = json.loads(self.rfile.read(length) or b"{}")
-                    if not isinstance(answers, dict):
-                        raise ValueError("expected a JSON object")
-                except (ValueError, UnicodeDecodeError) as e:
-                    self._json(400, {"error": f"bad request: {e}"})
-                    return
-                action = server_self.save if path == "/save" else server_self.submit
-                self._json(*action(answers))
-
-            def _json(self, code: int, payload: dict):
-                self._reply(code, "application/json", json.dumps(payload).encode())
-
-            def _reply(self, code: int, content_type: str, body: bytes):
-                self.send_response(code)
-                self.send_header("Content-Type", content_type)
-                self.send_header("Content-Length", str(len(body)))
-                self.send_header("Cache-Control", "no-store")
-                self.end_headers()
-                self.wfile.write(body)
-
-            def log_message(self, format, *args):
-                pass
-
-        server = http.server.ThreadingHTTPServer((self.host, self._port), Handler)
-        server.daemon_threads = True
-        self._server = server
-        self._thread = threading.Thread(target=server.serve_forever, kwargs={"poll_interval": 0.1},
-                                        name="questionnaire-page", daemon=True)
-        self._thread.start()
-        return self
-
-    @property
-    def port(self) -> int:
-        if self._server is None:
-            raise RuntimeError("QuestionnaireServer is not started; call start() first")
-        return self._server.server_address[1]
-
-    @property
-    def url(self) -> str:
-        return f"http://{self.host}:{self.port}/"
-
-    def stop(self) -> None:
-        server, thread = self._server, self._thread
-        self._server = self._thread = None
-        if server is not None:
-            server.shutdown()
-            server.server_close()
-        if thread is not None:
-            thread.join(timeout=5)
-
-    def __enter__(self) -> QuestionnaireServer:
-        return self.start()
-
-    def __exit__(self, *exc) -> None:
-        self.stop()
-
+    def post(self, path: str, payload: dict) -> tuple[int, dict] | None:
+        routes = {"/save": self.save, "/submit": self.submit}
+        return routes[path](payload) if path in routes else None
 
 def _item_html(item, saved: str | None, options) -> str:
     code = html.escape(item.code)

@@ -20,7 +20,6 @@ work only while the Meshcat they were added to has it.
 from __future__ import annotations
 
 import html
-import http.server
 import json
 import threading
 
@@ -29,6 +28,7 @@ from pydrake.systems.framework import EventStatus, LeafSystem
 
 from teleop_drake.control.twist_integrator import WORKSPACE_VIEW, WRIST_VIEW
 from teleop_drake.viz.cameras import ViewCamera
+from teleop_drake.viz.local_page import LocalPage
 
 VIEWS = ("workspace", "wrist")
 VIEW_NAMES = {WORKSPACE_VIEW: "workspace", WRIST_VIEW: "wrist"}  # the view port's value -> name
@@ -103,29 +103,26 @@ _PAGE = """<!DOCTYPE html>
 """
 
 
-class TwoViewPage:
+class TwoViewPage(LocalPage):
     """A local web page composing two Meshcat pages: the foreground one fills the window, the
     other is an inset in the bottom-right corner, and a status line sits on top.
 
     ``GET /`` is the page, ``GET /state`` its JSON state, e.g.
     ``{"foreground": "workspace", "status": "7:00 left"}``, which the page polls every
-    `poll_ms`. Served by a ThreadingHTTPServer on a daemon thread between `start` and `stop`;
-    `set_foreground` and `set_status` may be called from any thread.
+    `poll_ms`. Served by `LocalPage` between `start` and `stop`; `set_foreground` and
+    `set_status` may be called from any thread.
     """
 
     def __init__(self, workspace_url: str, wrist_url: str, host: str = "localhost",
                  port: int = 0, *, foreground: str = "workspace", status: str = "",
                  poll_ms: int = 100):
+        super().__init__(host, port, thread_name="two-view-page")
         self.workspace_url = workspace_url
         self.wrist_url = wrist_url
-        self.host = host
-        self._port = port
         self._poll_ms = int(poll_ms)
         self._lock = threading.Lock()
         self._foreground = _check_view(foreground)
         self._status = str(status)
-        self._server: http.server.ThreadingHTTPServer | None = None
-        self._thread: threading.Thread | None = None
 
     # -- state ------------------------------------------------------------------------------
 
@@ -154,70 +151,6 @@ class TwoViewPage:
         """What ``/state`` answers now."""
         with self._lock:
             return {"foreground": self._foreground, "status": self._status}
-
-    # -- server -----------------------------------------------------------------------------
-
-    def start(self) -> TwoViewPage:
-        """Start serving (on `port`, or a free one for port 0); returns self."""
-        if self._server is not None:
-            return self
-        page = self
-
-        class Handler(http.server.BaseHTTPRequestHandler):
-            def do_GET(self):
-                path = self.path.split("?", 1)[0]
-                if path in ("/", "/index.html"):
-                    self._reply(200, "text/html; charset=utf-8", page.html().encode())
-                elif path == "/state":
-                    self._reply(200, "application/json", json.dumps(page.state()).encode())
-                else:
-                    self._reply(404, "text/plain; charset=utf-8", b"not found\n")
-
-            def _reply(self, code: int, content_type: str, body: bytes):
-                self.send_response(code)
-                self.send_header("Content-Type", content_type)
-                self.send_header("Content-Length", str(len(body)))
-                self.send_header("Cache-Control", "no-store")  # /state must never be stale
-                self.end_headers()
-                self.wfile.write(body)
-
-            def log_message(self, format, *args):  # ten polls a second: keep stderr quiet
-                pass
-
-        server = http.server.ThreadingHTTPServer((self.host, self._port), Handler)
-        server.daemon_threads = True  # a browser's open connections never block exit
-        self._server = server
-        self._thread = threading.Thread(target=server.serve_forever, kwargs={"poll_interval": 0.1},
-                                        name="two-view-page", daemon=True)
-        self._thread.start()
-        return self
-
-    @property
-    def port(self) -> int:
-        if self._server is None:
-            raise RuntimeError("TwoViewPage is not started; call start() first")
-        return self._server.server_address[1]
-
-    @property
-    def url(self) -> str:
-        """The page's address (once started)."""
-        return f"http://{self.host}:{self.port}/"
-
-    def stop(self) -> None:
-        """Stop serving (the page in a browser keeps its last state and says so)."""
-        server, thread = self._server, self._thread
-        self._server = self._thread = None
-        if server is not None:
-            server.shutdown()
-            server.server_close()
-        if thread is not None:
-            thread.join(timeout=5)
-
-    def __enter__(self) -> TwoViewPage:
-        return self.start()
-
-    def __exit__(self, *exc) -> None:
-        self.stop()
 
     def html(self) -> str:
         """The page itself, with the current state baked in for its first paint."""
