@@ -17,6 +17,7 @@ from teleop_drake.assist.grasp import GraspPlanner
 from teleop_drake.diagram import make_collision_filter, workspace_view_rotation
 from teleop_drake.inputs.scripted import Waypoint, waypoint_script
 from teleop_drake.scenario import Scenario
+from teleop_drake.study.synthetic import block_top
 
 HOVER = 0.25  # m above a block's top while pointing at it
 R_WG_DOWN = RotationMatrix.MakeZRotation(0.3) @ RotationMatrix(np.diag([1.0, -1.0, -1.0]))
@@ -24,9 +25,9 @@ START = np.array([0.44, 0.0, 0.38])  # near the gripper's start position
 
 
 def block_tops(blocks) -> np.ndarray:
-    """The centre of each block's top face (world z up)."""
-    return np.array([b.X_WB.translation() + [0, 0, (np.abs(b.X_WB.rotation().matrix())
-                                                   @ b.size)[2] / 2] for b in blocks])
+    """The centre of each block's top face (world z up), at the blocks' start poses."""
+    return np.array([block_top(b.X_WB.translation(), b.X_WB.rotation().matrix(), b.size)
+                     for b in blocks])
 
 
 def top_grasps(scenario: Scenario, blocks, colors=("blue", "pink")) -> dict[int, RigidTransform]:

@@ -139,9 +139,21 @@ def nearest_yaw(target: float, current: float, period: float = np.pi / 2) -> flo
     return current + (target - current + period / 2) % period - period / 2
 
 
+def nearest_neighbour_offset(p_WB: np.ndarray, k: int) -> np.ndarray:
+    """Block k's horizontal offset (x, y) from the nearest other block."""
+    d = p_WB[k, :2] - np.delete(p_WB[:, :2], k, axis=0)
+    return d[np.argmin(np.linalg.norm(d, axis=1))]
+
+
 def isolation(p_WB: np.ndarray, k: int) -> float:
-    others = np.delete(p_WB[:, :2], k, axis=0)
-    return float(np.min(np.linalg.norm(others - p_WB[k, :2], axis=1)))
+    """How far block k is from its nearest neighbour, horizontally."""
+    return float(np.linalg.norm(nearest_neighbour_offset(p_WB, k)))
+
+
+def away_from_neighbour(p_WB: np.ndarray, k: int) -> np.ndarray:
+    """The horizontal unit vector (3,) from block k's nearest neighbour toward block k."""
+    away = nearest_neighbour_offset(p_WB, k)
+    return np.r_[away / max(np.linalg.norm(away), 1e-9), 0.0]
 
 
 class SyntheticOperator(LeafSystem):
@@ -427,9 +439,7 @@ class SyntheticOperator(LeafSystem):
     def _side_pointing(self, seen: Seen, k: int) -> RigidTransform:
         """Pointing at block k's side that faces away from its nearest neighbour, from 20 cm out
         and a little above (the approach tilted 30 degrees down), fingers closing horizontally."""
-        d = seen.p_WB[k, :2] - np.delete(seen.p_WB[:, :2], k, axis=0)
-        away = d[np.argmin(np.linalg.norm(d, axis=1))]
-        out = np.r_[away / max(np.linalg.norm(away), 1e-9), 0.0]
+        out = away_from_neighbour(seen.p_WB, k)
         tilt = np.deg2rad(30)
         z = -np.cos(tilt) * out + np.sin(tilt) * np.array([0.0, 0.0, -1.0])
         y = np.cross([0.0, 0.0, 1.0], out)
@@ -440,9 +450,7 @@ class SyntheticOperator(LeafSystem):
     def _plan_nudge(self, mind: Mind, seen: Seen) -> None:
         """Push the block away from its nearest neighbour: a finger leads (y_G along the push)."""
         k = mind.block
-        d = seen.p_WB[k, :2] - np.delete(seen.p_WB[:, :2], k, axis=0)
-        away = d[np.argmin(np.linalg.norm(d, axis=1))]
-        direction = np.r_[away / max(np.linalg.norm(away), 1e-9), 0.0]
+        direction = away_from_neighbour(seen.p_WB, k)
         reach = self._sizes[k].max() / 2 + OPEN_FINGER + 0.015
         mind.push = (seen.p_WB[k] - reach * direction, direction)
 
