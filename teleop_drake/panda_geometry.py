@@ -8,3 +8,10 @@ HAND_BOX_SIZE = (0.063, 0.204, 0.066)  # in the hand frame, z from 0 to 0.066
 P_HAND_BOX = (0.0, -0.0018, 0.033)
 FINGER_BOX_SIZE = (0.021, 0.022, 0.054)  # behind the pad: y from 0.0045 to 0.0265, z 0 to 0.054
 P_FINGER_BOX = (0.0, 0.0155, 0.027)
+
+# A block counts as held when the fingers, commanded closed, stopped on something (neither shut
+# nor open: between these openings, m per finger) and the block's centre lies between the pads
+# (within these |x|, |y|, |z| of the gripper frame G). Shared by the assistance and the study's
+# event detector, so both call the same block "held".
+HELD_OPENING = (0.004, 0.039)
+PAD_REGION = (0.03, 0.06, 0.07)

@@ -11,11 +11,7 @@ from teleop_drake.assist.collision.types import Boxes
 from teleop_drake.assist.grasp import NO_SUGGESTION, TABLE_ID, GraspPlanner, Suggestion
 from teleop_drake.assist.implicit import ImplicitPlanner
 from teleop_drake.assist.place import Held, PlacementPlanner, support_facet
-
-# A block counts as held when the fingers, commanded closed, stopped on something (neither shut
-# nor open) and the block's centre lies between the pads.
-HELD_OPENING = (0.004, 0.039)  # m per finger
-PAD_REGION = np.array([0.03, 0.06, 0.07])  # |x|, |y|, |z| of the block centre in G
+from teleop_drake.panda_geometry import HELD_OPENING, PAD_REGION
 
 
 class Assistance(LeafSystem):

@@ -22,11 +22,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from teleop_drake.assist.collision.reference import obbs_within
+from teleop_drake.panda_geometry import HELD_OPENING, PAD_REGION
 
-# Fingers commanded closed count as holding a block when they stopped between these openings (m
-# per finger) and a block's centre is between the pads; below the lower one they shut on air.
-HELD_OPENING = (0.004, 0.039)
-PAD_REGION = np.array([0.03, 0.06, 0.07])  # |x|, |y|, |z| of the block centre in G
+# Held: see panda_geometry.HELD_OPENING and PAD_REGION; below the lower opening the fingers
+# shut on air.
 LIFT = 0.01  # m above its height at the grasp: the pick succeeded
 REST_SPEED = 0.01  # m/s: a block slower than this is at rest
 STACK_GAP = 0.006  # m between a block's bottom and a support's top for "resting on it"
