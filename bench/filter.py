@@ -32,7 +32,8 @@ import filter_stage  # noqa: E402
 
 from teleop_drake.assist.candidates import PatternConfig, apply_pattern  # noqa: E402
 from teleop_drake.assist.collision.types import CandidatePoses  # noqa: E402
-from teleop_drake.assist.grasp import NO_SUGGESTION, GraspConfig, GraspPlanner  # noqa: E402
+from teleop_drake.assist.grasp import GraspConfig, GraspPlanner
+from teleop_drake.messages import NO_SUGGESTION
 
 # Patterns for the update stage, about 10^3.85 ... 10^6 candidates (the default is the paper's).
 UPDATE_PATTERNS = {
@@ -143,7 +144,8 @@ def run_place_benchmarks(devices, bench_scene, reach=None):
     and block together, support check, snap, and with `reach` the IK checks) for a cube held
     in the gripper above each anchor, pointing down at it."""
     from teleop_drake.assist.collision.types import Boxes
-    from teleop_drake.assist.place import Held, PlacementPlanner
+    from teleop_drake.assist.place import PlacementPlanner
+    from teleop_drake.messages import Held
 
     scene = bench_scene.boxes
     # The held cube: an extra box far above the table (the planner ignores it by id).
@@ -177,7 +179,7 @@ def run_implicit_benchmarks(devices, bench_scene, reach=None):
     empty-handed and holding a cube (placements)."""
     from teleop_drake.assist.collision.types import Boxes
     from teleop_drake.assist.implicit import ImplicitPlanner
-    from teleop_drake.assist.place import Held
+    from teleop_drake.messages import Held
 
     base = bench_scene.boxes
     held_box = len(base)  # a held cube, an extra box the planner ignores by id

@@ -102,8 +102,8 @@ def default_scene(npz: str | None = None) -> BenchScene:
         data = np.load(npz)
         boxes = Boxes(data["centers"], data["rotations"], data["half_extents"], data["ids"])
         return BenchScene(boxes, list(zip(data["anchor_R"], data["anchor_p"])), list(data["colors"]))
+    from teleop_drake.clutter import clutter_seed, generate_blocks
     from teleop_drake.scenario import Scenario
-    from teleop_drake.scene import clutter_seed, generate_blocks
 
     s = Scenario()
     blocks = generate_blocks(s.clutter, clutter_seed(s.clutter, "1"))

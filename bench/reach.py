@@ -115,7 +115,7 @@ def main(argv=None):
         solutions_tested=float(np.mean([len(ch.solutions(R, p, q0)) for R, p in blocked])))
 
     # FK of one configuration (10 link frames): ours against Drake's.
-    from teleop_drake.control.diff_ik import make_arm_plant
+    from teleop_drake.robot.panda import make_arm_plant
 
     plant = make_arm_plant()
     context = plant.CreateDefaultContext()

@@ -9,14 +9,14 @@ headless with Meshcat, and headless Chromium takes the picture (Debian's chromiu
 import sys
 from pathlib import Path
 
+import browser
 import numpy as np
 from pydrake.geometry import Meshcat, MeshcatParams
 from pydrake.math import RigidTransform, RotationMatrix
 
 from teleop_drake.diagram import build_teleop, make_blocks, workspace_view_rotation
-from teleop_drake.inputs.scripted import ScriptedSource, Waypoint, waypoint_script
+from teleop_drake.operators.scripted import ScriptedSource, Waypoint, waypoint_script
 from teleop_drake.scenario import load_scenario
-from teleop_drake.viz import browser
 
 OUT = Path(__file__).resolve().parent.parent / "docs" / "screenshot_ghost.png"
 

@@ -20,7 +20,8 @@ class UsageError(RuntimeError):
     """A problem the user can fix; printed as one line, exit status 2."""
 
 
-DELEGATED = {"simstudy": "teleop_drake.study.simstudy", "analyze": "teleop_drake.study.analysis"}
+DELEGATED = {"simstudy": "teleop_drake.study.runtime.simstudy",
+             "analyze": "teleop_drake.study.analysis.report"}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -183,12 +184,12 @@ class InputChoice:
 
 
 def choose_input(spec: str, headless: bool) -> InputChoice:
-    from teleop_drake.inputs.spacemouse import SpaceMouseUnavailableError, open_spacemouse
+    from teleop_drake.operators.spacemouse import SpaceMouseUnavailableError, open_spacemouse
 
     if spec.startswith("replay:"):
         return InputChoice("replay", replay_path=spec.split(":", 1)[1])
     if spec == "synthetic" or spec.startswith("synthetic:"):
-        from teleop_drake.study.synthetic import SKILLS
+        from teleop_drake.operators.synthetic import SKILLS
 
         skill = spec.split(":", 1)[1] if ":" in spec else "intermediate"
         if skill not in SKILLS:
@@ -223,10 +224,10 @@ def choose_input(spec: str, headless: bool) -> InputChoice:
 def make_source_factory(choice: InputChoice, blocks=None):
     """The operator source for `choice`; `scripted:stack` and `synthetic` work from `blocks` (the
     settled clutter) and the scenario's condition."""
-    from teleop_drake.inputs.keyboard import KeyboardSource
-    from teleop_drake.inputs.replay import OperatorLogError, ReplaySource
-    from teleop_drake.inputs.scripted import ScriptedSource, demo_script
-    from teleop_drake.inputs.spacemouse import SpaceMouseReader, SpaceMouseSource
+    from teleop_drake.operators.keyboard import KeyboardSource
+    from teleop_drake.operators.replay import OperatorLogError, ReplaySource
+    from teleop_drake.operators.scripted import ScriptedSource, demo_script
+    from teleop_drake.operators.spacemouse import SpaceMouseReader, SpaceMouseSource
 
     if choice.kind == "replay":  # load now, so a bad file fails before anything is built
         try:
@@ -240,12 +241,12 @@ def make_source_factory(choice: InputChoice, blocks=None):
         if choice.kind == "scripted":
             return ScriptedSource(demo_script, period)
         if choice.kind == "synthetic":
-            from teleop_drake.study.synthetic import make_synthetic_factory
+            from teleop_drake.operators.synthetic import make_synthetic_factory
 
             return make_synthetic_factory(blocks, scenario.assist.condition, choice.skill)(
                 scenario, meshcat)
         if choice.kind == "scripted:stack":
-            from teleop_drake.study.scripted_stack import stack_script
+            from teleop_drake.operators.scripted_stack import stack_script
 
             script, _ = stack_script(scenario, blocks, scenario.assist.condition)
             return ScriptedSource(script, period, closed_loop=True)
@@ -301,7 +302,7 @@ def run_command(args) -> int:
     if not args.headless:
         meshcat, wrist = start_views(scenario, args.port, args.views)
     if args.log_dir is not None:
-        from teleop_drake.study.trial import TrialSpec
+        from teleop_drake.study.runtime.trial import TrialSpec
 
         spec = TrialSpec(scenario.assist.condition, args.config, args.seed, str(args.participant),
                          trial="run", time_limit=args.duration or 420.0)
@@ -348,7 +349,7 @@ def run_command(args) -> int:
 
 def current_blocks(teleop, simulator):
     """The blocks at their poses in the simulation now."""
-    from teleop_drake.scene import BlockSpec
+    from teleop_drake.clutter import BlockSpec
 
     plant = teleop.plant
     context = plant.GetMyContextFromRoot(simulator.get_context())
@@ -359,8 +360,8 @@ def current_blocks(teleop, simulator):
 def metrics_command(args) -> int:
     from pathlib import Path
 
-    from teleop_drake.study.metrics import format_metrics_table, metrics_for_logs, write_metrics_csv
-    from teleop_drake.study.trial_log import TrialLogError
+    from teleop_drake.study.data.metrics import format_metrics_table, metrics_for_logs, write_metrics_csv
+    from teleop_drake.study.data.trial_log import TrialLogError
 
     for path in args.logs:
         if not Path(path).exists():
@@ -382,8 +383,8 @@ def metrics_command(args) -> int:
 def replay_command(args) -> int:
     from pathlib import Path
 
-    from teleop_drake.study.replay import Replay
-    from teleop_drake.study.trial_log import TrialLogError, read_trial_log
+    from teleop_drake.study.data.replay import Replay
+    from teleop_drake.study.data.trial_log import TrialLogError, read_trial_log
 
     if args.stride is not None and args.stride < 1:
         raise UsageError("--stride must be at least 1.")
@@ -412,9 +413,9 @@ def replay_command(args) -> int:
 def study_command(args) -> int:
     from pathlib import Path
 
-    from teleop_drake.study.session import session_plan
-    from teleop_drake.study.trial import run_trial
-    from teleop_drake.study.trial_log import TrialLogError, read_trial_log
+    from teleop_drake.study.data.trial_log import TrialLogError, read_trial_log
+    from teleop_drake.study.runtime.session import session_plan
+    from teleop_drake.study.runtime.trial import run_trial
 
     try:
         plan = session_plan(args.participant, args.warmup_time, args.trial_time)
@@ -432,7 +433,7 @@ def study_command(args) -> int:
 
     answers = None
     if meshcat is not None and not args.no_questionnaires:
-        from teleop_drake.study.questionnaire import AnswerStore
+        from teleop_drake.study.questionnaires.items import AnswerStore
 
         out.mkdir(parents=True, exist_ok=True)
         answers = AnswerStore(out / f"p{args.participant}_questionnaires.arrows",
@@ -485,8 +486,8 @@ def study_command(args) -> int:
 def ask(store, participant, stage: str, port: int, system_name: str = "", condition: str = ""):
     """Serves a stage's questionnaire pages on localhost and waits until they are all submitted
     (pages already submitted, e.g. before a crash, are skipped)."""
-    from teleop_drake.study.questionnaire import questionnaire_for
-    from teleop_drake.study.questionnaire_page import QuestionnaireServer
+    from teleop_drake.study.questionnaires.items import questionnaire_for
+    from teleop_drake.study.questionnaires.page import QuestionnaireServer
 
     pages = questionnaire_for(stage, system_name, condition)
     with QuestionnaireServer(store, participant, pages, port=port) as server:
@@ -498,7 +499,7 @@ def ask(store, participant, stage: str, port: int, system_name: str = "", condit
 
 def run_logged_trial(scenario, spec, factory, log_dir, views, blocks, choice) -> int:
     """One study trial; prints where its log is and how it ended."""
-    from teleop_drake.study.trial import run_trial
+    from teleop_drake.study.runtime.trial import run_trial
 
     meshcat = views[0]
     stop = None

@@ -11,9 +11,9 @@ import numpy as np
 from pydrake.math import RigidTransform
 
 from teleop_drake.diagram import build_teleop, make_blocks, workspace_view_rotation
-from teleop_drake.inputs.scripted import ScriptedSource, Waypoint, waypoint_script
+from teleop_drake.operators.scripted import ScriptedSource, Waypoint, waypoint_script
+from teleop_drake.operators.scripted_stack import HOVER, R_WG_DOWN, START, block_tops, top_grasps
 from teleop_drake.scenario import Scenario
-from teleop_drake.study.scripted_stack import HOVER, R_WG_DOWN, START, block_tops, top_grasps
 
 
 @dataclass

@@ -18,8 +18,6 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import (
     ConstantVectorSource,
-    Demultiplexer,
-    StateInterpolatorWithDiscreteDerivative,
 )
 
 from teleop_drake.assist.grasp import GraspPlanner
@@ -27,27 +25,19 @@ from teleop_drake.assist.implicit import ImplicitPlanner
 from teleop_drake.assist.place import PlacementPlanner
 from teleop_drake.assist.reach import ReachabilityChecker
 from teleop_drake.assist.system import Assistance
+from teleop_drake.clutter import BlockSpec, clutter_seed, generate_blocks, settle_blocks
 from teleop_drake.control.assist_driver import AssistDriver
-from teleop_drake.control.diff_ik import PostureDiffIK, make_arm_plant
-from teleop_drake.control.gripper import GripperCommand, GripperPoseSensor, PandaDesiredState
+from teleop_drake.control.diff_ik import PostureDiffIK
+from teleop_drake.control.gripper import GripperCommand
 from teleop_drake.control.se3_filter import SE3LowPassFilter
-from teleop_drake.control.twist_integrator import (
-    WORKSPACE_VIEW,
-    WRIST_VIEW,
-    TwistIntegrator,
-    workspace_device_rotation,
-)
-from teleop_drake.inputs.base import OperatorSource
+from teleop_drake.control.twist_integrator import TwistIntegrator
+from teleop_drake.messages import WORKSPACE_VIEW, WRIST_VIEW
+from teleop_drake.operators.base import OperatorSource, scene_inputs
+from teleop_drake.robot.model import GRIPPER_FRAME
+from teleop_drake.robot.panda import make_arm_plant
 from teleop_drake.scenario import Scenario
-from teleop_drake.scene import (
-    GRIPPER_FRAME,
-    BlockSpec,
-    Scene,
-    add_scene,
-    clutter_seed,
-    generate_blocks,
-    settle_blocks,
-)
+from teleop_drake.se3 import workspace_device_rotation
+from teleop_drake.station import Scene, Station, add_station
 from teleop_drake.viz.cameras import ViewCamera
 from teleop_drake.viz.ghosts import AssistanceVisualizer
 from teleop_drake.viz.two_view import TwoViewPage, add_two_views
@@ -65,7 +55,7 @@ class Teleop:
 
     diagram: Diagram
     scenario: Scenario
-    scene: Scene
+    station: Station
     source: OperatorSource
     integrator: TwistIntegrator
     pose_filter: SE3LowPassFilter
@@ -75,6 +65,10 @@ class Teleop:
     q0: np.ndarray
     assistance: Assistance | None = None
     page: TwoViewPage | None = None  # the two-view page, when there are two Meshcats
+
+    @property
+    def scene(self) -> Scene:
+        return self.station.scene
 
     @property
     def plant(self):
@@ -89,19 +83,14 @@ class Teleop:
         return simulator
 
     def reset(self, root_context):
-        plant_context = self.plant.GetMyMutableContextFromRoot(root_context)
-        open_width = self.scenario.robot.finger_open
-        self.plant.SetPositions(plant_context, self.scene.panda, [*self.q0, open_width, open_width])
-        X_WG = self.plant.CalcRelativeTransform(
-            plant_context, self.plant.world_frame(), self.scene.gripper_frame
-        )
+        """Puts the arm at its start posture, with the goal, filter and IK agreeing with it. The
+        rest of the state (blocks, gripper, operator, assistance, study) keeps its values: reset
+        the whole context first (`diagram.SetDefaultContext`) to start a run afresh."""
+        self.station.set_arm_positions(root_context, self.q0)
+        X_WG = self.X_WG(root_context)
         self.integrator.set_goal(self.integrator.GetMyMutableContextFromRoot(root_context), X_WG)
         self.pose_filter.set_pose(self.pose_filter.GetMyMutableContextFromRoot(root_context), X_WG)
         self.diff_ik.SetPositions(self.diff_ik.GetMyMutableContextFromRoot(root_context), self.q0)
-        interpolator = self.diagram.GetSubsystemByName("arm_state_interpolator")
-        interpolator.set_initial_position(
-            interpolator.GetMyMutableContextFromRoot(root_context), self.q0
-        )
 
     def X_WG(self, root_context):
         plant_context = self.plant.GetMyContextFromRoot(root_context)
@@ -139,8 +128,8 @@ def build_teleop(
     connect to (see `Observer`) before the diagram is built: that is how trial recorders and
     monitors join without this function knowing them."""
     builder = DiagramBuilder()
-    scene = add_scene(builder, scenario, blocks)
-    plant = scene.plant
+    station = add_station(builder, scenario, blocks)
+    scene = station.scene
     control = scenario.control
     q0 = np.array(scenario.robot.q0)
 
@@ -176,62 +165,48 @@ def build_teleop(
     diff_ik = builder.AddNamedSystem(
         "diff_ik", PostureDiffIK(arm_plant, control.period, q0, control.joint_centering_gain)
     )
-    interpolator = builder.AddNamedSystem(
-        "arm_state_interpolator",
-        StateInterpolatorWithDiscreteDerivative(7, control.period, suppress_initial_transient=True),
-    )
     gripper = builder.AddNamedSystem(
         "gripper",
         GripperCommand(control.period, scenario.robot.finger_open, scenario.robot.finger_speed),
     )
-    desired = builder.AddNamedSystem("panda_desired_state", PandaDesiredState())
-    sensor = builder.AddNamedSystem(
-        "gripper_pose_sensor", GripperPoseSensor(plant, scene.gripper_frame)
-    )
+    S = station.diagram
 
     builder.Connect(source.GetOutputPort("twist"), integrator.GetInputPort("twist"))
     builder.Connect(source.GetOutputPort("buttons"), integrator.GetInputPort("buttons"))
     builder.Connect(source.GetOutputPort("buttons"), gripper.GetInputPort("buttons"))
-    builder.Connect(plant.get_body_poses_output_port(), sensor.GetInputPort("body_poses"))
-    builder.Connect(sensor.GetOutputPort("X_WG"), integrator.GetInputPort("X_WG_measured"))
-    if source.HasInputPort("X_WG"):  # a closed-loop scripted operator watches the gripper
-        builder.Connect(sensor.GetOutputPort("X_WG"), source.GetInputPort("X_WG"))
-    if hasattr(source, "bind_scene"):  # the synthetic operator also watches the blocks
-        source.bind_scene(scene)
-        builder.Connect(plant.get_body_poses_output_port(), source.GetInputPort("body_poses"))
-        builder.Connect(gripper.GetOutputPort("closed"), source.GetInputPort("gripper_closed"))
+    builder.Connect(S.GetOutputPort("X_WG"), integrator.GetInputPort("X_WG_measured"))
+    for name, port in scene_inputs(source).items():  # what a closed-loop operator watches
+        if name == "suggestion":
+            continue  # connected with the assistance below, when there is one
+        upstream = gripper.GetOutputPort("closed") if name == "gripper_closed" else S.GetOutputPort(name)
+        builder.Connect(upstream, port)
     builder.Connect(integrator.GetOutputPort("X_WG_goal"), pose_filter.GetInputPort("X_in"))
     builder.Connect(pose_filter.GetOutputPort("X_out"), diff_ik.GetInputPort("X_AE_desired"))
-    builder.Connect(diff_ik.GetOutputPort("joint_positions"), interpolator.get_input_port())
-    builder.Connect(interpolator.get_output_port(), desired.GetInputPort("arm_desired_state"))
-    builder.Connect(
-        gripper.GetOutputPort("finger_desired_state"), desired.GetInputPort("finger_desired_state")
-    )
-    builder.Connect(
-        desired.GetOutputPort("desired_state"), plant.get_desired_state_input_port(scene.panda)
-    )
+    builder.Connect(diff_ik.GetOutputPort("joint_positions"), S.GetInputPort("arm_position"))
+    builder.Connect(gripper.GetOutputPort("finger_desired_state"),
+                    S.GetInputPort("finger_desired_state"))
 
     ports = {
         "twist": source.GetOutputPort("twist"),
         "buttons": source.GetOutputPort("buttons"),
         "X_WG_goal": integrator.GetOutputPort("X_WG_goal"),
         "X_WG_filtered": pose_filter.GetOutputPort("X_out"),
-        "X_WG": sensor.GetOutputPort("X_WG"),
-        "panda_state": plant.get_state_output_port(scene.panda),
+        "X_WG": S.GetOutputPort("X_WG"),
+        "panda_state": S.GetOutputPort("panda_state"),
         "q_cmd": diff_ik.GetOutputPort("joint_positions"),
-        "body_poses": plant.get_body_poses_output_port(),
-        "body_velocities": plant.get_body_spatial_velocities_output_port(),
+        "body_poses": S.GetOutputPort("body_poses"),
+        "body_velocities": S.GetOutputPort("body_spatial_velocities"),
         "gripper_closed": gripper.GetOutputPort("closed"),
         "view": integrator.GetOutputPort("view"),
     }
     assistance = None
     if scenario.assist.condition in ("exp", "imp"):
-        assistance, driver = _add_assistance(builder, scenario, scene, source, integrator, gripper,
-                                             sensor, meshcats)
+        assistance, driver = _add_assistance(builder, scenario, station, source, integrator,
+                                             gripper, meshcats)
         builder.Connect(driver.GetOutputPort("q_nominal"), diff_ik.GetInputPort("q_nominal"))
         ports["suggestion"] = assistance.GetOutputPort("suggestion")
         ports["assist_engaged"] = driver.GetOutputPort("assist_engaged")
-        if source.HasInputPort("suggestion"):  # the synthetic operator looks at the ghost
+        if "suggestion" in scene_inputs(source):  # the synthetic operator looks at the ghost
             builder.Connect(ports["suggestion"], source.GetInputPort("suggestion"))
     else:
         home = builder.AddNamedSystem("home_posture", ConstantVectorSource(q0))
@@ -241,12 +216,12 @@ def build_teleop(
         params = MeshcatVisualizerParams(
             role=Role.kIllustration, publish_period=scenario.meshcat.publish_period
         )
-        MeshcatVisualizer.AddToBuilder(builder, scene.scene_graph, meshcat, params)
+        MeshcatVisualizer.AddToBuilder(builder, S.GetOutputPort("query_object"), meshcat, params)
     page = None
     if meshcat is not None and wrist_meshcat is not None:
         m = scenario.meshcat
-        page = add_two_views(builder, scene.scene_graph, meshcat, wrist_meshcat,
-                             integrator.GetOutputPort("view"), sensor.GetOutputPort("X_WG"),
+        page = add_two_views(builder, S.GetOutputPort("query_object"), meshcat, wrist_meshcat,
+                             integrator.GetOutputPort("view"), S.GetOutputPort("X_WG"),
                              m.publish_period, m.workspace_camera_position, m.workspace_camera_target,
                              host=m.host, port=wrist_meshcat.port() + 1)  # stays put across trials
     elif meshcat is not None:
@@ -260,10 +235,10 @@ def build_teleop(
             ),
         )
         builder.Connect(integrator.GetOutputPort("view"), camera.GetInputPort("view"))
-        builder.Connect(sensor.GetOutputPort("X_WG"), camera.GetInputPort("X_WG"))
+        builder.Connect(S.GetOutputPort("X_WG"), camera.GetInputPort("X_WG"))
 
     if record_path is not None:
-        from teleop_drake.inputs.replay import OperatorRecorder
+        from teleop_drake.operators.replay import OperatorRecorder
 
         recorder = builder.AddNamedSystem(
             "operator_recorder",
@@ -278,14 +253,9 @@ def build_teleop(
     diagram = builder.Build()
     diagram.set_name("teleop")
     return Teleop(
-        diagram, scenario, scene, source, integrator, pose_filter, diff_ik, gripper, meshcat, q0,
+        diagram, scenario, station, source, integrator, pose_filter, diff_ik, gripper, meshcat, q0,
         assistance, page,
     )
-
-
-def finger_body_indices(scene: Scene) -> list:
-    return [scene.plant.GetBodyByName(name, scene.panda).index()
-            for name in ("panda_leftfinger", "panda_rightfinger")]
 
 
 def make_collision_filter(device: str):
@@ -295,15 +265,15 @@ def make_collision_filter(device: str):
     return WarpCollisionFilter(None if device == "auto" else device)
 
 
-def _add_assistance(builder, scenario, scene, source, integrator, gripper, sensor, meshcats):
+def _add_assistance(builder, scenario, station, source, integrator, gripper, meshcats):
     """Assistance -> AssistDriver -> TwistIntegrator, and the ghost in Meshcat. In exp the
     Assistance points (ray, anchor, candidates, filter, snap; the ray is drawn too); in imp it
     infers the goal from the motion, so it also watches the operator's input. Returns (assistance,
     driver)."""
     a = scenario.assist
     collision_filter = make_collision_filter(a.device)
-    plant = scene.plant
-    fingers = finger_body_indices(scene)
+    scene, S = station.scene, station.diagram
+    fingers = scene.finger_body_indices()
     reach = ReachabilityChecker(q_nominal=scenario.robot.q0) if a.check_reachability else None
     if a.condition == "imp":
         planners = (None, None)
@@ -324,15 +294,13 @@ def _add_assistance(builder, scenario, scene, source, integrator, gripper, senso
     driver = builder.AddNamedSystem(
         "assist_driver", AssistDriver(scenario.control.period, scenario.robot.q0)
     )
-    builder.Connect(sensor.GetOutputPort("X_WG"), assistance.GetInputPort("X_WG"))
-    builder.Connect(plant.get_body_poses_output_port(), assistance.GetInputPort("body_poses"))
+    builder.Connect(S.GetOutputPort("X_WG"), assistance.GetInputPort("X_WG"))
+    builder.Connect(S.GetOutputPort("body_poses"), assistance.GetInputPort("body_poses"))
     builder.Connect(gripper.GetOutputPort("closed"), assistance.GetInputPort("gripper_closed"))
-    arm_state = builder.AddNamedSystem("arm_positions", Demultiplexer([7, 11]))  # q_arm | rest
-    builder.Connect(plant.get_state_output_port(scene.panda), arm_state.get_input_port())
-    builder.Connect(arm_state.get_output_port(0), assistance.GetInputPort("q_arm"))
+    builder.Connect(S.GetOutputPort("arm_position_measured"), assistance.GetInputPort("q_arm"))
     builder.Connect(source.GetOutputPort("buttons"), driver.GetInputPort("buttons"))
     builder.Connect(assistance.GetOutputPort("suggestion"), driver.GetInputPort("suggestion"))
-    builder.Connect(sensor.GetOutputPort("X_WG"), driver.GetInputPort("X_WG"))
+    builder.Connect(S.GetOutputPort("X_WG"), driver.GetInputPort("X_WG"))
     builder.Connect(driver.GetOutputPort("assist_target"), integrator.GetInputPort("assist_target"))
     builder.Connect(driver.GetOutputPort("assist_engaged"),
                     integrator.GetInputPort("assist_engaged"))
@@ -344,5 +312,5 @@ def _add_assistance(builder, scenario, scene, source, integrator, gripper, senso
         )
         builder.Connect(assistance.GetOutputPort("suggestion"),
                         visualizer.GetInputPort("suggestion"))
-        builder.Connect(sensor.GetOutputPort("X_WG"), visualizer.GetInputPort("X_WG"))
+        builder.Connect(S.GetOutputPort("X_WG"), visualizer.GetInputPort("X_WG"))
     return assistance, driver

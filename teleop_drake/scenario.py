@@ -151,6 +151,11 @@ class Scenario:
     meshcat: MeshcatConfig = field(default_factory=MeshcatConfig)
     assist: AssistConfig = field(default_factory=AssistConfig)
 
+    def with_assist(self, **changes) -> "Scenario":
+        """A copy with these `assist` fields changed (condition, device, ...). A loaded scenario is
+        never changed in place: derived settings are new values, so no caller sees another's."""
+        return dataclasses.replace(self, assist=dataclasses.replace(self.assist, **changes))
+
 
 def resolve_scenario_path(name_or_path: str) -> Path:
     """A path to an existing file, or the name of a file in models/scenarios/ (".yaml" optional)."""

@@ -70,3 +70,25 @@ def pose_to_vector(X: RigidTransform) -> np.ndarray:
 def vector_to_pose(v) -> RigidTransform:
     q = np.asarray(v[3:7], dtype=float)
     return RigidTransform(Quaternion(q / np.linalg.norm(q)), np.asarray(v[:3], dtype=float))
+
+
+# Device axes (x right, y forward, z up) in the frame the operator looks through.
+# A workspace camera straight behind the robot looking along +x_W: right = -y_W, forward = +x_W.
+R_WD_WORKSPACE = RotationMatrix(np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]))
+# Wrist camera looking along the approach axis z_G, image-up along x_G: right = +y_G,
+# forward (push) = +z_G, up = +x_G.
+R_GD_WRIST = RotationMatrix(np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]))
+
+
+def workspace_device_rotation(camera_position, camera_target) -> RotationMatrix:
+    """R_WD for a fixed camera: "forward" is the camera's viewing direction projected onto the
+    table, "up" is world up, "right" completes the frame, so pushing the device away moves the
+    gripper away from the viewer on screen whatever the camera's yaw."""
+    forward = np.asarray(camera_target, float) - np.asarray(camera_position, float)
+    forward[2] = 0.0
+    if np.linalg.norm(forward) < 1e-9:  # looking straight down: keep the default orientation
+        return R_WD_WORKSPACE
+    forward /= np.linalg.norm(forward)
+    up = np.array([0.0, 0.0, 1.0])
+    right = np.cross(forward, up)
+    return RotationMatrix(np.column_stack([right, forward, up]))

@@ -22,7 +22,7 @@ def collect_garbage_on_the_main_thread():
 def chromium() -> str:
     """Path of headless Chromium for the browser tests. Skips where it is absent, but fails under
     CI (CI=true), where the browser test must run."""
-    from teleop_drake.viz.browser import find_chromium
+    from browser import find_chromium
 
     path = find_chromium()
     if path is None:

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from teleop_drake.study.analysis import (
+from teleop_drake.study.analysis.report import (
     compare,
     completion_curve,
     condition_summary,
@@ -25,8 +25,8 @@ from teleop_drake.study.analysis import (
     wilson_interval,
     write_report,
 )
-from teleop_drake.study.metrics import write_metrics_csv
-from teleop_drake.study.trial_log import TrialLogWriter, encode_events
+from teleop_drake.study.data.metrics import write_metrics_csv
+from teleop_drake.study.data.trial_log import TrialLogWriter, encode_events
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 N_BOOT = 300

@@ -171,8 +171,8 @@ class ReferenceFilter:
 
 def clutter_scene():
     from teleop_drake.assist.collision.types import scene_boxes
+    from teleop_drake.clutter import clutter_seed, generate_blocks
     from teleop_drake.scenario import Scenario
-    from teleop_drake.scene import clutter_seed, generate_blocks
 
     s = Scenario()
     blocks = generate_blocks(s.clutter, clutter_seed(s.clutter, "1"))
@@ -222,8 +222,8 @@ def test_only_reachable_grasps_are_offered_and_their_ik_reproduces_them(p_block,
     from teleop_drake.assist.collision.warp_filter import WarpCollisionFilter
     from teleop_drake.assist.grasp import GraspPlanner
     from teleop_drake.assist.reach import ReachabilityChecker
-    from teleop_drake.control.diff_ik import make_arm_plant
-    from teleop_drake.scene import GRIPPER_FRAME
+    from teleop_drake.robot.model import GRIPPER_FRAME
+    from teleop_drake.robot.panda import make_arm_plant
 
     q0 = np.array([0.0, -0.35, 0.0, -2.3, 0.0, 1.95, 0.785])
     planner = GraspPlanner(WarpCollisionFilter("cpu"), reach=ReachabilityChecker(q_nominal=q0))

@@ -5,7 +5,7 @@ import pytest
 from pydrake.math import RigidTransform, RotationMatrix
 
 from teleop_drake.diagram import build_teleop, workspace_view_rotation
-from teleop_drake.inputs.scripted import ScriptedSource, Waypoint, waypoint_script
+from teleop_drake.operators.scripted import ScriptedSource, Waypoint, waypoint_script
 
 
 @pytest.fixture

@@ -13,11 +13,10 @@ import sys
 import threading
 import time
 
+import browser
 import numpy as np
 import pytest
 from PIL import Image
-
-from teleop_drake.viz import browser
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 

@@ -1,10 +1,9 @@
 """The headless-Chromium screenshot helper really shows a Meshcat scene (not a blank page)."""
 
 
+import browser
 import numpy as np
 from PIL import Image
-
-from teleop_drake.viz import browser
 
 
 def test_screenshot_shows_red_meshcat_box(tmp_path, chromium):

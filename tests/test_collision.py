@@ -101,8 +101,8 @@ class _SavedBlock:
 @pytest.fixture(scope="module")
 def real_scene():
     try:
+        from teleop_drake.clutter import clutter_seed, generate_blocks
         from teleop_drake.scenario import Scenario
-        from teleop_drake.scene import clutter_seed, generate_blocks
     except ImportError:  # no Drake (the GPU machine): the same scene, as saved by bench/filter.py
         data = np.load(Path(__file__).resolve().parent.parent / "bench" / "scene_config1.npz")
         scene = Boxes(data["centers"], data["rotations"], data["half_extents"], data["ids"])

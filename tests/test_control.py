@@ -9,17 +9,15 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
 
 from teleop_drake import se3
-from teleop_drake.control.diff_ik import PostureDiffIK, make_arm_plant
+from teleop_drake.control.diff_ik import PostureDiffIK
 from teleop_drake.control.gripper import GripperCommand
 from teleop_drake.control.se3_filter import SE3LowPassFilter
-from teleop_drake.control.twist_integrator import (
-    R_GD_WRIST,
-    WRIST_VIEW,
-    TwistIntegrator,
-)
-from teleop_drake.inputs.base import NUM_BUTTONS, Button
-from teleop_drake.inputs.scripted import ScriptedSource
-from teleop_drake.scene import GRIPPER_FRAME
+from teleop_drake.control.twist_integrator import TwistIntegrator
+from teleop_drake.messages import NUM_BUTTONS, WRIST_VIEW, Button
+from teleop_drake.operators.scripted import ScriptedSource
+from teleop_drake.robot.model import GRIPPER_FRAME
+from teleop_drake.robot.panda import make_arm_plant
+from teleop_drake.se3 import R_GD_WRIST
 
 PERIOD = 0.01
 Q_HOME = np.array([0.0, -0.35, 0.0, -2.3, 0.0, 1.95, 0.785])
@@ -247,8 +245,8 @@ def test_twist_integrator_rejects_nothing_silently_with_constant_source():
 
 
 def test_assist_driver_goes_to_standoff_then_straight_in_and_releases_at_once():
-    from teleop_drake.assist.grasp import Suggestion
     from teleop_drake.control.assist_driver import GOING_IN, IDLE, TO_STANDOFF, AssistDriver
+    from teleop_drake.messages import Suggestion
 
     driver = AssistDriver(PERIOD, Q_HOME)
     context = driver.CreateDefaultContext()

@@ -10,8 +10,8 @@ from pydrake.math import RigidTransform, RotationMatrix
 
 from teleop_drake import se3
 from teleop_drake.diagram import build_teleop, workspace_view_rotation
-from teleop_drake.inputs.base import NUM_BUTTONS, Button
-from teleop_drake.inputs.scripted import ScriptedSource, Waypoint, demo_script, waypoint_script
+from teleop_drake.messages import NUM_BUTTONS, Button
+from teleop_drake.operators.scripted import ScriptedSource, Waypoint, demo_script, waypoint_script
 
 
 def test_scripted_driving_moves_the_gripper_where_commanded(scenario, settled_blocks_config1):

@@ -4,7 +4,7 @@ near miss that must not. (tests/test_study_sim.py runs some of them in the real 
 import numpy as np
 import pytest
 
-from teleop_drake.study.events import STACKING, BlockInfo, EventDetector, Observation, TaskSpec
+from teleop_drake.study.runtime.events import STACKING, BlockInfo, EventDetector, Observation, TaskSpec
 
 H = 0.016  # half of a 3.2 cm cube
 R_DOWN = np.diag([1.0, -1.0, -1.0])  # gripper pointing down

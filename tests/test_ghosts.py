@@ -5,8 +5,8 @@ import pytest
 from pydrake.geometry import Meshcat, MeshcatParams
 from pydrake.math import RigidTransform, RotationMatrix
 
-from teleop_drake.assist.grasp import NO_SUGGESTION, Suggestion
 from teleop_drake.assist.pointing import RayHit
+from teleop_drake.messages import NO_SUGGESTION, Suggestion
 from teleop_drake.viz.ghosts import ROOT, AssistanceVisualizer
 
 

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RotationMatrix
 
+from teleop_drake.clutter import BlockSpec
 from teleop_drake.diagram import build_teleop, workspace_view_rotation
-from teleop_drake.inputs.scripted import ScriptedSource, Waypoint, waypoint_script
-from teleop_drake.scene import BlockSpec
+from teleop_drake.operators.scripted import ScriptedSource, Waypoint, waypoint_script
 
 # Gripper pointing straight down, fingers closing along world y.
 R_WG_DOWN = RotationMatrix(np.diag([1.0, -1.0, -1.0]))

@@ -9,7 +9,7 @@ from teleop_drake import se3
 from teleop_drake.assist.collision.reference import candidates_collide_reference
 from teleop_drake.assist.collision.types import Boxes, CandidatePoses, scene_boxes
 from teleop_drake.assist.collision.warp_filter import WarpCollisionFilter
-from teleop_drake.assist.grasp import TABLE_ID, pose_distances, snap_grasps
+from teleop_drake.assist.grasp import pose_distances, snap_grasps
 from teleop_drake.assist.implicit import (
     ImplicitConfig,
     ImplicitPlanner,
@@ -17,7 +17,7 @@ from teleop_drake.assist.implicit import (
     goal_probabilities,
     grasp_goals,
 )
-from teleop_drake.assist.place import Held
+from teleop_drake.messages import TABLE_ID, Held
 
 CUBE = np.array([0.016, 0.016, 0.016])
 SLAB = np.array([0.032, 0.032, 0.016])

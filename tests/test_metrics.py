@@ -7,14 +7,14 @@ import csv
 import numpy as np
 import pytest
 
-from teleop_drake.study.metrics import (
+from teleop_drake.study.data.metrics import (
     COLUMNS,
     format_metrics_table,
     metrics_for_logs,
     trial_metrics,
     write_metrics_csv,
 )
-from teleop_drake.study.trial_log import TrialLogWriter, encode_events
+from teleop_drake.study.data.trial_log import TrialLogWriter, encode_events
 
 EVENTS = [
     {"t": 1.0, "code": "suggestion"},

@@ -9,9 +9,10 @@ from pydrake.math import RigidTransform, RotationMatrix
 from teleop_drake import se3
 from teleop_drake.assist.collision.types import Boxes
 from teleop_drake.assist.collision.warp_filter import WarpCollisionFilter
-from teleop_drake.assist.place import Held, PlacementPlanner, facet_frame, support_facet
+from teleop_drake.assist.place import PlacementPlanner, facet_frame, support_facet
 from teleop_drake.diagram import build_teleop, workspace_view_rotation
-from teleop_drake.inputs.scripted import ScriptedSource, Waypoint, waypoint_script
+from teleop_drake.messages import Held
+from teleop_drake.operators.scripted import ScriptedSource, Waypoint, waypoint_script
 
 unit = st.floats(-1.0, 1.0, allow_nan=False)
 vec3 = st.tuples(unit, unit, unit).map(np.array)
@@ -137,8 +138,8 @@ def test_placed_block_stays_for_each_orientation_in_the_gripper(scenario, orient
     """A 3.2 x 3.2 x 6.4 cm block, grasped from above three ways (standing; lying, fingers across
     its 3.2 cm side; lying, fingers across its 6.4 cm side), is placed through assist on a wide
     block and still rests there 2 s after the gripper has left."""
+    from teleop_drake.clutter import BlockSpec
     from teleop_drake.demo import block_tops, pick_place_script
-    from teleop_drake.scene import BlockSpec
 
     scenario.assist.device = "cpu"
     unit = scenario.clutter.unit

@@ -9,7 +9,16 @@ import urllib.request
 
 import pytest
 
-from teleop_drake.study.questionnaire import (
+from teleop_drake.study.analysis.survey import (
+    binom_test,
+    holm,
+    pairwise_preferences,
+    per_condition_scores,
+    preference_counts,
+    survey_report,
+    tlx_workload,
+)
+from teleop_drake.study.questionnaires.items import (
     AFTER_CONDITION,
     END_OF_SESSION,
     ITEMS_BY_CODE,
@@ -20,16 +29,7 @@ from teleop_drake.study.questionnaire import (
     session_pages,
     validate,
 )
-from teleop_drake.study.questionnaire_page import QuestionnaireServer
-from teleop_drake.study.survey_analysis import (
-    binom_test,
-    holm,
-    pairwise_preferences,
-    per_condition_scores,
-    preference_counts,
-    survey_report,
-    tlx_workload,
-)
+from teleop_drake.study.questionnaires.page import QuestionnaireServer
 
 SYSTEMS = {"exp": "System A", "con": "System B", "imp": "System C"}
 CONDITION_WORD = re.compile(r"\b(con|imp|exp|CON|IMP|EXP)\b")
@@ -172,7 +172,7 @@ def test_submit_refused_with_missing_code_and_partial_answers_survive(tmp_path):
 
 
 def test_browser_fills_and_submits(tmp_path, chromium):
-    from teleop_drake.viz import browser
+    import browser
 
     path = tmp_path / "answers.arrows"
     # Only the end-of-session page and one condition's TLX, to keep it short.
@@ -252,8 +252,8 @@ def test_the_session_runner_waits_for_the_questionnaire_and_skips_it_once_done(t
 
 
 def test_metrics_of_a_session_directory_leave_the_answers_file_out(tmp_path):
-    from teleop_drake.study.metrics import metrics_for_logs
-    from teleop_drake.study.trial_log import TrialLogWriter, encode_events
+    from teleop_drake.study.data.metrics import metrics_for_logs
+    from teleop_drake.study.data.trial_log import TrialLogWriter, encode_events
 
     with TrialLogWriter(tmp_path / "p3_1-trial_exp_c1.arrows", {"condition": "exp"}) as log:
         log.append({"t": 0.05, "events": encode_events([{"t": 0.05, "code": "erair"}])})
@@ -264,8 +264,8 @@ def test_metrics_of_a_session_directory_leave_the_answers_file_out(tmp_path):
 
 
 def test_analyze_adds_the_questionnaires_to_the_report(tmp_path):
-    from teleop_drake.study.analysis import main
-    from teleop_drake.study.trial_log import TrialLogWriter, encode_events
+    from teleop_drake.study.analysis.report import main
+    from teleop_drake.study.data.trial_log import TrialLogWriter, encode_events
 
     for condition in ("con", "imp", "exp"):
         with TrialLogWriter(tmp_path / f"p3_1-trial_{condition}_c1.arrows",

@@ -18,7 +18,7 @@ from teleop_drake.assist.reach import (
     _spheres_hit_boxes,
     segment_distances,
 )
-from teleop_drake.scene import example_robot_data_share
+from teleop_drake.robot.model import example_robot_data_share
 
 TABLE = Boxes(np.array([[0.4, 0.0, -0.025]]), np.eye(3)[None], np.array([[0.65, 0.7, 0.025]]),
               np.array([-1]))
@@ -31,7 +31,7 @@ def checker() -> ReachabilityChecker:
 
 @cache
 def drake_arm():
-    from teleop_drake.control.diff_ik import make_arm_plant
+    from teleop_drake.robot.panda import make_arm_plant
 
     plant = make_arm_plant()
     return plant, plant.CreateDefaultContext()

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from teleop_drake.cli import main
+from teleop_drake.clutter import clutter_seed, generate_blocks
 from teleop_drake.scenario import ScenarioError, load_scenario
-from teleop_drake.scene import clutter_seed, generate_blocks
 
 
 def poses(blocks):

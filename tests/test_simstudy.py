@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from teleop_drake.study import simstudy
-from teleop_drake.study.simstudy import SimTrial, is_done, plan_trials, run_study
-from teleop_drake.study.trial_log import TrialLogWriter, encode_events, read_trial_log
+from teleop_drake.study.runtime import simstudy
+from teleop_drake.study.data.trial_log import TrialLogWriter, encode_events, read_trial_log
+from teleop_drake.study.runtime.simstudy import SimTrial, is_done, plan_trials, run_study
 
 CONDITIONS = ("con", "imp", "exp")
 
@@ -269,9 +269,9 @@ def test_ray_missing_names_the_extra(monkeypatch, tmp_path):
 # A simulated trial ----------------------------------------------------------------------------------
 @pytest.fixture
 def fake_synthetic(monkeypatch):
-    """A stand-in teleop_drake.study.synthetic whose operator does nothing, recording its calls."""
-    from teleop_drake.inputs.base import NUM_BUTTONS
-    from teleop_drake.inputs.scripted import ScriptedSource
+    """A stand-in teleop_drake.operators.synthetic whose operator does nothing, recording its calls."""
+    from teleop_drake.messages import NUM_BUTTONS
+    from teleop_drake.operators.scripted import ScriptedSource
 
     made = []
 
@@ -280,16 +280,16 @@ def fake_synthetic(monkeypatch):
         idle = lambda t: (np.zeros(6), np.zeros(NUM_BUTTONS))  # noqa: E731
         return lambda scenario, meshcat: ScriptedSource(idle, scenario.control.period)
 
-    module = types.ModuleType("teleop_drake.study.synthetic")
+    module = types.ModuleType("teleop_drake.operators.synthetic")
     module.make_synthetic_factory = make_synthetic_factory
     module.SKILLS = {"novice": {}, "intermediate": {}, "expert": {}}
-    monkeypatch.setitem(sys.modules, "teleop_drake.study.synthetic", module)
+    monkeypatch.setitem(sys.modules, "teleop_drake.operators.synthetic", module)
     return made
 
 
 def test_a_simulated_trial_reaches_its_log_path_only_when_it_ends(tmp_path, fake_synthetic, monkeypatch):
     import teleop_drake.diagram
-    import teleop_drake.study.trial as trial_module
+    import teleop_drake.study.runtime.trial as trial_module
 
     monkeypatch.setattr(teleop_drake.diagram, "make_blocks", lambda scenario, config, seed=None: [])
     seen = []

@@ -12,10 +12,11 @@ from hypothesis import strategies as st
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from teleop_drake.inputs.base import NUM_BUTTONS, Button, sanitize_twist
-from teleop_drake.inputs.replay import OperatorLogError, OperatorRecorder, ReplaySource
-from teleop_drake.inputs.scripted import ScriptedSource, demo_script
-from teleop_drake.inputs.spacemouse import (
+from teleop_drake.messages import NUM_BUTTONS, Button
+from teleop_drake.operators.base import sanitize_twist
+from teleop_drake.operators.replay import OperatorLogError, OperatorRecorder, ReplaySource
+from teleop_drake.operators.scripted import ScriptedSource, demo_script
+from teleop_drake.operators.spacemouse import (
     SpaceMouseReader,
     SpaceMouseSource,
     SpaceMouseUnavailableError,

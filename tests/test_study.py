@@ -12,9 +12,9 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from teleop_drake.study.countdown import countdown_text
-from teleop_drake.study.events import STACKING, TaskSpec
-from teleop_drake.study.session import session_plan
+from teleop_drake.study.runtime.countdown import countdown_text
+from teleop_drake.study.runtime.events import STACKING, TaskSpec
+from teleop_drake.study.runtime.session import session_plan
 
 
 def test_sessions_are_counterbalanced_over_six_participants():
@@ -44,9 +44,9 @@ def test_countdown_text():
 @pytest.fixture
 def air_grasp_trial(scenario, settled_blocks_config1, tmp_path):
     """A 3 s con trial in which the operator closes the gripper over nothing and opens it again."""
-    from teleop_drake.inputs.base import NUM_BUTTONS, Button
-    from teleop_drake.inputs.scripted import ScriptedSource
-    from teleop_drake.study.trial import TrialSpec, run_trial
+    from teleop_drake.messages import NUM_BUTTONS, Button
+    from teleop_drake.operators.scripted import ScriptedSource
+    from teleop_drake.study.runtime.trial import TrialSpec, run_trial
 
     def script(t):
         buttons = np.zeros(NUM_BUTTONS)
@@ -60,8 +60,8 @@ def air_grasp_trial(scenario, settled_blocks_config1, tmp_path):
 
 
 def test_trial_log_has_metadata_rows_and_events_from_the_simulation(air_grasp_trial):
-    from teleop_drake.study.metrics import metrics_for_logs
-    from teleop_drake.study.trial_log import read_trial_log
+    from teleop_drake.study.data.metrics import metrics_for_logs
+    from teleop_drake.study.data.trial_log import read_trial_log
 
     result, blocks = air_grasp_trial
     assert not result.success and result.duration == pytest.approx(3.0)
@@ -84,8 +84,8 @@ def test_replay_reproduces_the_logged_body_poses(air_grasp_trial):
     from pydrake.geometry import Meshcat
 
     from teleop_drake.se3 import vector_to_pose
-    from teleop_drake.study.replay import Replay
-    from teleop_drake.study.trial_log import read_trial_log
+    from teleop_drake.study.data.replay import Replay
+    from teleop_drake.study.data.trial_log import read_trial_log
 
     result, _ = air_grasp_trial
     log = read_trial_log(result.path)
@@ -111,9 +111,9 @@ def test_a_stack_in_the_simulation_is_pick_release_place(scenario, settled_block
                                                           tmp_path):
     """The scripted stacker under exp puts one blue block on another: the detector sees the pick,
     the supported release and the stable place on the other block, and no error."""
-    from teleop_drake.inputs.scripted import ScriptedSource
-    from teleop_drake.study.scripted_stack import stack_script
-    from teleop_drake.study.trial import TrialSpec, run_trial
+    from teleop_drake.operators.scripted import ScriptedSource
+    from teleop_drake.operators.scripted_stack import stack_script
+    from teleop_drake.study.runtime.trial import TrialSpec, run_trial
 
     scenario.assist.device = "cpu"
     scenario.assist.condition = "exp"
@@ -154,8 +154,8 @@ def test_a_killed_run_leaves_a_log_that_metrics_reads(tmp_path):
     finally:
         if process.poll() is None:
             process.kill()
-    from teleop_drake.study.metrics import metrics_for_logs
-    from teleop_drake.study.trial_log import read_trial_log
+    from teleop_drake.study.data.metrics import metrics_for_logs
+    from teleop_drake.study.data.trial_log import read_trial_log
 
     log = read_trial_log(logs[0])
     assert log.truncated and log.table.num_rows > 20

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RotationMatrix
 
-from teleop_drake.study.events import TaskSpec
-from teleop_drake.study.synthetic import SKILLS, Mind, block_yaw, isolation, nearest_yaw
+from teleop_drake.operators.synthetic import SKILLS, Mind, block_yaw, isolation, nearest_yaw
+from teleop_drake.study.runtime.events import TaskSpec
 
 
 def test_nearest_yaw_is_the_face_yaw_closest_to_the_current_one():
@@ -53,8 +53,8 @@ def test_skills_are_ordered_from_novice_to_expert():
 
 
 def _trial(scenario, blocks, condition, time_limit, tmp_path, seed=1):
-    from teleop_drake.study.synthetic import make_synthetic_factory
-    from teleop_drake.study.trial import TrialSpec, run_trial
+    from teleop_drake.operators.synthetic import make_synthetic_factory
+    from teleop_drake.study.runtime.trial import TrialSpec, run_trial
 
     scenario.assist.device = "cpu"
     spec = TrialSpec(condition, "1", trial="synthetic", task=TaskSpec(("blue", "pink"), 3),
@@ -86,8 +86,8 @@ def test_in_exp_it_completes_a_tower_on_configuration_1(scenario, settled_blocks
     dense clutter of configuration 1 two blocks have no ghost from above; the operator points at
     their sides, nudges, comes back, and the pink tower stands at about 155 s with seed 1. The
     trial ends at the tower (the task asks for the pink one only)."""
-    from teleop_drake.study.synthetic import make_synthetic_factory
-    from teleop_drake.study.trial import TrialSpec, run_trial
+    from teleop_drake.operators.synthetic import make_synthetic_factory
+    from teleop_drake.study.runtime.trial import TrialSpec, run_trial
 
     scenario.assist.device = "cpu"
     spec = TrialSpec("exp", "1", trial="tower", task=TaskSpec(("pink",), 3), time_limit=175.0)

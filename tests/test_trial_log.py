@@ -12,7 +12,7 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
-from teleop_drake.study.trial_log import TrialLogError, TrialLogWriter, encode_events, read_trial_log
+from teleop_drake.study.data.trial_log import TrialLogError, TrialLogWriter, encode_events, read_trial_log
 
 METADATA = {"participant": "P03", "condition": "EXP", "config": "2", "seed": 7,
             "versions": {"drake": "1.51.1"}}
@@ -106,7 +106,7 @@ def test_killed_writer_leaves_a_readable_log(tmp_path):
     script = textwrap.dedent(f"""
         import sys, time
         import numpy as np
-        from teleop_drake.study.trial_log import TrialLogWriter
+        from teleop_drake.study.data.trial_log import TrialLogWriter
         start = time.time()
         writer = TrialLogWriter({str(path)!r}, {{"start": start}}, flush_period={flush_period})
         i = 0

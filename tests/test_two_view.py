@@ -6,6 +6,7 @@ import time
 import urllib.error
 import urllib.request
 
+import browser
 import numpy as np
 import pytest
 from PIL import Image
@@ -18,7 +19,6 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
 
-from teleop_drake.viz import browser
 from teleop_drake.viz.cameras import P_GC_WRIST, P_GT_WRIST
 from teleop_drake.viz.two_view import TwoViewPage, TwoViewSwitch, add_two_views
 
@@ -167,7 +167,8 @@ def test_add_two_views_cameras_visualizers_and_switch():
     view = builder.AddNamedSystem("view", ConstantVectorSource([1.0]))
     workspace, wrist, reference = (Meshcat(MeshcatParams(host="localhost")) for _ in range(3))
     eye, target = [1.5, 0.0, 0.8], [0.5, 0.0, 0.1]
-    page = add_two_views(builder, scene_graph, workspace, wrist, view.get_output_port(),
+    page = add_two_views(builder, scene_graph.get_query_output_port(), workspace, wrist,
+                         view.get_output_port(),
                          gripper.get_output_port(), 0.02, eye, target, visualize_workspace=True)
     try:
         assert page.workspace_url == workspace.web_url() and page.wrist_url == wrist.web_url()
@@ -187,8 +188,8 @@ def test_add_two_views_cameras_visualizers_and_switch():
 
 
 def test_assistance_drawn_in_both_meshcats(red_and_blue):
-    from teleop_drake.assist.grasp import Suggestion
     from teleop_drake.assist.pointing import RayHit
+    from teleop_drake.messages import Suggestion
     from teleop_drake.viz.ghosts import ROOT, AssistanceVisualizer
 
     R_down = np.diag([1.0, -1.0, -1.0])

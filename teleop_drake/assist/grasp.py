@@ -20,8 +20,7 @@ from teleop_drake.assist.collision.hand import panda_hand_boxes, swept_back
 from teleop_drake.assist.collision.types import Boxes, CandidatePoses
 from teleop_drake.assist.pointing import RayHit, cast_ray
 from teleop_drake.frames import BETA, nearest_frame_with_z
-
-TABLE_ID = -1
+from teleop_drake.messages import NO_SUGGESTION, TABLE_ID, Suggestion
 
 
 @dataclass
@@ -37,36 +36,6 @@ class GraspConfig:
     pattern: PatternConfig = field(default_factory=PatternConfig)
 
 
-@dataclass(frozen=True)
-class Suggestion:
-    """What the assistance offers. `R_WG`, `p_WG` are the suggested gripper pose (None if none)."""
-
-    kind: str  # "none", "grasp" or "place"
-    R_WG: np.ndarray | None = None
-    p_WG: np.ndarray | None = None
-    snapped: bool = False
-    target_id: int = TABLE_ID  # the block the suggestion grasps
-    hit: RayHit | None = None
-    R_WA: np.ndarray | None = None  # the anchor
-    p_WA: np.ndarray | None = None
-    n_candidates: int = 0
-    n_free: int = 0
-    compute_ms: float = 0.0
-    approach_W: np.ndarray | None = None  # direction of the final straight move (default: z_G)
-    standoff: float = 0.10  # m before the suggestion along the approach, where the straight move starts
-    R_WO: np.ndarray | None = None  # placements: the held object's pose there (for its ghost)
-    p_WO: np.ndarray | None = None
-    held_id: int = TABLE_ID  # placements: the block being placed
-    q: np.ndarray | None = None  # the arm configuration found for it (reachability)
-    reach_checks: int = 0  # inverse-kinematics checks this update made
-    unreachable: bool = False  # collision-free candidates existed, but none was reachable
-
-    @property
-    def valid(self) -> bool:
-        return self.kind != "none"
-
-
-NO_SUGGESTION = Suggestion("none")
 
 
 def grasp_anchor(hit: RayHit, R_WG: np.ndarray, depth: float) -> tuple[np.ndarray, np.ndarray]:

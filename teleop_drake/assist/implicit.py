@@ -25,18 +25,10 @@ import numpy as np
 
 from teleop_drake.assist.collision.hand import panda_hand_boxes, swept_back
 from teleop_drake.assist.collision.types import Boxes, CandidatePoses
-from teleop_drake.assist.grasp import (
-    NO_SUGGESTION,
-    R_BG_SNAP,
-    SNAP_FACE_AXIS,
-    TABLE_ID,
-    GraspConfig,
-    Suggestion,
-    first_reachable,
-    pose_distances,
-)
-from teleop_drake.assist.place import Held, PlaceConfig, PlacementPlanner, facet_frame
+from teleop_drake.assist.grasp import R_BG_SNAP, SNAP_FACE_AXIS, GraspConfig, first_reachable, pose_distances
+from teleop_drake.assist.place import PlaceConfig, PlacementPlanner, facet_frame
 from teleop_drake.frames import BETA
+from teleop_drake.messages import NO_SUGGESTION, TABLE_ID, Held, Suggestion
 
 
 @dataclass

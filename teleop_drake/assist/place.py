@@ -16,15 +16,10 @@ import numpy as np
 from teleop_drake.assist.candidates import PatternConfig, make_pattern
 from teleop_drake.assist.collision.hand import panda_hand_boxes
 from teleop_drake.assist.collision.types import Boxes, CandidatePoses
-from teleop_drake.assist.grasp import (
-    TABLE_ID,
-    Suggestion,
-    first_reachable,
-    pattern_distances,
-    pose_distances,
-)
+from teleop_drake.assist.grasp import first_reachable, pattern_distances, pose_distances
 from teleop_drake.assist.pointing import cast_ray
 from teleop_drake.frames import BETA, nearest_frame_with_z
+from teleop_drake.messages import TABLE_ID, Held, Suggestion
 
 
 def default_placement_pattern() -> PatternConfig:
@@ -45,18 +40,6 @@ class PlaceConfig:
     beta: float = BETA
     max_ray_distance: float = 1.5
     pattern: PatternConfig = field(default_factory=default_placement_pattern)
-
-
-@dataclass(frozen=True)
-class Held:
-    """What the gripper holds: the block's box index, its pose in the gripper frame, and the facet
-    (box axis and sign) that rested on the support when it was picked."""
-
-    box: int
-    R_GO: np.ndarray
-    p_GO: np.ndarray
-    facet_axis: int
-    facet_sign: float
 
 
 def support_facet(R_WO: np.ndarray) -> tuple[int, float]:

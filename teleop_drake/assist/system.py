@@ -8,10 +8,11 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
 from teleop_drake.assist.collision.types import Boxes
-from teleop_drake.assist.grasp import NO_SUGGESTION, TABLE_ID, GraspPlanner, Suggestion
+from teleop_drake.assist.grasp import GraspPlanner
 from teleop_drake.assist.implicit import ImplicitPlanner
-from teleop_drake.assist.place import Held, PlacementPlanner, support_facet
-from teleop_drake.panda_geometry import HELD_OPENING, PAD_REGION
+from teleop_drake.assist.place import PlacementPlanner, support_facet
+from teleop_drake.messages import NO_SUGGESTION, TABLE_ID, Held, Suggestion
+from teleop_drake.robot.geometry import HELD_OPENING, PAD_REGION
 
 
 class Assistance(LeafSystem):

@@ -8,8 +8,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
 from teleop_drake import se3
-from teleop_drake.assist.grasp import NO_SUGGESTION
-from teleop_drake.inputs.base import NUM_BUTTONS, Button
+from teleop_drake.messages import NO_SUGGESTION, NUM_BUTTONS, Button
 from teleop_drake.se3 import pose_to_vector, vector_to_pose
 
 IDLE, TO_STANDOFF, GOING_IN = 0.0, 1.0, 2.0

@@ -4,7 +4,6 @@ differential IK integrated open loop with the arm's limits and a nominal posture
 from __future__ import annotations
 
 import logging
-import xml.etree.ElementTree as ET
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -14,42 +13,12 @@ from pydrake.multibody.inverse_kinematics import (
     DifferentialInverseKinematicsStatus,
     DoDifferentialInverseKinematics,
 )
-from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import LeafSystem
 
-from teleop_drake.scene import (
-    GRIPPER_FRAME,
-    _quiet_drake_parser,
-    example_robot_data_share,
-    panda_urdf,
-)
+from teleop_drake.robot.model import GRIPPER_FRAME
 
 SOLUTION_FOUND = int(DifferentialInverseKinematicsStatus.kSolutionFound)
-
-
-def make_arm_plant() -> MultibodyPlant:
-    """A continuous MultibodyPlant of the Panda with its fingers welded: 7 positions, the arm's.
-
-    The URDF's finger joints (one mimicking the other) are turned into fixed joints, so the IK sees
-    exactly the arm's degrees of freedom; the gripper frame G (panda_hand_tcp) sits on the hand.
-    """
-    tree = ET.parse(panda_urdf())
-    for joint in tree.getroot().iter("joint"):
-        if "finger" in joint.get("name"):
-            joint.set("type", "fixed")
-            for tag in ("axis", "limit", "mimic", "dynamics"):
-                for child in joint.findall(tag):
-                    joint.remove(child)
-    plant = MultibodyPlant(time_step=0.0)
-    parser = Parser(plant)
-    parser.package_map().Add("example-robot-data", str(example_robot_data_share()))
-    with _quiet_drake_parser():
-        parser.AddModelsFromString(ET.tostring(tree.getroot(), encoding="unicode"), "urdf")
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("panda_link0"))
-    plant.Finalize()
-    assert plant.num_positions() == 7
-    return plant
 
 
 def diff_ik_parameters(arm_plant: MultibodyPlant, period: float, q_nominal,

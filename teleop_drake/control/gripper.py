@@ -1,13 +1,11 @@
-"""The gripper command, the Panda's desired-state vector, and the measured gripper pose."""
+"""The gripper command: the operator's gripper button toggles a ramped finger setpoint."""
 
 from __future__ import annotations
 
 import numpy as np
-from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
-from teleop_drake.inputs.base import NUM_BUTTONS, Button
+from teleop_drake.messages import NUM_BUTTONS, Button
 
 
 class GripperCommand(LeafSystem):
@@ -59,44 +57,3 @@ class GripperCommand(LeafSystem):
         step = self._speed * self._period
         setpoint = float(np.clip(target, setpoint - step, setpoint + step))
         discrete_state.set_value(self._state, [setpoint, closed, pressed])
-
-
-class PandaDesiredState(LeafSystem):
-    """Orders the arm's and the finger's desired states as the plant's PD controllers expect.
-
-    Input ports: arm_desired_state (14): [q (7), v (7)];
-        finger_desired_state (2): [q, v] of panda_finger_joint1.
-    Output ports: desired_state (16): [q_arm, q_finger, v_arm, v_finger] (actuator order).
-    """
-
-    def __init__(self):
-        super().__init__()
-        self.DeclareVectorInputPort("arm_desired_state", 14)
-        self.DeclareVectorInputPort("finger_desired_state", 2)
-        self.DeclareVectorOutputPort("desired_state", 16, self._calc)
-
-    def _calc(self, context, output):
-        arm = self.get_input_port(0).Eval(context)
-        finger = self.get_input_port(1).Eval(context)
-        output.SetFromVector(np.concatenate([arm[:7], finger[:1], arm[7:], finger[1:]]))
-
-
-class GripperPoseSensor(LeafSystem):
-    """The measured pose of the gripper frame G, read from the plant's body poses.
-
-    Input ports: body_poses (AbstractValue[list[RigidTransform]]), from the plant.
-    Output ports: X_WG (AbstractValue[RigidTransform]).
-    """
-
-    def __init__(self, plant, gripper_frame):
-        super().__init__()
-        self._body_index = int(gripper_frame.body().index())
-        self._X_BG = gripper_frame.GetFixedPoseInBodyFrame()
-        self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
-        self.DeclareAbstractOutputPort(
-            "X_WG", lambda: AbstractValue.Make(RigidTransform()), self._calc
-        )
-
-    def _calc(self, context, output):
-        X_WB = self.get_input_port(0).Eval(context)[self._body_index]
-        output.set_value(X_WB @ self._X_BG)

@@ -1,1 +1,2 @@
-"""User-study support: per-trial logs (Arrow IPC stream) and per-trial metrics computed from their events."""
+"""The user study: runtime/ (events, recorder, countdown, trial, session, batch runner), data/ (logs,
+metrics, replay), analysis/ (statistics, plots, reports), questionnaires/."""

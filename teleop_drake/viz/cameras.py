@@ -7,7 +7,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import EventStatus, LeafSystem
 
-from teleop_drake.control.twist_integrator import WORKSPACE_VIEW, WRIST_VIEW
+from teleop_drake.messages import WORKSPACE_VIEW, WRIST_VIEW
 
 # Wrist camera in the gripper frame G: beside the hand (13 cm toward -x_G, clear of the hand and
 # link 7, which a camera straight behind the hand sees instead of the table) and 6 cm behind the

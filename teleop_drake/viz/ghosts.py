@@ -12,9 +12,10 @@ from pydrake.systems.framework import LeafSystem
 
 from teleop_drake import se3
 from teleop_drake.assist.collision.hand import Z_HF, Z_HG
-from teleop_drake.assist.grasp import NO_SUGGESTION
 from teleop_drake.assist.system import suggestion_pose
-from teleop_drake.scene import COLORS, example_robot_data_share
+from teleop_drake.clutter import COLORS
+from teleop_drake.messages import NO_SUGGESTION
+from teleop_drake.robot.model import example_robot_data_share
 from teleop_drake.viz.meshes import stl_as_obj
 
 ROOT = "/assist"

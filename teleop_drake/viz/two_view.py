@@ -26,7 +26,7 @@ import threading
 from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
 from pydrake.systems.framework import EventStatus, LeafSystem
 
-from teleop_drake.control.twist_integrator import WORKSPACE_VIEW, WRIST_VIEW
+from teleop_drake.messages import WORKSPACE_VIEW, WRIST_VIEW
 from teleop_drake.viz.cameras import ViewCamera
 from teleop_drake.viz.local_page import LocalPage
 
@@ -199,15 +199,16 @@ class TwoViewSwitch(LeafSystem):
         return EventStatus.Succeeded()
 
 
-def add_two_views(builder, scene_graph, meshcat_workspace, meshcat_wrist, view_port, X_WG_port,
+def add_two_views(builder, query_object_port, meshcat_workspace, meshcat_wrist, view_port, X_WG_port,
                   publish_period: float, camera_position, camera_target, *,
                   host: str = "localhost", port: int = 0, visualize_workspace: bool = False,
                   start: bool = True) -> TwoViewPage:
     """Adds the wrist Meshcat's visualizer, a camera for each Meshcat and the `TwoViewSwitch`,
     and returns the (started, unless `start` is False) `TwoViewPage` composing the two.
 
-    `view_port` (the TwistIntegrator's `view`) and `X_WG_port` (the gripper pose) are output
-    ports already in `builder`. The workspace Meshcat is expected to have its MeshcatVisualizer
+    `query_object_port` (SceneGraph's, or the station's `query_object`), `view_port` (the
+    TwistIntegrator's `view`) and `X_WG_port` (the gripper pose) are output ports already in
+    `builder`. The workspace Meshcat is expected to have its MeshcatVisualizer
     already, as `build_teleop` adds one; pass `visualize_workspace=True` to add it here. Its
     camera is set once to `camera_position` -> `camera_target` (the operator may orbit it); the
     wrist Meshcat's camera follows the gripper every `publish_period` (create the wrist Meshcat
@@ -224,7 +225,7 @@ def add_two_views(builder, scene_graph, meshcat_workspace, meshcat_wrist, view_p
         visualized.insert(0, ("workspace_meshcat_visualizer", meshcat_workspace))
     for name, meshcat in visualized:
         visualizer = builder.AddNamedSystem(name, MeshcatVisualizer(meshcat, params))
-        builder.Connect(scene_graph.get_query_output_port(), visualizer.query_object_input_port())
+        builder.Connect(query_object_port, visualizer.query_object_input_port())
     for name, meshcat, view in (("workspace_camera", meshcat_workspace, WORKSPACE_VIEW),
                                 ("wrist_camera", meshcat_wrist, WRIST_VIEW)):
         camera = builder.AddNamedSystem(

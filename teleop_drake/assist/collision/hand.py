@@ -1,12 +1,12 @@
 """The open Panda hand as boxes in the gripper frame G (z approach, y closing axis), sized from the
-same collision-mesh fits that the simulation uses (`teleop_drake.panda_geometry`)."""
+same collision-mesh fits that the simulation uses (`teleop_drake.robot.geometry`)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from teleop_drake.assist.collision.types import Boxes
-from teleop_drake.panda_geometry import FINGER_BOX_SIZE, HAND_BOX_SIZE, P_HAND_BOX
+from teleop_drake.robot.geometry import FINGER_BOX_SIZE, HAND_BOX_SIZE, P_HAND_BOX
 
 # Frames along z: the hand frame H sits 0.1034 m behind G (panda_hand_tcp); each finger frame sits
 # 0.0584 m in front of H and moves along +-y by the finger opening q.

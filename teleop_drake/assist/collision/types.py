@@ -43,7 +43,7 @@ class CandidatePoses:
 
 
 def scene_boxes(blocks, table_size, table_center_xy) -> Boxes:
-    """Scene boxes from `teleop_drake.scene.BlockSpec`s (id = block index) and the table (id -1),
+    """Scene boxes from `teleop_drake.station.BlockSpec`s (id = block index) and the table (id -1),
     a box of full extents `table_size` with its top face at z = 0."""
     size_z = table_size[2]
     centers = [np.asarray(b.X_WB.translation()) for b in blocks] + [[*table_center_xy, -size_z / 2]]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pydrake.systems.framework import EventStatus, LeafSystem
 
-from teleop_drake.study.events import TaskSpec
+from teleop_drake.study.runtime.events import TaskSpec
 
 
 def task_text(task: TaskSpec) -> str:

@@ -9,9 +9,9 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 
-from teleop_drake.control.twist_integrator import R_WD_WORKSPACE
-from teleop_drake.inputs.base import NUM_BUTTONS, Button, OperatorSource
-from teleop_drake.se3 import rotation_log
+from teleop_drake.messages import NUM_BUTTONS, Button
+from teleop_drake.operators.base import OperatorSource
+from teleop_drake.se3 import R_WD_WORKSPACE, rotation_log
 
 Script = Callable[[float], tuple[Sequence[float], Sequence[float]]]
 

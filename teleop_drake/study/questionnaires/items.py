@@ -35,8 +35,8 @@ from typing import Any
 
 import pyarrow as pa
 
-from teleop_drake.study.session import SYSTEM_NAMES
-from teleop_drake.study.trial_log import METADATA_KEY, TrialLogError, read_trial_log
+from teleop_drake.study.data.trial_log import METADATA_KEY, TrialLogError, read_trial_log
+from teleop_drake.study.runtime.session import SYSTEM_NAMES
 
 AFTER_CONDITION = "after_condition"
 END_OF_SESSION = "end_of_session"

@@ -1,5 +1,5 @@
 """The analysis of a study (human or synthetic) from its per-trial metrics rows
-(`teleop_drake.study.metrics`), mirroring what "Fast Explicit-Input Assistance for Teleoperation in
+(`teleop_drake.study.data.metrics`), mirroring what "Fast Explicit-Input Assistance for Teleoperation in
 Clutter" reports: its Table "Failure Counts" (ratios of mean pick and place failures per trial between
 conditions, with 95% confidence intervals and p-values) and its survival figure (the fraction of
 trials completed over time, 1 - Kaplan-Meier).
@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from teleop_drake.study.metrics import metrics_for_logs
+from teleop_drake.study.data.metrics import metrics_for_logs
 
 Row = dict[str, Any]
 Source = str | os.PathLike[str] | Iterable[Row]
@@ -772,7 +772,7 @@ def build_parser(prog: str = "teleop-drake analyze") -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Read DIR's trials, write the report and plots into --out, print the per-condition table.
     Raises ValueError (one line, naming the fix) when DIR is missing or holds no trials."""
-    from teleop_drake.study.trial_log import TrialLogError
+    from teleop_drake.study.data.trial_log import TrialLogError
 
     if argv is None:
         command = shlex.join([Path(sys.argv[0]).name, *sys.argv[1:]])
@@ -796,8 +796,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     report = write_report(rows, out, title, command, args.n_boot, args.seed, args.include_warmups)
     surveys = sorted(base.rglob("*_questionnaires.arrows")) if base.is_dir() else []
     if surveys:  # a session study: the participants' answers join the report
-        from teleop_drake.study.questionnaire import load_answers
-        from teleop_drake.study.survey_analysis import survey_report
+        from teleop_drake.study.analysis.survey import survey_report
+        from teleop_drake.study.questionnaires.items import load_answers
 
         text = survey_report([load_answers(path) for path in surveys])
         with open(report, "a") as f:

@@ -11,22 +11,15 @@ discrete state, refreshed by a periodic update; the output calcs only copy that 
 from __future__ import annotations
 
 import logging
-from enum import IntEnum
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from teleop_drake.messages import NUM_BUTTONS
+
 log = logging.getLogger(__name__)
 
 
-class Button(IntEnum):
-    ASSIST = 0  # held: drive to the suggestion
-    GRIPPER = 1  # press: toggle open/closed
-    VIEW = 2  # press: swap workspace/wrist view (the control frame follows)
-    HOME = 3  # press: return to the start posture
-
-
-NUM_BUTTONS = len(Button)
 
 
 def sanitize_twist(raw, dead_band: float) -> tuple[np.ndarray, bool]:
@@ -38,6 +31,21 @@ def sanitize_twist(raw, dead_band: float) -> tuple[np.ndarray, bool]:
     twist = np.clip(twist, -1.0, 1.0)
     magnitude = np.maximum(np.abs(twist) - dead_band, 0.0) / (1.0 - dead_band)
     return np.sign(twist) * magnitude, True
+
+
+# Inputs a closed-loop operator may declare (a scripted or synthetic one watches the scene); the
+# diagram connects each one a source declares, and no other.
+SCENE_INPUTS = {
+    "X_WG": "the measured gripper pose (AbstractValue[RigidTransform])",
+    "block_poses": "the blocks' poses (AbstractValue[list[RigidTransform]]), in scene order",
+    "gripper_closed": "1 while the gripper is commanded closed (1)",
+    "suggestion": "the assistance's offer (AbstractValue[Suggestion]), in exp and imp only",
+}
+
+
+def scene_inputs(source: LeafSystem) -> dict:
+    """{name: input port} of the `SCENE_INPUTS` that `source` declared."""
+    return {name: source.GetInputPort(name) for name in SCENE_INPUTS if source.HasInputPort(name)}
 
 
 class OperatorSource(LeafSystem):

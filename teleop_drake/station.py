@@ -1,23 +1,26 @@
-"""The physical scene: a Panda welded at the origin, a table, and a clutter of wooden blocks.
+"""The station: the plant with the Panda, the table and the blocks, the Panda's PD position
+control and its gripper, as one Diagram with exported ports (as the `manipulation` package's
+hardware station), so the teleop diagram composes it through ports alone.
 
-`generate_blocks` turns a clutter configuration into block specs (sizes, colours, start poses), and
-`add_scene` adds everything to a `MultibodyPlant` (SAP, point contact). The Panda model comes from the
-PyPI package example-robot-data; its hand and finger collision shapes are coarse avoidance spheres,
-so we replace them with boxes fitted to the collision meshes and give each finger pad a grid of small
-contact spheres (under point contact Drake reports one contact point per geometry pair; a single pad
-shape would let a held block pivot).
+ arm_position (7) ──► StateInterpolator ──[q, v]──► PandaDesiredState ──► MultibodyPlant (PD)
+ finger_desired_state (2) ────────────────────────────┘                      │
+ outputs: panda_state (18), arm_position_measured (7), X_WG (the gripper frame G), body_poses,
+          block_poses (the blocks' alone, in the order of the scene's blocks),
+          body_spatial_velocities, query_object (for Meshcat and cameras)
+
+The plant is SAP with point contact. The Panda model (robot/) carries coarse avoidance spheres on
+the hand and fingers, so we replace them with boxes fitted to the collision meshes and give each
+finger pad a grid of small contact spheres (under point contact Drake reports one contact point
+per geometry pair; a single pad shape would let a held block pivot).
 """
 
 from __future__ import annotations
 
-import importlib.metadata
-import logging
-from contextlib import contextmanager
 from dataclasses import dataclass
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+from pydrake.common.value import AbstractValue
 from pydrake.geometry import (
     AddContactMaterial,
     Box,
@@ -27,8 +30,7 @@ from pydrake.geometry import (
     Role,
     Sphere,
 )
-from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
-from pydrake.multibody.parsing import Parser
+from pydrake.math import RigidTransform
 from pydrake.multibody.plant import (
     AddMultibodyPlant,
     CoulombFriction,
@@ -36,156 +38,24 @@ from pydrake.multibody.plant import (
     MultibodyPlantConfig,
 )
 from pydrake.multibody.tree import PdControllerGains, SpatialInertia, UnitInertia
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import Demultiplexer, StateInterpolatorWithDiscreteDerivative
 
-from teleop_drake.panda_geometry import FINGER_BOX_SIZE, HAND_BOX_SIZE, P_FINGER_BOX, P_HAND_BOX
+from teleop_drake.clutter import COLORS, BlockSpec
+from teleop_drake.robot.geometry import FINGER_BOX_SIZE, HAND_BOX_SIZE, P_FINGER_BOX, P_HAND_BOX
+from teleop_drake.robot.model import ARM_EFFORT_LIMITS, ARM_JOINTS, FINGER_JOINT, GRIPPER_FRAME
+from teleop_drake.robot.panda import add_panda
 
-if TYPE_CHECKING:  # scenario.py imports the assist config, which needs this module's geometry
-    from teleop_drake.scenario import ClutterConfig, Scenario
+if TYPE_CHECKING:
+    from teleop_drake.scenario import Scenario
 
-ARM_JOINTS = [f"panda_joint{i}" for i in range(1, 8)]
-FINGER_JOINT = "panda_finger_joint1"  # panda_finger_joint2 mimics it (a SAP coupler constraint)
-ARM_EFFORT_LIMITS = [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]
-GRIPPER_FRAME = "panda_hand_tcp"  # G: between the fingertips; z approach, y closing axis
-COLORS = {
-    "blue": [0.15, 0.35, 0.95, 1.0],
-    "pink": [1.0, 0.35, 0.7, 1.0],
-    "grey": [0.6, 0.6, 0.6, 1.0],
-}
 
-# The hand and finger contact boxes: see teleop_drake/panda_geometry.py.
+# The hand and finger contact boxes: see teleop_drake/robot/geometry.py.
 # Finger pad contact spheres, in the finger frame (the pad's inner surface is the plane y = 0 when
 # the finger joint is at its zero): a 3 x 3 grid over the pad near the fingertip.
 PAD_SPHERE_RADIUS = 0.0022
 PAD_GRID_X = (-0.0075, 0.0, 0.0075)
 PAD_GRID_Z = (0.034, 0.042, 0.050)
-
-
-def example_robot_data_share() -> Path:
-    """The folder that example-robot-data installs its package (package.xml, robots/) into."""
-    dist = importlib.metadata.distribution("example-robot-data")
-    return Path(dist.locate_file("cmeel.prefix/share/example-robot-data"))
-
-
-def panda_urdf() -> Path:
-    return example_robot_data_share() / "robots/panda_description/urdf/panda_collision.urdf"
-
-
-@contextmanager
-def _quiet_drake_parser():
-    """The URDF's <safety_controller> tags are ignored by Drake with one warning each; hide them."""
-    logger = logging.getLogger("drake")
-    level = logger.level
-    logger.setLevel(logging.ERROR)
-    try:
-        yield
-    finally:
-        logger.setLevel(level)
-
-
-def add_panda(plant: MultibodyPlant):
-    """Parses the Panda into `plant` and welds its base to the world origin. Returns the instance."""
-    parser = Parser(plant)
-    parser.package_map().Add("example-robot-data", str(example_robot_data_share()))
-    with _quiet_drake_parser():
-        (panda,) = parser.AddModels(str(panda_urdf()))
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("panda_link0", panda))
-    return panda
-
-
-@dataclass
-class BlockSpec:
-    name: str
-    color: str  # "blue", "pink" or "grey"
-    size: np.ndarray  # metres, along the block's own x, y, z
-    X_WB: RigidTransform  # start pose (resting on the table, before settling)
-
-    @property
-    def is_task_block(self) -> bool:
-        return self.color != "grey"
-
-
-def clutter_seed(clutter: ClutterConfig, config: str, random_seed: int | None = None) -> int:
-    if config == "random":
-        return int(np.random.SeedSequence(random_seed).entropy % (2**31))
-    return clutter.seeds[config]
-
-
-def generate_blocks(clutter: ClutterConfig, seed: int) -> list[BlockSpec]:
-    """Samples non-overlapping block footprints on the table; the same seed gives the same blocks.
-
-    Each block rests on a random face with a random yaw. Footprints (oriented rectangles) keep at
-    least `min_gap` apart, so the blocks start still and settle in a fraction of a second.
-    """
-    rng = np.random.default_rng(seed)
-    unit = clutter.unit
-    kinds = [("blue", clutter.task_block_size)] * clutter.num_task_blocks_per_color
-    kinds += [("pink", clutter.task_block_size)] * clutter.num_task_blocks_per_color
-    kinds += [
-        ("grey", clutter.sizes[rng.integers(len(clutter.sizes))])
-        for _ in range(clutter.num_distractors)
-    ]
-    # Place large blocks first: they are the hardest to fit.
-    order = sorted(range(len(kinds)), key=lambda i: -np.prod(kinds[i][1]))
-    lo, hi = np.array(clutter.region_min), np.array(clutter.region_max)
-    placed: list[tuple[np.ndarray, np.ndarray, float]] = []  # (centre_xy, half_extents_xy, yaw)
-    specs: dict[int, BlockSpec] = {}
-    for index in order:
-        color, units = kinds[index]
-        size = np.array(units, dtype=float) * unit
-        for _ in range(2000):
-            up_axis = int(rng.integers(3))
-            R_down = _face_down_rotation(up_axis)
-            yaw = rng.uniform(-np.pi, np.pi)
-            R_WB = RotationMatrix.MakeZRotation(yaw) @ R_down
-            extents = np.abs(R_down.matrix()) @ size  # world-aligned extents before the yaw
-            centre = rng.uniform(lo, hi)
-            candidate = (centre, extents[:2] / 2, yaw)
-            if all(not _rectangles_overlap(candidate, other, clutter.min_gap) for other in placed):
-                break
-        else:
-            raise RuntimeError(
-                f"Could not fit {len(kinds)} blocks in the clutter region; enlarge "
-                "clutter.region_min/region_max or lower clutter.num_distractors."
-            )
-        placed.append(candidate)
-        p_WB = [centre[0], centre[1], extents[2] / 2 + 0.0005]
-        specs[index] = BlockSpec("", color, size, RigidTransform(R_WB, p_WB))
-    counts = {"blue": 0, "pink": 0, "grey": 0}
-    blocks = []
-    for index in range(len(kinds)):
-        spec = specs[index]
-        spec.name = f"{spec.color}_{counts[spec.color]}"
-        counts[spec.color] += 1
-        blocks.append(spec)
-    return blocks
-
-
-def _face_down_rotation(up_axis: int) -> RotationMatrix:
-    """A rotation that makes the block's `up_axis` point along world z."""
-    if up_axis == 2:
-        return RotationMatrix()
-    if up_axis == 0:
-        return RotationMatrix(RollPitchYaw(0, -np.pi / 2, 0))
-    return RotationMatrix(RollPitchYaw(np.pi / 2, 0, 0))
-
-
-def _rectangles_overlap(a, b, gap: float) -> bool:
-    """Separating-axis test for two oriented rectangles (centre, half extents, yaw), grown by gap/2."""
-    axes = []
-    corners = []
-    for centre, half, yaw in (a, b):
-        c, s = np.cos(yaw), np.sin(yaw)
-        ux, uy = np.array([c, s]), np.array([-s, c])
-        axes += [ux, uy]
-        h = half + gap / 2
-        corners.append(
-            np.array([centre + sx * h[0] * ux + sy * h[1] * uy for sx in (-1, 1) for sy in (-1, 1)])
-        )
-    for axis in axes:
-        pa, pb = corners[0] @ axis, corners[1] @ axis
-        if pa.max() < pb.min() or pb.max() < pa.min():
-            return False
-    return True
 
 
 @dataclass
@@ -198,10 +68,21 @@ class Scene:
     blocks: list[BlockSpec]
     block_bodies: list  # RigidBody, in the order of `blocks`
     table_size: np.ndarray
+    finger_open: float = 0.04  # m per finger, the open gripper
 
     @property
     def gripper_frame(self):
         return self.plant.GetFrameByName(GRIPPER_FRAME, self.panda)
+
+    def finger_body_indices(self) -> list:
+        return [self.plant.GetBodyByName(name, self.panda).index()
+                for name in ("panda_leftfinger", "panda_rightfinger")]
+
+    def current_blocks(self, root_context) -> list[BlockSpec]:
+        """The blocks at their poses in `root_context` now."""
+        context = self.plant.GetMyContextFromRoot(root_context)
+        return [BlockSpec(b.name, b.color, b.size, self.plant.EvalBodyPoseInWorld(context, body))
+                for b, body in zip(self.blocks, self.block_bodies)]
 
 
 def add_scene(builder, scenario: Scenario, blocks: list[BlockSpec]) -> Scene:
@@ -252,7 +133,7 @@ def add_scene(builder, scenario: Scenario, blocks: list[BlockSpec]) -> Scene:
     _filter_robot_collisions(plant, scene_graph, panda, urdf_hand_shapes)
     q0 = np.array(scenario.robot.q0)
     plant.SetDefaultPositions(panda, np.concatenate([q0, [scenario.robot.finger_open] * 2]))
-    return Scene(plant, scene_graph, panda, blocks, bodies, table_size)
+    return Scene(plant, scene_graph, panda, blocks, bodies, table_size, scenario.robot.finger_open)
 
 
 # Stiff enough that a 0.4 kg block sinks well under 0.1 mm into the table; SAP is implicit, so
@@ -354,26 +235,120 @@ def _add_actuators(plant, panda, scenario: Scenario) -> None:
     finger.set_controller_gains(PdControllerGains(p=r.finger_kp, d=r.finger_kd))
 
 
+@dataclass
+class Station:
+    """The station Diagram (see the module docstring for its ports) and handles into its plant."""
+
+    diagram: Diagram
+    scene: Scene
+
+    @property
+    def plant(self) -> MultibodyPlant:
+        return self.scene.plant
+
+    def set_arm_positions(self, root_context, q) -> None:
+        """Puts the arm at `q` with the fingers open, and the command interpolator agreeing."""
+        scene = self.scene
+        open_width = scene.finger_open
+        plant_context = self.plant.GetMyMutableContextFromRoot(root_context)
+        self.plant.SetPositions(plant_context, scene.panda, [*q, open_width, open_width])
+        interpolator = self.diagram.GetSubsystemByName("arm_state_interpolator")
+        interpolator.set_initial_position(interpolator.GetMyMutableContextFromRoot(root_context), q)
 
 
+def add_station(builder: DiagramBuilder, scenario: Scenario, blocks: list[BlockSpec]) -> Station:
+    """Builds the station Diagram of `scenario` with `blocks` and adds it to `builder` as
+    "station"."""
+    inner = DiagramBuilder()
+    scene = add_scene(inner, scenario, blocks)
+    plant, period = scene.plant, scenario.control.period
+    interpolator = inner.AddNamedSystem(
+        "arm_state_interpolator",
+        StateInterpolatorWithDiscreteDerivative(7, period, suppress_initial_transient=True),
+    )
+    desired = inner.AddNamedSystem("panda_desired_state", PandaDesiredState())
+    sensor = inner.AddNamedSystem("gripper_pose_sensor", GripperPoseSensor(scene.gripper_frame))
+    arm_state = inner.AddNamedSystem("arm_positions", Demultiplexer([7, 11]))  # q_arm | rest
+    block_poses = inner.AddNamedSystem(
+        "block_poses", BlockPoses([int(b.index()) for b in scene.block_bodies]))
+    inner.Connect(interpolator.get_output_port(), desired.GetInputPort("arm_desired_state"))
+    inner.Connect(desired.GetOutputPort("desired_state"),
+                  plant.get_desired_state_input_port(scene.panda))
+    inner.Connect(plant.get_body_poses_output_port(), sensor.GetInputPort("body_poses"))
+    inner.Connect(plant.get_state_output_port(scene.panda), arm_state.get_input_port())
+    inner.Connect(plant.get_body_poses_output_port(), block_poses.get_input_port())
 
-def settle_blocks(scenario: Scenario, blocks: list[BlockSpec]) -> list[BlockSpec]:
-    """Lets the blocks come to rest under gravity (the robot holds its start posture) and returns
-    them with their rested poses, so the operator starts on a still table. Deterministic."""
-    from pydrake.systems.analysis import Simulator
-    from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import ConstantVectorSource
+    inner.ExportInput(interpolator.get_input_port(), "arm_position")
+    inner.ExportInput(desired.GetInputPort("finger_desired_state"), "finger_desired_state")
+    inner.ExportOutput(plant.get_state_output_port(scene.panda), "panda_state")
+    inner.ExportOutput(arm_state.get_output_port(0), "arm_position_measured")
+    inner.ExportOutput(sensor.GetOutputPort("X_WG"), "X_WG")
+    inner.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
+    inner.ExportOutput(block_poses.get_output_port(), "block_poses")
+    inner.ExportOutput(plant.get_body_spatial_velocities_output_port(), "body_spatial_velocities")
+    inner.ExportOutput(scene.scene_graph.get_query_output_port(), "query_object")
+    diagram = inner.Build()
+    diagram.set_name("station")
+    builder.AddSystem(diagram)
+    return Station(diagram, scene)
 
-    builder = DiagramBuilder()
-    scene = add_scene(builder, scenario, blocks)
-    r = scenario.robot
-    desired = np.concatenate([r.q0, [r.finger_open], np.zeros(8)])
-    source = builder.AddSystem(ConstantVectorSource(desired))
-    builder.Connect(source.get_output_port(), scene.plant.get_desired_state_input_port(scene.panda))
-    simulator = Simulator(builder.Build())
-    simulator.AdvanceTo(scenario.clutter.settle_time)
-    plant_context = scene.plant.GetMyContextFromRoot(simulator.get_context())
-    return [
-        BlockSpec(b.name, b.color, b.size, scene.plant.EvalBodyPoseInWorld(plant_context, body))
-        for b, body in zip(blocks, scene.block_bodies)
-    ]
+
+class PandaDesiredState(LeafSystem):
+    """Orders the arm's and the finger's desired states as the plant's PD controllers expect.
+
+    Input ports: arm_desired_state (14): [q (7), v (7)];
+        finger_desired_state (2): [q, v] of panda_finger_joint1.
+    Output ports: desired_state (16): [q_arm, q_finger, v_arm, v_finger] (actuator order).
+    """
+
+    def __init__(self):
+        super().__init__()
+        self.DeclareVectorInputPort("arm_desired_state", 14)
+        self.DeclareVectorInputPort("finger_desired_state", 2)
+        self.DeclareVectorOutputPort("desired_state", 16, self._calc)
+
+    def _calc(self, context, output):
+        arm = self.get_input_port(0).Eval(context)
+        finger = self.get_input_port(1).Eval(context)
+        output.SetFromVector(np.concatenate([arm[:7], finger[:1], arm[7:], finger[1:]]))
+
+
+class GripperPoseSensor(LeafSystem):
+    """The measured pose of the gripper frame G, read from the plant's body poses.
+
+    Input ports: body_poses (AbstractValue[list[RigidTransform]]), from the plant.
+    Output ports: X_WG (AbstractValue[RigidTransform]).
+    """
+
+    def __init__(self, gripper_frame):
+        super().__init__()
+        self._body_index = int(gripper_frame.body().index())
+        self._X_BG = gripper_frame.GetFixedPoseInBodyFrame()
+        self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self.DeclareAbstractOutputPort(
+            "X_WG", lambda: AbstractValue.Make(RigidTransform()), self._calc
+        )
+
+    def _calc(self, context, output):
+        X_WB = self.get_input_port(0).Eval(context)[self._body_index]
+        output.set_value(X_WB @ self._X_BG)
+
+
+class BlockPoses(LeafSystem):
+    """The blocks' poses alone, in the scene's block order, picked from the plant's body poses.
+
+    Input ports: body_poses (AbstractValue[list[RigidTransform]]), from the plant.
+    Output ports: block_poses (AbstractValue[list[RigidTransform]]).
+    """
+
+    def __init__(self, block_body_indices):
+        super().__init__()
+        self._bodies = tuple(block_body_indices)
+        self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self.DeclareAbstractOutputPort(
+            "block_poses", lambda: AbstractValue.Make([RigidTransform()]), self._calc
+        )
+
+    def _calc(self, context, output):
+        poses = self.get_input_port(0).Eval(context)
+        output.set_value([poses[i] for i in self._bodies])

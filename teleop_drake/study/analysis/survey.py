@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 
-from teleop_drake.study.questionnaire import (
+from teleop_drake.study.questionnaires.items import (
     AFTER_CONDITION,
     END_OF_SESSION,
     PREFERENCE_CODES,

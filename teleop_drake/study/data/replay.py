@@ -8,10 +8,11 @@ from pydrake.common.yaml import yaml_load_typed
 from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
 from pydrake.systems.framework import DiagramBuilder
 
+from teleop_drake.clutter import BlockSpec
 from teleop_drake.scenario import Scenario
-from teleop_drake.scene import BlockSpec, add_scene
 from teleop_drake.se3 import vector_to_pose
-from teleop_drake.study.trial_log import TrialLog, TrialLogError
+from teleop_drake.station import add_scene
+from teleop_drake.study.data.trial_log import TrialLog, TrialLogError
 
 
 def logged_blocks(log: TrialLog) -> list[BlockSpec]:

@@ -23,7 +23,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
-from teleop_drake.study.trial_log import read_trial_log
+from teleop_drake.study.data.trial_log import read_trial_log
 
 PICK_FAILURE_CODES = ("erair", "erpop")
 PLACE_FAILURE_CODES = ("erfal", "erpmi")

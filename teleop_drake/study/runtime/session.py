@@ -14,8 +14,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
-from teleop_drake.study.events import STACKING, WARMUP, TaskSpec
-from teleop_drake.study.trial import TrialSpec
+from teleop_drake.study.runtime.events import STACKING, WARMUP, TaskSpec
+from teleop_drake.study.runtime.trial import TrialSpec
 
 CONDITION_ORDERS = (("con", "imp", "exp"), ("imp", "exp", "con"), ("exp", "con", "imp"),
                     ("exp", "imp", "con"), ("con", "exp", "imp"), ("imp", "con", "exp"))

@@ -15,7 +15,7 @@ from __future__ import annotations
 import html
 import threading
 
-from teleop_drake.study.questionnaire import (
+from teleop_drake.study.questionnaires.items import (
     CHOICE,
     OPEN,
     SCALE_MAX,

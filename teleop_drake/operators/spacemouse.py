@@ -15,7 +15,8 @@ import time
 
 import numpy as np
 
-from teleop_drake.inputs.base import NUM_BUTTONS, Button, OperatorSource
+from teleop_drake.messages import NUM_BUTTONS, Button
+from teleop_drake.operators.base import OperatorSource
 
 log = logging.getLogger(__name__)
 

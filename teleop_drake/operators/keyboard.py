@@ -13,7 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from teleop_drake.inputs.base import NUM_BUTTONS, Button, OperatorSource
+from teleop_drake.messages import NUM_BUTTONS, Button
+from teleop_drake.operators.base import OperatorSource
 
 
 @dataclass(frozen=True)

@@ -45,10 +45,10 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from teleop_drake.study.metrics import format_metrics_table, metrics_for_logs, write_metrics_csv
-from teleop_drake.study.trial_log import TrialLogError, read_trial_log
+from teleop_drake.study.data.metrics import format_metrics_table, metrics_for_logs, write_metrics_csv
+from teleop_drake.study.data.trial_log import TrialLogError, read_trial_log
 
-LOG_SUFFIX = ".arrows"  # as teleop_drake.study.trial.LOG_SUFFIX (not imported: that pulls in Drake)
+LOG_SUFFIX = ".arrows"  # as teleop_drake.study.runtime.trial.LOG_SUFFIX (not imported: that pulls in Drake)
 TRIALS_DIR = "trials"
 PARTIAL_DIR = ".partial"
 SUMMARY_CSV = "summary.csv"
@@ -154,10 +154,10 @@ def run_sim_trial(trial: SimTrial, out_dir: str | os.PathLike[str], device: str 
     GPU)."""
     # Imported here: Drake and Warp load only in the processes that simulate.
     from teleop_drake.diagram import make_blocks
+    from teleop_drake.operators.synthetic import make_synthetic_factory
     from teleop_drake.scenario import load_scenario
-    from teleop_drake.study.events import STACKING
-    from teleop_drake.study.synthetic import make_synthetic_factory
-    from teleop_drake.study.trial import TrialSpec, run_trial
+    from teleop_drake.study.runtime.events import STACKING
+    from teleop_drake.study.runtime.trial import TrialSpec, run_trial
 
     start = time.perf_counter()
     out_dir = Path(out_dir)
@@ -522,9 +522,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     _check_arguments(parser, args)
     try:
-        from teleop_drake.study.synthetic import SKILLS
+        from teleop_drake.operators.synthetic import SKILLS
     except ImportError as e:
-        print(f"teleop-drake simstudy: the synthetic operator (teleop_drake.study.synthetic) is not "
+        print(f"teleop-drake simstudy: the synthetic operator (teleop_drake.operators.synthetic) is not "
               f"available: {e}", file=sys.stderr)
         return 2
     bad = [s for s in args.skills if s not in SKILLS]

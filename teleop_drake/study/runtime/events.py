@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from teleop_drake.assist.collision.reference import obbs_within
-from teleop_drake.panda_geometry import HELD_OPENING, PAD_REGION
+from teleop_drake.robot.geometry import HELD_OPENING, PAD_REGION
 
 # Held: see panda_geometry.HELD_OPENING and PAD_REGION; below the lower opening the fingers
 # shut on air.

@@ -15,9 +15,9 @@ from pydrake.math import RigidTransform, RotationMatrix
 from teleop_drake.assist.collision.types import scene_boxes
 from teleop_drake.assist.grasp import GraspPlanner
 from teleop_drake.diagram import make_collision_filter, workspace_view_rotation
-from teleop_drake.inputs.scripted import Waypoint, waypoint_script
+from teleop_drake.operators.scripted import Waypoint, waypoint_script
+from teleop_drake.operators.synthetic import block_top
 from teleop_drake.scenario import Scenario
-from teleop_drake.study.synthetic import block_top
 
 HOVER = 0.25  # m above a block's top while pointing at it
 R_WG_DOWN = RotationMatrix.MakeZRotation(0.3) @ RotationMatrix(np.diag([1.0, -1.0, -1.0]))

@@ -13,13 +13,13 @@ import numpy as np
 from pydrake.common.yaml import yaml_dump_typed
 from pydrake.systems.framework import EventStatus
 
-from teleop_drake.diagram import SourceFactory, build_teleop, finger_body_indices, make_blocks
+from teleop_drake.clutter import BlockSpec
+from teleop_drake.diagram import SourceFactory, build_teleop, make_blocks
 from teleop_drake.scenario import Scenario
-from teleop_drake.scene import BlockSpec
-from teleop_drake.study.countdown import Countdown
-from teleop_drake.study.events import STACKING, BlockInfo, EventDetector, TaskSpec
-from teleop_drake.study.recorder import TrialRecorder
-from teleop_drake.study.trial_log import TrialLogWriter
+from teleop_drake.study.data.trial_log import TrialLogWriter
+from teleop_drake.study.runtime.countdown import Countdown
+from teleop_drake.study.runtime.events import STACKING, BlockInfo, EventDetector, TaskSpec
+from teleop_drake.study.runtime.recorder import TrialRecorder
 
 LOG_SUFFIX = ".arrows"  # Arrow IPC stream
 
@@ -99,7 +99,7 @@ def run_trial(scenario: Scenario, spec: TrialSpec, make_source: SourceFactory, l
         recorder = builder.AddNamedSystem(
             "trial_recorder",
             TrialRecorder(writer, detector, [b.index() for b in scene.block_bodies],
-                          finger_body_indices(scene), spec.log_period, spec.time_limit))
+                          scene.finger_body_indices(), spec.log_period, spec.time_limit))
         for name in (n for n in ports if recorder.HasInputPort(n)):
             builder.Connect(ports[name], recorder.GetInputPort(name))
         recorders.append(recorder)

@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from teleop_drake.inputs.base import NUM_BUTTONS, OperatorSource
+from teleop_drake.messages import NUM_BUTTONS
+from teleop_drake.operators.base import OperatorSource
 
 FORMAT = "teleop_drake.operator_log"
 

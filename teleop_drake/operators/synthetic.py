@@ -29,8 +29,8 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
-from teleop_drake.assist.grasp import NO_SUGGESTION
-from teleop_drake.inputs.base import NUM_BUTTONS, Button, sanitize_twist
+from teleop_drake.messages import NO_SUGGESTION, NUM_BUTTONS, Button
+from teleop_drake.operators.base import sanitize_twist
 from teleop_drake.se3 import rotation_log
 
 R_DOWN = np.diag([1.0, -1.0, -1.0])  # gripper approach axis pointing down, fingers along y
@@ -172,7 +172,6 @@ class SyntheticOperator(LeafSystem):
         super().__init__()
         self._blocks = blocks
         self._sizes = np.array([b.size for b in blocks], dtype=float)
-        self._bodies = None  # the blocks' body indices in the plant: see bind_scene
         self._condition = condition
         self._skill = skill
         self._R_DW = np.asarray(R_WD.inverse().matrix() if hasattr(R_WD, "inverse") else R_WD.T)
@@ -180,7 +179,7 @@ class SyntheticOperator(LeafSystem):
         self._colours = colours
         self._seed = seed
         self.DeclareAbstractInputPort("X_WG", AbstractValue.Make(RigidTransform()))
-        self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self.DeclareAbstractInputPort("block_poses", AbstractValue.Make([RigidTransform()]))
         self.DeclareAbstractInputPort("suggestion", AbstractValue.Make(NO_SUGGESTION))
         self.DeclareVectorInputPort("gripper_closed", 1)
         self._twist = self.DeclareDiscreteState(6)
@@ -190,21 +189,17 @@ class SyntheticOperator(LeafSystem):
         self.DeclareStateOutputPort("buttons", self._buttons)
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._update)
 
-    def bind_scene(self, scene) -> None:
-        """Called by build_teleop once the plant exists: which bodies are the blocks."""
-        self._bodies = np.array([b.index() for b in scene.block_bodies], dtype=int)
-
     def phase(self, context) -> str:
         mind = context.get_abstract_state(self._mind).get_value()
         return "choose" if mind is None else mind.phase
 
     # Perception and planning --------------------------------------------------------------------
     def _look(self, context) -> Seen:
-        poses = self.GetInputPort("body_poses").Eval(context)
+        poses = self.GetInputPort("block_poses").Eval(context)
         port = self.GetInputPort("suggestion")
         s = port.Eval(context) if port.HasValue(context) else NO_SUGGESTION
-        return Seen(np.array([poses[i].translation() for i in self._bodies]),
-                    np.array([poses[i].rotation().matrix() for i in self._bodies]),
+        return Seen(np.array([X.translation() for X in poses]),
+                    np.array([X.rotation().matrix() for X in poses]),
                     self.GetInputPort("X_WG").Eval(context), s.kind,
                     None if not s.valid else np.asarray(s.p_WG),
                     None if s.p_WO is None else np.asarray(s.p_WO),

@@ -8,12 +8,11 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.math import SpatialVelocity
 from pydrake.systems.framework import EventStatus, LeafSystem
 
-from teleop_drake.assist.grasp import NO_SUGGESTION
 from teleop_drake.assist.system import suggestion_pose
-from teleop_drake.inputs.base import NUM_BUTTONS
+from teleop_drake.messages import NO_SUGGESTION, NUM_BUTTONS
 from teleop_drake.se3 import pose_to_vector
-from teleop_drake.study.events import EventDetector, Observation
-from teleop_drake.study.trial_log import TrialLogWriter, encode_events
+from teleop_drake.study.data.trial_log import TrialLogWriter, encode_events
+from teleop_drake.study.runtime.events import EventDetector, Observation
 
 NAN_POSE = np.full(7, np.nan)
 

@@ -1,0 +1,1 @@
+"""Statistics, plots and reports of a study's trials and questionnaires."""
