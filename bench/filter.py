@@ -134,7 +134,8 @@ def run_reach_update_benchmarks(devices, bench_scene):
                         "n": len(planner.pattern), "median_ms": statistics.median(times) * 1000,
                         "repeats": len(times),
                         "offered": sum(s.valid for s in suggestions) / len(suggestions),
-                        "reach_checks_mean": float(np.mean([s.reach_checks for s in suggestions]))})
+                        "reach_checks_mean": float(np.mean([s.diagnostics.reach_checks
+                                                            for s in suggestions]))})
         print(f"update_reach warp {device} n={len(planner.pattern)} {records[-1]['median_ms']:.2f} ms")
     return records
 

@@ -5,7 +5,7 @@ none from another wing.
 """
 
 from dataclasses import dataclass
-from enum import IntEnum
+from enum import IntEnum, StrEnum
 
 import numpy as np
 
@@ -29,36 +29,63 @@ WORKSPACE_VIEW, WRIST_VIEW = 0.0, 1.0
 TABLE_ID = -1  # the box id of the table (blocks are 0..n-1)
 
 
+class SuggestionKind(StrEnum):
+    """What a suggestion offers. A StrEnum, so `suggestion.kind == "grasp"` holds."""
+
+    NONE = "none"
+    GRASP = "grasp"
+    PLACE = "place"
+
+
+@dataclass(frozen=True)
+class SuggestionDiagnostics:
+    """How an update came to its suggestion, for the views, logs and benchmarks; nothing that
+    drives the arm. Counts are this update's own."""
+
+    hit: RayHit | None = None  # the pointing ray's hit (explicit planners)
+    R_WA: np.ndarray | None = None  # the anchor the candidates were placed around
+    p_WA: np.ndarray | None = None
+    n_candidates: int = 0  # candidates (or goals) checked for collision
+    n_free: int = 0  # of those, collision-free (and, placements, supported)
+    n_near: int = 0  # scene boxes the collision filter's broad phase kept
+    compute_ms: float = 0.0  # the update's wall time
+    reach_checks: int = 0  # poses checked for reachability (each with its standoff)
+    ik_calls: int = 0  # inverse-kinematics solves those checks made
+    unreachable: bool = False  # collision-free candidates existed, but none was reachable
+
+
 @dataclass(frozen=True)
 class Suggestion:
-    """What the assistance offers. `R_WG`, `p_WG` are the suggested gripper pose (None if none)."""
+    """What the assistance offers: the gripper pose `R_WG`, `p_WG` (None when `kind` is none), the
+    block it grasps or the support it places on, and how assist drives there. Construct it with
+    keywords."""
 
-    kind: str  # "none", "grasp" or "place"
+    kind: SuggestionKind = SuggestionKind.NONE
     R_WG: np.ndarray | None = None
     p_WG: np.ndarray | None = None
-    snapped: bool = False
-    target_id: int = TABLE_ID  # the block the suggestion grasps
-    hit: RayHit | None = None
-    R_WA: np.ndarray | None = None  # the anchor
-    p_WA: np.ndarray | None = None
-    n_candidates: int = 0
-    n_free: int = 0
-    compute_ms: float = 0.0
+    snapped: bool = False  # an axis-aligned snap pose, not a pattern candidate
+    target_id: int = TABLE_ID  # the block the suggestion grasps, or the support it places on
     approach_W: np.ndarray | None = None  # direction of the final straight move (default: z_G)
     standoff: float = 0.10  # m before the suggestion along the approach, where the straight move starts
     R_WO: np.ndarray | None = None  # placements: the held object's pose there (for its ghost)
     p_WO: np.ndarray | None = None
     held_id: int = TABLE_ID  # placements: the block being placed
     q: np.ndarray | None = None  # the arm configuration found for it (reachability)
-    reach_checks: int = 0  # inverse-kinematics checks this update made
-    unreachable: bool = False  # collision-free candidates existed, but none was reachable
+    diagnostics: SuggestionDiagnostics = SuggestionDiagnostics()
+
+    def __post_init__(self):
+        # A plain string is accepted (and checked): "grasp" becomes SuggestionKind.GRASP.
+        if self.kind not in SuggestionKind.__members__.values():
+            raise ValueError(f"Suggestion kind {self.kind!r} is none of "
+                             f"{[k.value for k in SuggestionKind]}: pass one of those, or a SuggestionKind")
+        object.__setattr__(self, "kind", SuggestionKind(self.kind))
 
     @property
     def valid(self) -> bool:
-        return self.kind != "none"
+        return self.kind != SuggestionKind.NONE
 
 
-NO_SUGGESTION = Suggestion("none")
+NO_SUGGESTION = Suggestion()
 
 
 @dataclass(frozen=True)

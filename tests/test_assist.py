@@ -192,20 +192,21 @@ def test_offered_grasp_is_free_and_nearest(block, dx, dy, yaw):
     R_WG = RotationMatrix.MakeZRotation(yaw).matrix() @ np.diag([1.0, -1.0, -1.0])
     top = scene.centers[block] + [dx, dy, (np.abs(scene.rotations[block]) @ scene.half_extents[block])[2]]
     suggestion = planner.suggest(R_WG, top + [0, 0, 0.2], scene)
-    assume(suggestion.hit is not None and suggestion.hit.box_id >= 0)
+    assume(suggestion.diagnostics.hit is not None and suggestion.diagnostics.hit.box_id >= 0)
     planner.filter.set_scene(scene)
-    colliding = planner.filter.collides_pattern(suggestion.R_WA, suggestion.p_WA, planner.pattern,
+    anchor = suggestion.diagnostics
+    colliding = planner.filter.collides_pattern(anchor.R_WA, anchor.p_WA, planner.pattern,
                                                 planner.hand_with_corridor)
     d = pattern_distances(planner.pattern)
     if not suggestion.valid:
         assert colliding.all()
         return
-    R_WC, p_WC = apply_pattern(suggestion.R_WA, suggestion.p_WA, planner.pattern)
+    R_WC, p_WC = apply_pattern(anchor.R_WA, anchor.p_WA, planner.pattern)
     chosen = np.flatnonzero(np.all(np.isclose(p_WC, suggestion.p_WG), axis=1)
                             & np.all(np.isclose(R_WC, suggestion.R_WG), axis=(1, 2)))
     assert len(chosen) == 1 and not colliding[chosen[0]]
     assert d[chosen[0]] <= d[~colliding].min() + 1e-12
-    assert suggestion.n_free == np.count_nonzero(~colliding)
+    assert suggestion.diagnostics.n_free == np.count_nonzero(~colliding)
 
 
 def single_block_scene(p_block):
@@ -230,9 +231,10 @@ def test_only_reachable_grasps_are_offered_and_their_ik_reproduces_them(p_block,
     scene = single_block_scene(np.array(p_block))
     R_WG = np.diag([1.0, -1.0, -1.0])
     suggestion = planner.suggest(R_WG, scene.centers[0] + [0, 0, 0.2], scene, q_seed=q0)
-    assert suggestion.hit is not None and suggestion.hit.box_id == 0
+    assert suggestion.diagnostics.hit is not None and suggestion.diagnostics.hit.box_id == 0
     if not reachable:
-        assert not suggestion.valid and suggestion.unreachable and suggestion.n_free > 0
+        assert not suggestion.valid
+        assert suggestion.diagnostics.unreachable and suggestion.diagnostics.n_free > 0
         return
     assert suggestion.valid and suggestion.q is not None
     arm = make_arm_plant()
@@ -257,7 +259,7 @@ def test_pointing_just_past_a_block_keeps_its_grasp_and_farther_drops_it():
     just_past = planner.suggest(R_WG, np.array([0.5, 0.025, 0.2]), scene, previous=on_block)
     assert just_past is on_block  # 9 mm past the edge, 2.5 cm across from the last hit: kept
     far = planner.suggest(R_WG, np.array([0.5, 0.08, 0.2]), scene, previous=on_block)
-    assert not far.valid and far.hit.box_id == -1
+    assert not far.valid and far.diagnostics.hit.box_id == -1
 
 
 def test_assistance_in_imp_mode_offers_the_inferred_goal():
@@ -330,6 +332,6 @@ def test_assistance_in_imp_mode_offers_the_inferred_goal():
     held = assistance.GetOutputPort("held").Eval(context)
     assert held is not None and held.box == 1
     offer = suggestion()
-    assert offer.kind == "place" and offer.held_id == 1 and offer.snapped and offer.n_free > 0
+    assert offer.kind == "place" and offer.held_id == 1 and offer.snapped and offer.diagnostics.n_free > 0
     np.testing.assert_allclose(planner.p_WS, X_lifted.translation())  # the pick restarted it
     assert assistance.reachability_checks(context) == 0  # no checker given

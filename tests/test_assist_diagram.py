@@ -41,7 +41,7 @@ def test_point_hold_assist_grasp_and_lift(exp_scenario, settled_blocks_config1):
     simulator.AdvanceTo(5.0)
     suggestion = suggestion_port.Eval(teleop.assistance.GetMyContextFromRoot(root))
     assert suggestion.kind == "grasp" and suggestion.target_id == target
-    assert suggestion.n_free > 0
+    assert suggestion.diagnostics.n_free > 0
 
     others_before = [plant.EvalBodyPoseInWorld(context, b).translation()
                      for i, b in enumerate(teleop.scene.block_bodies) if i != target]

@@ -240,9 +240,9 @@ def test_with_reach_the_offer_has_its_arm_configuration(collision_filter, p_bloc
     planner = ImplicitPlanner(collision_filter, reach=reach)
     scene = box_scene([(*p_block, CUBE)])
     offer = planner.update(0.0, R_DOWN, scene.centers[0] + [0, 0, 0.2], False, scene, q_seed=q0)
-    assert offer.reach_checks > 0
+    assert offer.diagnostics.reach_checks > 0
     if not reachable:
-        assert not offer.valid and offer.unreachable and offer.n_free > 0
+        assert not offer.valid and offer.diagnostics.unreachable and offer.diagnostics.n_free > 0
         return
     assert offer.kind == "grasp" and offer.q is not None
     X = reach.model.link_frames(offer.q)[0, 9]  # G

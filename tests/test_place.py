@@ -50,9 +50,9 @@ def test_placement_anchor_puts_the_facet_on_the_target_against_the_normal(w, dx,
     R_WG = np.diag([1.0, -1.0, -1.0])
     p_WG = scene.centers[1] + [dx, dy, 0.25]
     suggestion = planner.suggest(held, R_WG, p_WG, scene)
-    assume(suggestion.hit is not None and suggestion.hit.box_id == 1)
-    R_WF, p_WF = suggestion.R_WA, suggestion.p_WA  # the anchor (facet frame)
-    n_t, p_t = suggestion.hit.n_W, suggestion.hit.p_WT
+    assume(suggestion.diagnostics.hit is not None and suggestion.diagnostics.hit.box_id == 1)
+    R_WF, p_WF = suggestion.diagnostics.R_WA, suggestion.diagnostics.p_WA  # the anchor (facet frame)
+    n_t, p_t = suggestion.diagnostics.hit.n_W, suggestion.diagnostics.hit.p_WT
     np.testing.assert_allclose(R_WF[:, 2], -n_t, atol=1e-12)
     np.testing.assert_allclose(p_WF, p_t + planner.config.clearance * n_t, atol=1e-12)
     R_OF, _ = facet_frame(held, CUBE)
@@ -78,7 +78,7 @@ def test_no_placement_offered_off_the_edge_of_a_tower():
     planner = PlacementPlanner(WarpCollisionFilter("cpu"))
     R_WG = np.diag([1.0, -1.0, -1.0])
     suggestion = planner.suggest(held, R_WG, scene.centers[1] + [0.014, 0.0, 0.25], scene)
-    assert suggestion.hit.box_id == 1
+    assert suggestion.diagnostics.hit.box_id == 1
     if suggestion.valid:
         p_S = suggestion.p_WO - scene.centers[1]
         assert np.all(np.abs(p_S[:2]) <= CUBE[:2] - planner.config.support_margin + 1e-9)

@@ -20,7 +20,7 @@ from teleop_drake.assist.collision.hand import panda_hand_boxes, swept_back
 from teleop_drake.assist.collision.types import Boxes, CandidatePoses
 from teleop_drake.assist.pointing import RayHit, cast_ray
 from teleop_drake.frames import BETA, nearest_frame_with_z
-from teleop_drake.messages import NO_SUGGESTION, TABLE_ID, Suggestion
+from teleop_drake.messages import NO_SUGGESTION, TABLE_ID, Suggestion, SuggestionDiagnostics, SuggestionKind
 
 
 @dataclass
@@ -132,9 +132,10 @@ class GraspPlanner:
             # Pointing at the table just past a block's edge keeps the block's suggestion, so the
             # ghost does not flicker off while the operator sweeps the ray across a block.
             # Measured across the table: the block's top is higher than the table by its height.
-            moved = np.linalg.norm((hit.p_WT - previous.hit.p_WT)[:2]) if previous.hit else np.inf
-            near_last = previous.kind == "grasp" and moved < c.table_hysteresis
-            return previous if near_last else Suggestion("none", hit=hit)
+            last_hit = previous.diagnostics.hit
+            moved = np.linalg.norm((hit.p_WT - last_hit.p_WT)[:2]) if last_hit else np.inf
+            near_last = previous.kind == SuggestionKind.GRASP and moved < c.table_hysteresis
+            return previous if near_last else Suggestion(diagnostics=SuggestionDiagnostics(hit=hit))
         self.filter.set_scene(scene)
         R_WA, p_WA = grasp_anchor(hit, R_WG, c.grasp_depth)
         colliding = self.filter.collides_pattern(R_WA, p_WA, self.pattern, self.hand_with_corridor,
@@ -150,15 +151,16 @@ class GraspPlanner:
         best, q, checks = (0, None, 0) if poses else (None, None, 0)
         if poses and self.reach is not None:
             best, q, checks = first_reachable(self.reach, poses, scene, q_seed, c.standoff)
-        elapsed = (time.perf_counter() - start) * 1000
+        diagnostics = SuggestionDiagnostics(
+            hit=hit, R_WA=R_WA, p_WA=p_WA, n_candidates=len(self.pattern), n_free=n_free,
+            compute_ms=(time.perf_counter() - start) * 1000, reach_checks=checks,
+            unreachable=best is None and bool(poses))
         if best is None:
-            return Suggestion("none", hit=hit, R_WA=R_WA, p_WA=p_WA, n_candidates=len(self.pattern),
-                              n_free=n_free, compute_ms=elapsed, reach_checks=checks,
-                              unreachable=bool(poses))
-        is_snap = snapped is not None and best == 0
-        return Suggestion("grasp", *poses[best], is_snap, hit.box_id, hit, R_WA, p_WA,
-                          len(self.pattern), n_free, elapsed, standoff=c.standoff, q=q,
-                          reach_checks=checks)
+            return Suggestion(diagnostics=diagnostics)
+        R_WG_best, p_WG_best = poses[best]
+        return Suggestion(kind=SuggestionKind.GRASP, R_WG=R_WG_best, p_WG=p_WG_best,
+                          snapped=snapped is not None and best == 0, target_id=hit.box_id,
+                          standoff=c.standoff, q=q, diagnostics=diagnostics)
 
     def _snap(self, box: int, scene: Boxes, ignore_ids, reference):
         """The feasible axis-aligned grasp of the hit block nearest `reference`, if within reach."""

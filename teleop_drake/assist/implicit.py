@@ -28,7 +28,14 @@ from teleop_drake.assist.collision.types import Boxes, CandidatePoses
 from teleop_drake.assist.grasp import R_BG_SNAP, SNAP_FACE_AXIS, GraspConfig, first_reachable, pose_distances
 from teleop_drake.assist.place import PlaceConfig, PlacementPlanner, facet_frame
 from teleop_drake.frames import BETA
-from teleop_drake.messages import NO_SUGGESTION, TABLE_ID, Held, Suggestion
+from teleop_drake.messages import (
+    NO_SUGGESTION,
+    TABLE_ID,
+    Held,
+    Suggestion,
+    SuggestionDiagnostics,
+    SuggestionKind,
+)
 
 
 @dataclass
@@ -233,13 +240,17 @@ class ImplicitPlanner:
         best, q, checks = self._choose(goals, order, scene, ignore, q_seed)
         self.last = Inference(goals, free, log_scores, goal_probabilities(log_scores), best,
                               self.R_WS, self.p_WS, np.array(R_WG, dtype=float), np.array(p_WG, dtype=float))
-        elapsed = (time.perf_counter() - start) * 1000
+        if best is None and len(order) == 0:
+            return NO_SUGGESTION
+        # A placement's anchor is its facet frame, as the explicit planner's.
+        anchor = {} if best is None or goals.kind == "grasp" else {"R_WA": goals.R_WC[best],
+                                                                  "p_WA": goals.p_WC[best]}
+        diagnostics = SuggestionDiagnostics(
+            n_candidates=len(goals), n_free=len(order), compute_ms=(time.perf_counter() - start) * 1000,
+            reach_checks=checks, unreachable=best is None, **anchor)
         if best is None:
-            if len(order) == 0:
-                return NO_SUGGESTION
-            return Suggestion("none", n_candidates=len(goals), n_free=len(order), compute_ms=elapsed,
-                              reach_checks=checks, unreachable=True)
-        return self._suggestion(goals, best, scene, held, q, checks, len(order), elapsed)
+            return Suggestion(diagnostics=diagnostics)
+        return self._suggestion(goals, best, scene, held, q, diagnostics)
 
     def _choose(self, goals: Goals, order: np.ndarray, scene: Boxes, ignore, q_seed):
         """(row, q, checks): the best free goal, or with `reach` the first reachable of the best
@@ -261,13 +272,11 @@ class ImplicitPlanner:
                 return int(i), q, k + 1
         return None, None, len(top)
 
-    def _suggestion(self, goals: Goals, i: int, scene: Boxes, held, q, checks, n_free, elapsed):
-        common = dict(snapped=True, target_id=int(goals.target_ids[i]), n_candidates=len(goals),
-                      n_free=n_free, compute_ms=elapsed, q=q, reach_checks=checks)
+    def _suggestion(self, goals: Goals, i: int, scene: Boxes, held, q, diagnostics) -> Suggestion:
+        common = dict(R_WG=goals.R_WG[i], p_WG=goals.p_WG[i], snapped=True,
+                      target_id=int(goals.target_ids[i]), q=q, diagnostics=diagnostics)
         if goals.kind == "grasp":
-            return Suggestion("grasp", goals.R_WG[i], goals.p_WG[i], standoff=self.grasp_config.standoff,
-                              **common)
-        return Suggestion("place", goals.R_WG[i], goals.p_WG[i], approach_W=goals.approach_W[i],
+            return Suggestion(kind=SuggestionKind.GRASP, standoff=self.grasp_config.standoff, **common)
+        return Suggestion(kind=SuggestionKind.PLACE, approach_W=goals.approach_W[i],
                           standoff=self.place_config.standoff, R_WO=goals.R_WO[i], p_WO=goals.p_WO[i],
-                          held_id=int(scene.ids[held.box]), R_WA=goals.R_WC[i], p_WA=goals.p_WC[i],
-                          **common)
+                          held_id=int(scene.ids[held.box]), **common)

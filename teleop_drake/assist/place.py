@@ -19,7 +19,14 @@ from teleop_drake.assist.collision.types import Boxes, CandidatePoses
 from teleop_drake.assist.grasp import first_reachable, pattern_distances, pose_distances
 from teleop_drake.assist.pointing import cast_ray
 from teleop_drake.frames import BETA, nearest_frame_with_z
-from teleop_drake.messages import TABLE_ID, Held, Suggestion
+from teleop_drake.messages import (
+    NO_SUGGESTION,
+    TABLE_ID,
+    Held,
+    Suggestion,
+    SuggestionDiagnostics,
+    SuggestionKind,
+)
 
 
 def default_placement_pattern() -> PatternConfig:
@@ -100,7 +107,7 @@ class PlacementPlanner:
         # The ray leaves the gripper along its approach axis, past the held object.
         hit = cast_ray(p_WG, R_WG[:, 2], scene, ignore, c.max_ray_distance)
         if hit is None:
-            return Suggestion("none")
+            return NO_SUGGESTION
         boxes, R_FG, p_FG = self.assembly(held, half)
         # The anchor: facet on the target point, facet normal against the surface normal, the yaw
         # about it nearest the object's current orientation, `clearance` above the surface.
@@ -125,19 +132,19 @@ class PlacementPlanner:
             grippers = [(R @ R_FG, R @ p_FG + p) for R, p in frames]
             best, q, checks = first_reachable(self.reach, grippers, scene, q_seed, c.standoff,
                                               approach_W=-hit.n_W, held_ids=ignore)
+        diagnostics = SuggestionDiagnostics(
+            hit=hit, R_WA=R_WF, p_WA=p_WF, n_candidates=len(self.pattern), n_free=n_free,
+            compute_ms=(time.perf_counter() - start) * 1000, reach_checks=checks,
+            unreachable=best is None and bool(frames))
         if best is None:
-            return Suggestion("none", hit=hit, R_WA=R_WF, p_WA=p_WF, n_candidates=len(self.pattern),
-                              n_free=n_free, reach_checks=checks, unreachable=bool(frames))
+            return Suggestion(diagnostics=diagnostics)
         R_WF_best, p_WF_best = frames[best]
-        R_WG_best = R_WF_best @ R_FG
-        p_WG_best = R_WF_best @ p_FG + p_WF_best
         R_WO_best = R_WF_best @ R_OF.T
-        p_WO_best = p_WF_best - R_WO_best @ p_OF
-        return Suggestion("place", R_WG_best, p_WG_best, snapped is not None and best == 0,
-                          hit.box_id, hit, R_WF, p_WF, len(self.pattern), n_free, q=q,
-                          reach_checks=checks, approach_W=-hit.n_W, standoff=c.standoff,
-                          R_WO=R_WO_best, p_WO=p_WO_best, held_id=int(scene.ids[held.box]),
-                          compute_ms=(time.perf_counter() - start) * 1000)
+        return Suggestion(kind=SuggestionKind.PLACE, R_WG=R_WF_best @ R_FG, p_WG=R_WF_best @ p_FG + p_WF_best,
+                          snapped=snapped is not None and best == 0, target_id=hit.box_id,
+                          approach_W=-hit.n_W, standoff=c.standoff, R_WO=R_WO_best,
+                          p_WO=p_WF_best - R_WO_best @ p_OF, held_id=int(scene.ids[held.box]), q=q,
+                          diagnostics=diagnostics)
 
     def _supported(self, R_WF, p_WF, R_OF, p_OF, support: int, scene: Boxes) -> np.ndarray:
         """Whether each candidate's object centre lies over the support face (by the margin), so a

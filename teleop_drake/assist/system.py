@@ -114,7 +114,7 @@ class Assistance(LeafSystem):
             suggestion = NO_SUGGESTION
         else:
             suggestion = self._grasp.suggest(R_WG, p_WG, scene, previous=previous, q_seed=q_seed)
-        checks = context.get_abstract_state(self._checks).get_value() + suggestion.reach_checks
+        checks = context.get_abstract_state(self._checks).get_value() + suggestion.diagnostics.reach_checks
         state.get_mutable_abstract_state(self._suggestion).set_value(suggestion)
         state.get_mutable_abstract_state(self._held).set_value(held)
         state.get_mutable_abstract_state(self._checks).set_value(checks)
