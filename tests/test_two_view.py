@@ -189,7 +189,7 @@ def test_add_two_views_cameras_visualizers_and_switch():
 
 def test_assistance_drawn_in_both_meshcats(red_and_blue):
     from teleop_drake.assist.pointing import RayHit
-    from teleop_drake.messages import Suggestion
+    from teleop_drake.messages import Suggestion, SuggestionDiagnostics
     from teleop_drake.viz.ghosts import ROOT, AssistanceVisualizer
 
     R_down = np.diag([1.0, -1.0, -1.0])
@@ -197,7 +197,8 @@ def test_assistance_drawn_in_both_meshcats(red_and_blue):
     visualizer = AssistanceVisualizer(list(red_and_blue))
     context = visualizer.CreateDefaultContext()
     visualizer.GetInputPort("suggestion").FixValue(
-        context, Suggestion("grasp", R_down, np.array([0.5, 0.0, 0.017]), False, 0, hit))
+        context, Suggestion("grasp", R_down, np.array([0.5, 0.0, 0.017]), False, 0,
+                            diagnostics=SuggestionDiagnostics(hit=hit)))
     visualizer.GetInputPort("X_WG").FixValue(context, RigidTransform(RotationMatrix(R_down),
                                                                      [0.5, 0.0, 0.232]))
     visualizer.ForcedPublish(context)

@@ -27,7 +27,7 @@ from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
 from pydrake.systems.framework import EventStatus, LeafSystem
 
 from teleop_drake.messages import WORKSPACE_VIEW, WRIST_VIEW
-from teleop_drake.viz.cameras import ViewCamera
+from teleop_drake.viz.cameras import NO_VIEW, ViewCamera
 from teleop_drake.viz.local_page import LocalPage
 
 VIEWS = ("workspace", "wrist")
@@ -178,25 +178,42 @@ def _check_view(view: str) -> str:
 class TwoViewSwitch(LeafSystem):
     """Brings the current view's Meshcat to the front of a `TwoViewPage` when the view changes.
 
+    Only on a change: the page's state is also set from outside (tests, a study script), and
+    re-applying every period would fight that. The page is only called from publish events. A
+    periodic update records the view and the view before it; the periodic publish (same period)
+    applies a recorded change, so each is applied exactly once whatever the input does between an
+    update and a publish (Drake runs the publishes at time t before the updates at t: one
+    period's delay). ForcedPublish applies the `view` input at once.
+
     Input ports: view (1): 0 workspace, 1 wrist (the TwistIntegrator's `view` output).
-    State (discrete): [view last applied to the page] (-1 before the first).
+    State (discrete): [view at the last update, view at the update before] (-1: none yet, so a run
+    from a reset context applies its first view again).
     """
 
     def __init__(self, page: TwoViewPage, period: float):
         super().__init__()
         self._page = page
         self.DeclareVectorInputPort("view", 1)
-        self._applied = self.DeclareDiscreteState([-1.0])
-        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+        self._views = self.DeclareDiscreteState([NO_VIEW, NO_VIEW])
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._record_view)
+        self.DeclarePeriodicPublishEvent(period, 0.0, self._apply_recorded_change)
+        self.DeclareForcedPublishEvent(self._apply_input)
 
-    def _update(self, context, discrete_state):
-        view = self.GetInputPort("view").Eval(context)[0]
-        # Only on a change: the page's state is also set from outside (tests, a study script),
-        # and re-applying every period would fight that.
-        if view != context.get_discrete_state(self._applied)[0]:
-            self._page.set_foreground(VIEW_NAMES.get(view, "workspace"))
-        discrete_state.set_value(self._applied, [view])
+    def _record_view(self, context, discrete_state):
+        view = context.get_discrete_state(self._views)[0]
+        discrete_state.set_value(self._views, [self.GetInputPort("view").Eval(context)[0], view])
         return EventStatus.Succeeded()
+
+    def _apply_recorded_change(self, context):
+        view, before = context.get_discrete_state(self._views).value()
+        if view != before:
+            self._apply(view)
+
+    def _apply_input(self, context):
+        self._apply(self.GetInputPort("view").Eval(context)[0])
+
+    def _apply(self, view: float):
+        self._page.set_foreground(VIEW_NAMES.get(view, "workspace"))
 
 
 def add_two_views(builder, query_object_port, meshcat_workspace, meshcat_wrist, view_port, X_WG_port,
