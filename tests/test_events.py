@@ -1,10 +1,19 @@
 """The event detector on kinematic scripts: each event on a sequence that must produce it, and a
 near miss that must not. (tests/test_study_sim.py runs some of them in the real simulation.)"""
 
+import copy
+
 import numpy as np
 import pytest
 
-from teleop_drake.study.runtime.events import STACKING, BlockInfo, EventDetector, Observation, TaskSpec
+from teleop_drake.study.runtime.events import (
+    STACKING,
+    BlockInfo,
+    DetectorMemory,
+    EventDetector,
+    Observation,
+    TaskSpec,
+)
 
 H = 0.016  # half of a 3.2 cm cube
 R_DOWN = np.diag([1.0, -1.0, -1.0])  # gripper pointing down
@@ -13,12 +22,14 @@ DT = 1.0 / 30.0
 
 class World:
     """Blocks as cubes at positions we move by hand, and a gripper; `step` makes an Observation
-    (speeds from the motion since the last step) and feeds it to the detector."""
+    (speeds from the motion since the last step) and feeds it to the detector with the memory it
+    returned last time."""
 
     def __init__(self, colors, positions, task=STACKING):
         self.blocks = [BlockInfo(f"{c}_{k}", c, np.full(3, H)) for k, c in enumerate(colors)]
         self.p = np.array(positions, dtype=float)
         self.detector = EventDetector(self.blocks, task)
+        self.memory = DetectorMemory()
         self.t, self.last = 0.0, self.p.copy()
         self.p_WG = np.array([0.5, 0.3, 0.3])
         self.opening, self.closed, self.assist = 0.04, False, False
@@ -32,7 +43,8 @@ class World:
             obs = Observation(self.t, self.p.copy(), np.repeat(np.eye(3)[None], len(self.p), 0),
                               speed, R_DOWN, self.p_WG.copy(), self.opening, self.closed,
                               self.assist, **suggestion)
-            self.events += self.detector.update(obs)
+            self.memory, events = self.detector.update(self.memory, obs)
+            self.events += events
 
     def codes(self):
         return [e["code"] for e in self.events]
@@ -174,13 +186,13 @@ def test_towers_and_success_need_one_colour_and_a_second_of_stillness():
     assert w.codes() == []  # not a second yet
     w.step(15)
     assert w.codes() == ["tower", "tower", "success"]
-    assert w.detector.success
+    assert w.memory.success
 
     mixed = ["blue", "grey", "blue", "pink", "pink", "pink"]
     w = World(mixed, stack(0.5, mixed[:3]) + stack(0.7, mixed[3:]))
     w.step(60)
     assert w.codes() == ["tower"] and w.events[0]["color"] == "pink"
-    assert not w.detector.success
+    assert not w.memory.success
 
 
 def test_assistance_events_on_edges_only():
@@ -203,3 +215,21 @@ def test_task_height_is_a_parameter(height):
               TaskSpec(colors=("blue",), height=height))
     w.step(40)
     assert w.codes() == ["tower", "success"]
+
+
+def test_update_leaves_the_memory_it_is_given_unchanged():
+    """The same memory and observation give the same events every time: `update` returns a new
+    memory instead of changing its argument, so a memory held in a Context is never shared."""
+    w = World(["blue", "blue"], [on_table(0.5, 0.0), on_table(0.6, 0.0)])
+    w.grasp(0)
+    w.carry(0, [0, 0, 2 * H + 0.02])
+    w.carry(0, [0.1, 0, 0])
+    w.carry(0, [0, 0, -0.02 + 0.001])
+    before = copy.deepcopy(w.memory)
+    obs = Observation(w.t + DT, w.p.copy(), np.repeat(np.eye(3)[None], 2, 0), np.zeros(2), R_DOWN,
+                      w.p_WG.copy(), 0.04, False)  # the fingers open: a release
+    first_memory, first = w.detector.update(w.memory, obs)
+    second_memory, second = w.detector.update(w.memory, obs)
+    assert [e["code"] for e in first] == ["release"] and first == second
+    assert w.memory == before and first_memory == second_memory != before
+    assert first_memory.pending is not second_memory.pending

@@ -1,9 +1,11 @@
 """Automatic labels for a trial: the events the paper's authors coded by hand (its Appendix B),
 detected from simulation state, plus task success.
 
-`EventDetector.update(observation)` is called at a fixed rate (the trial log's) and returns the
-events that happened since the last call, each a dict `{"t", "code", "block", ...evidence}` whose
-evidence says why it fired (heights, supports, distances), so a surprising label can be checked.
+`EventDetector.update(memory, observation)` is called at a fixed rate (the trial log's) and returns
+the detector's new memory and the events that happened since the last call, each a dict
+`{"t", "code", "block", ...evidence}` whose evidence says why it fired (heights, supports,
+distances), so a surprising label can be checked. The detector itself holds only the task and the
+blocks; its memory (`DetectorMemory`) belongs to the caller, e.g. a System's state in a Context.
 
 Codes: pickt / picko (a pick that lifted a task block / another block), erair (the fingers closed
 on nothing), release (opened while the block was supported) / drop (opened in the air), place (the
@@ -17,6 +19,7 @@ from the assistance: assist_on / assist_off, suggestion (a new target offered), 
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -86,7 +89,10 @@ class _Pending:
 
 
 @dataclass
-class _State:
+class DetectorMemory:
+    """What the detector remembers between observations. `EventDetector.update` never changes the
+    one it is given: it returns a changed copy, so a memory held in a Context is never shared."""
+
     closed: bool = False
     assist: bool = False
     held: int | None = None
@@ -111,11 +117,6 @@ class EventDetector:
         self.task = task
         self.table_z = table_z
         self.h = np.array([b.half_extents for b in blocks], dtype=float)
-        self._s = _State()
-
-    @property
-    def success(self) -> bool:
-        return self._s.success
 
     # Geometry of one observation -------------------------------------------------------------
     def _vertical_half(self, R_WB) -> np.ndarray:
@@ -169,7 +170,9 @@ class EventDetector:
                     < self.table_z + TOUCH_GAP)
 
     # The update --------------------------------------------------------------------------------
-    def update(self, obs: Observation) -> list[dict]:
+    def update(self, memory: DetectorMemory, obs: Observation) -> tuple[DetectorMemory, list[dict]]:
+        """The memory after `obs` (a new object; `memory` is left as it was) and the events."""
+        s = copy.deepcopy(memory)
         events: list[dict] = []
 
         def emit(code: str, block: int | None = None, **data):
@@ -177,15 +180,14 @@ class EventDetector:
             events.append({"t": round(float(obs.t), 4), "code": code, "block": name, **data})
 
         supports = self.supports(obs)
-        self._assistance_events(obs, emit)
-        self._gripper_events(obs, supports, emit)
-        self._pending_events(obs, supports, emit)
-        self._knock_events(obs, supports, emit)
-        self._tower_events(obs, supports, emit)
-        return events
+        self._assistance_events(s, obs, emit)
+        self._gripper_events(s, obs, supports, emit)
+        self._pending_events(s, obs, supports, emit)
+        self._knock_events(s, obs, supports, emit)
+        self._tower_events(s, obs, supports, emit)
+        return s, events
 
-    def _assistance_events(self, obs: Observation, emit) -> None:
-        s = self._s
+    def _assistance_events(self, s: DetectorMemory, obs: Observation, emit) -> None:
         if obs.assist_engaged != s.assist:
             emit("assist_on" if obs.assist_engaged else "assist_off")
             s.assist = obs.assist_engaged
@@ -198,8 +200,7 @@ class EventDetector:
                 emit("snap", target, kind=obs.suggestion_kind)
         s.suggestion = now
 
-    def _gripper_events(self, obs: Observation, supports, emit) -> None:
-        s = self._s
+    def _gripper_events(self, s: DetectorMemory, obs: Observation, supports, emit) -> None:
         half_z = self._vertical_half(obs.R_WB)
         bottom = obs.p_WB[:, 2] - half_z
         if obs.closed and not s.closed:  # a new grasp attempt
@@ -217,16 +218,15 @@ class EventDetector:
                 code = "pickt" if self.blocks[s.held].color in self.task.colors else "picko"
                 emit(code, s.held, lift=round(float(bottom[s.held] - s.held_since_z), 4))
             if s.picked:
-                self._loss_events(obs, held, emit)
+                self._loss_events(s, obs, held, emit)
         elif s.closed:  # opened
             if s.picked and s.held is not None:
-                self._released(obs, s.held, supports, emit)
+                self._released(s, obs, s.held, supports, emit)
             s.held, s.picked, s.missing_since = None, False, None
         s.closed = obs.closed
 
-    def _loss_events(self, obs: Observation, held: int | None, emit) -> None:
+    def _loss_events(self, s: DetectorMemory, obs: Observation, held: int | None, emit) -> None:
         """The picked block left the closed fingers: slipped (erpop) or lost in contact (ercon)."""
-        s = self._s
         if held == s.held:
             s.missing_since = None
             others = range(len(self.blocks))
@@ -241,7 +241,7 @@ class EventDetector:
             s.pending.append(_Pending(s.held, obs.t, None))
             s.held, s.picked, s.missing_since = None, False, None
 
-    def _released(self, obs: Observation, block: int, supports, emit) -> None:
+    def _released(self, s: DetectorMemory, obs: Observation, block: int, supports, emit) -> None:
         supported = supports[block] != -2
         height = obs.p_WB[block, 2] - self._vertical_half(obs.R_WB[block:block + 1])[0]
         emit("release" if supported else "drop", block, bottom=round(float(height), 4),
@@ -252,7 +252,7 @@ class EventDetector:
                 top_j = obs.p_WB[j, 2] + self._vertical_half(obs.R_WB[j:j + 1])[0]
                 if top_j < height + STACK_GAP:  # j is below it, not beside it
                     intended = j if intended is None or top_j > obs.p_WB[intended, 2] else intended
-        self._s.pending.append(_Pending(block, obs.t, intended))
+        s.pending.append(_Pending(block, obs.t, intended))
 
     def _support_name(self, support: int) -> str | None:
         return {-1: "table", -2: None}.get(int(support), self.blocks[int(support)].name
@@ -266,8 +266,7 @@ class EventDetector:
             chain.append(k)
         return chain if supports[k] == -1 else []
 
-    def _pending_events(self, obs: Observation, supports, emit) -> None:
-        s = self._s
+    def _pending_events(self, s: DetectorMemory, obs: Observation, supports, emit) -> None:
         for p in list(s.pending):
             b = p.block
             if p.intended is not None and p.intended in self._touching(obs, b, [p.intended]):
@@ -291,9 +290,8 @@ class EventDetector:
                 if on >= 0:
                     s.rested_on[b] = on
 
-    def _knock_events(self, obs: Observation, supports, emit) -> None:
+    def _knock_events(self, s: DetectorMemory, obs: Observation, supports, emit) -> None:
         """A block that rested on another and now does not, with nobody holding or placing it."""
-        s = self._s
         pending = {p.block for p in s.pending}
         for i in range(len(self.blocks)):
             if i == s.held or i in pending:
@@ -306,12 +304,11 @@ class EventDetector:
                 was_on = s.rested_on.pop(i)
                 emit("erkno", i, was_on=self.blocks[was_on].name, support=self._support_name(on))
 
-    def _tower_events(self, obs: Observation, supports, emit) -> None:
-        s = self._s
+    def _tower_events(self, s: DetectorMemory, obs: Observation, supports, emit) -> None:
         for color in self.task.colors:
             if color in s.towers_done:
                 continue
-            if self._tower_standing(obs, supports, color):
+            if self._tower_standing(s, obs, supports, color):
                 since = s.towers_since.setdefault(color, obs.t)
                 if obs.t - since >= STABLE_TIME:
                     s.towers_done.add(color)
@@ -322,12 +319,12 @@ class EventDetector:
             s.success = True
             emit("success", None, towers=list(self.task.colors))
 
-    def _tower_standing(self, obs: Observation, supports, color: str) -> bool:
+    def _tower_standing(self, s: DetectorMemory, obs: Observation, supports, color: str) -> bool:
         """A chain of at least `height` blocks of `color` standing on the table, all still, none
         held."""
         for top in range(len(self.blocks)):
             chain = self._tower_of(supports, top)
-            if len(chain) >= self.task.height and self._s.held not in chain \
+            if len(chain) >= self.task.height and s.held not in chain \
                     and all(self.blocks[k].color == color for k in chain) \
                     and all(obs.speed[k] < REST_SPEED for k in chain):
                 return True

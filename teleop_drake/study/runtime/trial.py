@@ -19,7 +19,7 @@ from teleop_drake.scenario import Scenario
 from teleop_drake.study.data.trial_log import TrialLogWriter
 from teleop_drake.study.runtime.countdown import Countdown
 from teleop_drake.study.runtime.events import STACKING, BlockInfo, EventDetector, TaskSpec
-from teleop_drake.study.runtime.recorder import TrialRecorder
+from teleop_drake.study.runtime.recorder import TrialRecorder, TrialStatus
 
 LOG_SUFFIX = ".arrows"  # Arrow IPC stream
 
@@ -86,7 +86,7 @@ def run_trial(scenario: Scenario, spec: TrialSpec, make_source: SourceFactory, l
     starts (to print where to look, to wait for the participant); `stop_requested()` (optional)
     ends the trial early when it returns True (the experimenter's stop button)."""
     meshcat, wrist_meshcat = views
-    scenario.assist.condition = spec.condition
+    scenario = scenario.with_assist(condition=spec.condition)  # the caller's is left as it was
     blocks = make_blocks(scenario, spec.config, spec.seed) if blocks is None else blocks
     path = Path(log_dir) / spec.log_name()
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -104,8 +104,10 @@ def run_trial(scenario: Scenario, spec: TrialSpec, make_source: SourceFactory, l
             builder.Connect(ports[name], recorder.GetInputPort(name))
         recorders.append(recorder)
         if meshcat is not None:
-            builder.AddNamedSystem("countdown", Countdown(spec.time_limit, spec.task, meshcat,
-                                                          show_on_page, lambda: detector.success))
+            countdown = builder.AddNamedSystem(
+                "countdown", Countdown(spec.time_limit, spec.task, meshcat, show_on_page))
+            builder.Connect(recorder.GetOutputPort("trial_status"),
+                            countdown.GetInputPort("trial_status"))
 
     def show_on_page(text):  # called while simulating, once `teleop` exists
         if teleop.page is not None:
@@ -120,8 +122,11 @@ def run_trial(scenario: Scenario, spec: TrialSpec, make_source: SourceFactory, l
 
     recorder = recorders[0]
 
-    def monitor(context):
-        if detector.success or recorder.timed_out:  # both logged in the row that saw them
+    def status(root_context) -> TrialStatus:
+        return recorder.GetOutputPort("trial_status").Eval(recorder.GetMyContextFromRoot(root_context))
+
+    def monitor(root_context):
+        if status(root_context).over:  # success or time-out, logged in the row that saw it
             return EventStatus.ReachedTermination(teleop.diagram, "trial over")
         if stop_requested is not None and stop_requested():
             return EventStatus.ReachedTermination(teleop.diagram, "stopped by the experimenter")
@@ -138,4 +143,5 @@ def run_trial(scenario: Scenario, spec: TrialSpec, make_source: SourceFactory, l
             reader.stop()
         if teleop.page is not None:
             teleop.page.stop()
-    return TrialResult(path, detector.success, min(t_end, spec.time_limit), recorder.events)
+    final = status(simulator.get_context())
+    return TrialResult(path, final.success, min(t_end, spec.time_limit), final.decoded_events())
