@@ -151,7 +151,7 @@ def test_submit_refused_with_missing_code_and_partial_answers_survive(tmp_path):
         assert status == 400 and "Q2" in reply["error"] and "Q4" in reply["error"]
         assert reply["missing"] == ["Q2", "Q4", "Q5", "Q6"]
         assert json.loads(get(url + "state"))["page"] == 0
-    store._file.close()  # a crash: no end-of-stream marker
+    store._log._file.close()  # a crash: the file is left without its end-of-stream marker
     # A restart on the same file shows the saved answers.
     store2 = AnswerStore(path)
     with QuestionnaireServer(store2, 7, pages) as server:
@@ -169,6 +169,28 @@ def test_submit_refused_with_missing_code_and_partial_answers_survive(tmp_path):
     # A third opening resumes at page 1.
     with AnswerStore(path) as store3:
         assert QuestionnaireServer(store3, 7, pages).state()["page"] == 1
+
+
+def test_a_store_torn_mid_save_keeps_the_complete_saves_and_refuses_other_files(tmp_path):
+    from teleop_drake.study.data.trial_log import TrialLogError, TrialLogWriter
+
+    path = tmp_path / "answers.arrows"
+    tlx = session_pages(SYSTEMS)[0]
+    with AnswerStore(path, {"participant": 7}) as store:
+        store.save(7, tlx, {"Q1": "2"}, final=False)
+        store.save(7, tlx, {"Q1": "5", "Q2": "3"}, final=False)
+    path.write_bytes(path.read_bytes()[:-40])  # killed while writing the second save
+    with AnswerStore(path) as store:
+        assert store.values(tlx) == {"Q1": "2"} and store.metadata["participant"] == 7
+        store.save(7, tlx, TLX_OK, final=True)
+    answers = load_answers(path)
+    assert not answers.truncated and (AFTER_CONDITION, "exp", "tlx") in answers.submitted
+    assert answers.value(AFTER_CONDITION, "exp", "Q1") == "2"
+    trial = tmp_path / "trial.arrows"
+    with TrialLogWriter(trial, {}) as log:
+        log.append({"t": 0.0, "x": 1.0})
+    with pytest.raises(TrialLogError, match=f"{trial} cannot be appended to.*lacks \\['participant'"):
+        AnswerStore(trial)
 
 
 def test_browser_fills_and_submits(tmp_path, chromium):

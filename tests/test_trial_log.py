@@ -1,4 +1,5 @@
-"""Trial logs: round trip, tolerance of cut files (a killed writer), and input errors."""
+"""Trial logs and the Arrow append log under them: round trip, tolerance of cut files (a killed
+writer), reopening to append, and input errors."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
+from teleop_drake.study.data.arrow_log import ArrowAppendLog, ArrowLogError, encode_metadata, read_stream
 from teleop_drake.study.data.trial_log import TrialLogError, TrialLogWriter, encode_events, read_trial_log
 
 METADATA = {"participant": "P03", "condition": "EXP", "config": "2", "seed": 7,
@@ -180,3 +182,142 @@ def test_unreadable_files(tmp_path):
     empty.write_bytes(b"")
     with pytest.raises(TrialLogError, match="holds no readable data"):
         read_trial_log(empty)
+
+
+# -- the Arrow append log ---------------------------------------------------------------------
+
+LOG_SCHEMA = pa.schema(
+    [("t", pa.float64()), ("q", pa.list_(pa.float32(), 3)), ("tags", pa.list_(pa.string()))],
+    metadata=encode_metadata({"participant": "P03"}))
+
+
+def _batch(i: int, rows: int = 3) -> pa.RecordBatch:
+    q = pa.FixedSizeListArray.from_arrays(pa.array(np.full(3 * rows, i, dtype=np.float32)), 3)
+    return pa.record_batch([pa.array([i + k / rows for k in range(rows)]), q,
+                            pa.array([[f"b{i}"]] * rows, type=pa.list_(pa.string()))], schema=LOG_SCHEMA)
+
+
+def _batch_ends(n: int) -> list[int]:
+    """Byte offsets at which the schema and each of n batches end."""
+    ends = [len(LOG_SCHEMA.serialize())]
+    for i in range(n):
+        ends.append(ends[-1] + len(_batch(i).serialize()))
+    return ends
+
+
+def test_the_log_is_pyarrows_own_stream(tmp_path):
+    path = tmp_path / "log.arrows"
+    with ArrowAppendLog(path, LOG_SCHEMA) as log:
+        for i in range(3):
+            log.append(_batch(i))
+    sink = pa.BufferOutputStream()
+    with pa.ipc.new_stream(sink, LOG_SCHEMA) as writer:
+        for i in range(3):
+            writer.write_batch(_batch(i))
+    assert path.read_bytes() == sink.getvalue().to_pybytes()
+    assert pa.ipc.open_stream(path).read_all().equals(pa.Table.from_batches([_batch(i) for i in range(3)]))
+
+
+def test_a_killed_log_reads_back_every_complete_batch(tmp_path):
+    path = tmp_path / "log.arrows"
+    log = ArrowAppendLog(path, LOG_SCHEMA)
+    for i in range(4):
+        log.append(_batch(i))
+    # Not closed (a killed writer): every batch is already with the OS, no end-of-stream marker.
+    contents = read_stream(path)
+    assert contents.truncated and contents.metadata == {"participant": "P03"}
+    assert [b.equals(_batch(i)) for i, b in enumerate(contents.batches)] == [True] * 4
+    log.close()
+    data = path.read_bytes()
+    ends = _batch_ends(4)
+    assert len(data) == ends[-1] + 8  # then the end-of-stream marker
+    cut_path = tmp_path / "cut.arrows"
+    for cut in range(ends[0], len(data)):  # bytes cut off the end, down to the bare schema
+        cut_path.write_bytes(data[:cut])
+        contents = read_stream(cut_path)
+        complete = sum(end <= cut for end in ends[1:])
+        assert len(contents.batches) == complete and contents.complete_length == ends[complete]
+        assert contents.truncated
+    assert not read_stream(path).truncated
+
+
+@pytest.mark.parametrize("cut", [0, 3, 8, 20, 100])  # bytes cut off the end of a closed log
+def test_reopening_appends_after_the_earlier_batches(tmp_path, cut):
+    path = tmp_path / "log.arrows"
+    with ArrowAppendLog(path, LOG_SCHEMA) as log:
+        for i in range(3):
+            log.append(_batch(i))
+    data = path.read_bytes()
+    path.write_bytes(data[:len(data) - cut])
+    kept = 3 if cut <= 8 else 2  # up to 8 bytes: the end marker only; more: the last batch is torn
+    # Reopened with other metadata: the file's, in its schema message, is kept.
+    schema = LOG_SCHEMA.with_metadata(encode_metadata({"participant": "someone else"}))
+    with ArrowAppendLog(path, schema) as log:
+        assert len(log.existing.batches) == kept and log.existing.truncated == (cut > 0)
+        assert log.existing.metadata == {"participant": "P03"}
+        log.append(_batch(7))
+    contents = read_stream(path)
+    assert not contents.truncated and contents.metadata == {"participant": "P03"}
+    expected = [_batch(i) for i in range(kept)] + [_batch(7)]
+    assert pa.ipc.open_stream(path).read_all().equals(pa.Table.from_batches(expected))
+
+
+def test_reopening_a_stream_written_by_pyarrow_appends_to_it(tmp_path):
+    """Logs written before the append log (by pyarrow's stream writer), closed or killed, read and reopen."""
+    for closed in (True, False):
+        path = tmp_path / f"old_{closed}.arrows"
+        with open(path, "wb") as file:
+            writer = pa.ipc.new_stream(file, LOG_SCHEMA)
+            writer.write_batch(_batch(0))
+            if closed:
+                writer.close()
+        assert read_stream(path).truncated != closed
+        with ArrowAppendLog(path, LOG_SCHEMA) as log:
+            log.append(_batch(1))
+        assert pa.ipc.open_stream(path).read_all().equals(pa.Table.from_batches([_batch(0), _batch(1)]))
+
+
+def test_reopening_with_other_columns_is_refused_and_leaves_the_file(tmp_path):
+    path = tmp_path / "log.arrows"
+    with ArrowAppendLog(path, LOG_SCHEMA) as log:
+        log.append(_batch(0))
+    data = path.read_bytes()
+    other = pa.schema([("t", pa.int64()), ("q", pa.list_(pa.float32(), 3)), ("mode", pa.string())])
+    with pytest.raises(ArrowLogError) as error:
+        ArrowAppendLog(path, other)
+    message = str(error.value)
+    assert str(path) in message and "move" in message
+    assert "lacks ['mode']" in message and "['tags'] besides" in message
+    assert "t (double, not int64)" in message
+    reordered = pa.schema([LOG_SCHEMA.field("q"), LOG_SCHEMA.field("t"), LOG_SCHEMA.field("tags")])
+    with pytest.raises(ArrowLogError, match="the same columns in another order"):
+        ArrowAppendLog(path, reordered)
+    assert path.read_bytes() == data  # nothing cut
+    path.write_bytes(data[:10])  # a torn schema: nothing to append to
+    with pytest.raises(ArrowLogError, match=f"{path} holds no readable data.*remove it"):
+        ArrowAppendLog(path, LOG_SCHEMA)
+
+
+def test_bad_batches_and_columns_are_refused(tmp_path):
+    path = tmp_path / "log.arrows"
+    log = ArrowAppendLog(path, LOG_SCHEMA)
+    with pytest.raises(ValueError, match=f"cannot go into {path}"):
+        log.append(pa.record_batch([pa.array([1.0])], names=["t"]))
+    log.close()
+    log.close()  # a second close does nothing
+    with pytest.raises(ValueError, match=f"{path} is closed; open it again"):
+        log.append(_batch(0))
+    assert read_stream(path).batches == []
+    dictionary = pa.schema([("mode", pa.list_(pa.dictionary(pa.int8(), pa.string())))])
+    with pytest.raises(ValueError, match="dictionary-encoded columns.*dictionary_decode"):
+        ArrowAppendLog(tmp_path / "dictionary.arrows", dictionary)
+
+
+def test_a_trial_log_starts_afresh_over_an_earlier_one(tmp_path):
+    """A trial run again (its first run killed) overwrites the old log rather than appending to it."""
+    path = tmp_path / "trial.arrows"
+    _write(path, 12)
+    path.write_bytes(path.read_bytes()[:-30])
+    _write(path, 5)
+    log = read_trial_log(path)
+    assert log.table.num_rows == 5 and not log.truncated

@@ -11,6 +11,8 @@ Why the Arrow IPC stream format:
   the page cache reached disk) leaves every complete record batch readable. Parquet, by contrast,
   keeps its metadata in a footer written on close, so a killed writer leaves an unreadable file.
 
+The file is written by :class:`arrow_log.ArrowAppendLog`, the questionnaire answers' format too.
+
 Rows are buffered and written as one batch each time the simulated time ``t`` advances
 ``flush_period``, so a kill loses at most the last ``flush_period`` of simulated time.
 
@@ -30,25 +32,21 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-METADATA_KEY = b"teleop_drake"
+from teleop_drake.study.data.arrow_log import (
+    ArrowAppendLog,
+    ArrowLogError,
+    encode_metadata,
+    json_default,
+    read_stream,
+)
+
 TIME_COLUMN = "t"
 EVENTS_COLUMN = "events"
-# End-of-stream marker: continuation token 0xFFFFFFFF then a zero length (and the pre-0.15 form).
-_EOS_MARKERS = (b"\xff\xff\xff\xff\x00\x00\x00\x00", b"\x00\x00\x00\x00")
 _ARRAY_TYPES = {"f": pa.float32(), "i": pa.int64(), "u": pa.int64(), "b": pa.bool_()}
 
-
-class TrialLogError(Exception):
-    """A trial log that is missing or holds no readable data."""
-
-
-def _json_default(value: Any) -> Any:
-    # Configs often hold numpy scalars/arrays and paths; store them as plain JSON values.
-    if isinstance(value, np.generic | np.ndarray):
-        return value.tolist()
-    if isinstance(value, os.PathLike):
-        return os.fspath(value)
-    raise TypeError(f"metadata value {value!r} of type {type(value).__name__} is not JSON-serialisable")
+# A trial log that is missing or holds no readable data: the errors of the Arrow log it is. One class,
+# so that callers catching TrialLogError (cli, metrics, report) also catch the answer store's.
+TrialLogError = ArrowLogError
 
 
 def encode_events(events: list[dict[str, Any]], t: float | None = None) -> list[str]:
@@ -62,7 +60,7 @@ def encode_events(events: list[dict[str, Any]], t: float | None = None) -> list[
             if t is None:
                 raise ValueError(f"event {event!r} has no 't' and no row time was given")
             event = {"t": float(t), **event}
-        encoded.append(json.dumps(event, default=_json_default, separators=(",", ":")))
+        encoded.append(json.dumps(event, default=json_default, separators=(",", ":")))
     return encoded
 
 
@@ -105,10 +103,13 @@ class TrialLogWriter:
         self.path = Path(path)
         self.flush_period = float(flush_period)
         # Serialise now so that a bad metadata value fails before the trial starts, not at its end.
-        self._metadata = {METADATA_KEY: json.dumps(metadata, default=_json_default).encode()}
-        self._file = open(self.path, "wb")  # closed in close()
+        self._metadata = encode_metadata(metadata)
+        # Empty the file now: a bad path fails before the trial starts, and the log, opened on the
+        # first row (whose columns give the schema), starts a new stream instead of appending to the
+        # log of an earlier (killed) run of this trial.
+        self.path.write_bytes(b"")
         self._schema: pa.Schema | None = None
-        self._writer: pa.ipc.RecordBatchStreamWriter | None = None
+        self._log: ArrowAppendLog | None = None
         self._columns: dict[str, list[Any]] = {}
         self._last_batch_t = 0.0
         self._closed = False
@@ -137,7 +138,7 @@ class TrialLogWriter:
         self._schema = pa.schema(fields, metadata=self._metadata)
         self._columns = {name: [] for name in row}
         self._last_batch_t = float(row[TIME_COLUMN])
-        self._writer = pa.ipc.new_stream(self._file, self._schema)
+        self._log = ArrowAppendLog(self.path, self._schema)
 
     def _check_keys(self, row: dict[str, Any]) -> None:
         if row.keys() == self._columns.keys():
@@ -186,27 +187,20 @@ class TrialLogWriter:
             else:
                 arrays.append(pa.array(values, type=field_.type))
             values.clear()
-        self._writer.write_batch(pa.record_batch(arrays, schema=self._schema))
-        # Hand the bytes to the OS: they then survive a kill of this process. (fsync, for power loss,
-        # only on close: it costs milliseconds.)
-        self._file.flush()
+        self._log.append(pa.record_batch(arrays, schema=self._schema))
 
     def close(self) -> None:
         """Write the buffered rows and the end-of-stream marker, and close the file."""
         if self._closed:
             return
         self._closed = True
+        if self._log is None:
+            # No rows: still leave a readable log that carries the metadata.
+            self._log = ArrowAppendLog(self.path, pa.schema([], metadata=self._metadata))
         try:
-            if self._writer is None:
-                # No rows: still leave a readable log that carries the metadata.
-                self._writer = pa.ipc.new_stream(self._file, pa.schema([], metadata=self._metadata))
-            else:
-                self._write_batch()
-            self._writer.close()
-            self._file.flush()
-            os.fsync(self._file.fileno())
+            self._write_batch()
         finally:
-            self._file.close()
+            self._log.close()
 
     def __enter__(self) -> TrialLogWriter:
         return self
@@ -253,35 +247,6 @@ def read_trial_log(path: str | os.PathLike[str]) -> TrialLog:
     """Read a trial log, tolerating a stream cut anywhere (a killed writer): every complete batch is
     returned and ``truncated`` is set. Raises TrialLogError for a missing file or one whose schema is
     incomplete."""
-    path = Path(path)
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise TrialLogError(f"trial log {path} does not exist") from None
-    except OSError as e:
-        raise TrialLogError(f"trial log {path} cannot be read: {e}") from e
-    source = pa.BufferReader(pa.py_buffer(data))
-    try:
-        reader = pa.ipc.open_stream(source)
-    except (pa.ArrowException, OSError, ValueError) as e:
-        raise TrialLogError(f"trial log {path} holds no readable data (no complete Arrow schema; "
-                            f"{len(data)} bytes): {e}") from e
-    batches = []
-    while True:
-        position = source.tell()
-        try:
-            batches.append(reader.read_next_batch())
-        except StopIteration:
-            # pyarrow also stops quietly at a cut between batches; only the marker means a clean close.
-            truncated = data[position:] not in _EOS_MARKERS
-            break
-        except (pa.ArrowException, OSError, ValueError):
-            truncated = True  # a partial message at the end
-            break
-    schema = reader.schema
-    raw = (schema.metadata or {}).get(METADATA_KEY)
-    try:
-        metadata = json.loads(raw) if raw is not None else {}
-    except json.JSONDecodeError as e:
-        raise TrialLogError(f"trial log {path}: metadata key 'teleop_drake' is not valid JSON: {e}") from e
-    return TrialLog(path, metadata, pa.Table.from_batches(batches, schema=schema), truncated)
+    contents = read_stream(path)
+    table = pa.Table.from_batches(contents.batches, schema=contents.schema)
+    return TrialLog(contents.path, contents.metadata, table, contents.truncated)

@@ -17,15 +17,15 @@ Stages:
 Condition names (con/imp/exp) stay on the server side: a `Page` carries its condition for the
 store, but only `Page.public()` (system name, title, items) goes to the browser.
 
-Answers are stored by `AnswerStore` as rows of an Arrow IPC stream file (the format of
-`trial_log`), one record batch per save/submit, flushed to the OS at once so that a crash loses
-nothing. Reopening the same file appends to it (a restarted server resumes). `load_answers` reads
-it back: the latest value per (stage, condition, code) and the pages submitted.
+Answers are stored by `AnswerStore` as rows of an Arrow IPC stream file (an
+`arrow_log.ArrowAppendLog`, as trial logs are), one record batch per save/submit, flushed to the
+OS at once so that a crash loses nothing. Reopening the same file appends to it (a restarted
+server resumes). `load_answers` reads it back: the latest value per (stage, condition, code) and
+the pages submitted.
 """
 
 from __future__ import annotations
 
-import json
 import os
 import threading
 import time
@@ -35,7 +35,8 @@ from typing import Any
 
 import pyarrow as pa
 
-from teleop_drake.study.data.trial_log import METADATA_KEY, TrialLogError, read_trial_log
+from teleop_drake.study.data.arrow_log import ArrowAppendLog, encode_metadata
+from teleop_drake.study.data.trial_log import read_trial_log
 from teleop_drake.study.runtime.session import SYSTEM_NAMES
 
 AFTER_CONDITION = "after_condition"
@@ -212,7 +213,6 @@ SCHEMA_FIELDS = [
     ("stage", pa.string()), ("page", pa.string()), ("code", pa.string()), ("value", pa.string()),
     ("timestamp", pa.float64()), ("final", pa.bool_()),
 ]
-_EOS = b"\xff\xff\xff\xff\x00\x00\x00\x00"
 
 
 ANSWERS_FORMAT = "teleop_drake questionnaire answers 1"
@@ -221,9 +221,10 @@ ANSWERS_FORMAT = "teleop_drake questionnaire answers 1"
 class AnswerStore:
     """Append answer rows to an Arrow IPC stream file, one record batch per `save` call, each
     handed to the OS at once (a killed process loses nothing written). An existing store file is
-    appended to (its schema must match), so a restarted server keeps the earlier answers.
+    appended to (its columns must match; a message torn by a crash is cut), so a restarted server
+    keeps the earlier answers.
 
-    The file is always a single valid Arrow stream (schema message, then batches; the
+    The file is always a single valid Arrow stream (an `arrow_log.ArrowAppendLog`: the
     end-of-stream marker is written by `close` and removed again on reopening), readable with
     `pyarrow.ipc.open_stream` or `trial_log.read_trial_log`."""
 
@@ -232,31 +233,17 @@ class AnswerStore:
         # The format tag tells these files from trial logs (metrics skips them).
         self.metadata = {"format": ANSWERS_FORMAT, **dict(metadata or {})}
         self._lock = threading.Lock()
-        self._schema = pa.schema([pa.field(n, t) for n, t in SCHEMA_FIELDS],
-                                 metadata={METADATA_KEY: json.dumps(self.metadata).encode()})
         self._latest: dict[tuple[str, str, str], tuple[str, bool]] = {}
         self._submitted: set[tuple[str, str, str]] = set()
-        if self.path.exists() and self.path.stat().st_size > 0:
-            self._reopen()
-        else:
-            self._file = open(self.path, "wb")  # closed in close()
-            self._file.write(self._schema.serialize().to_pybytes())
-            self._file.flush()
-        self._closed = False
-
-    def _reopen(self) -> None:
-        log = read_trial_log(self.path)
-        names = [f.name for f in log.table.schema]
-        if names != [n for n, _ in SCHEMA_FIELDS]:
-            raise TrialLogError(f"{self.path} is not an answer store (columns {names})")
-        self.metadata = {**log.metadata, **self.metadata}
-        for row in log.table.to_pylist():
-            self._remember(row)
-        # Keep every complete message: cut a partial last one or the end-of-stream marker.
-        end = _complete_length(self.path)
-        self._file = open(self.path, "r+b")  # closed in close()
-        self._file.truncate(end)
-        self._file.seek(end)
+        schema = pa.schema([pa.field(n, t) for n, t in SCHEMA_FIELDS],
+                           metadata=encode_metadata(self.metadata))
+        self._log = ArrowAppendLog(self.path, schema)  # closed in close()
+        if self._log.existing is not None:
+            # The file keeps the metadata it was created with; a restart's own entries win in memory.
+            self.metadata = {**self._log.existing.metadata, **self.metadata}
+            for batch in self._log.existing.batches:
+                for row in batch.to_pylist():
+                    self._remember(row)
 
     def _remember(self, row: dict) -> None:
         key = (row["stage"], row["condition"], row["code"])
@@ -277,12 +264,9 @@ class AnswerStore:
                 for code, value in answers.items() if code in codes]
         if not rows:
             return
-        batch = pa.RecordBatch.from_pylist(rows, schema=self._schema)
+        batch = pa.RecordBatch.from_pylist(rows, schema=self._log.schema)
         with self._lock:
-            if self._closed:
-                raise ValueError(f"answer store {self.path} is closed")
-            self._file.write(batch.serialize().to_pybytes())
-            self._file.flush()
+            self._log.append(batch)  # refused once closed
             for row in rows:
                 self._remember(row)
 
@@ -302,45 +286,13 @@ class AnswerStore:
 
     def close(self) -> None:
         with self._lock:
-            if self._closed:
-                return
-            self._closed = True
-            try:
-                self._file.write(_EOS)
-                self._file.flush()
-                os.fsync(self._file.fileno())
-            finally:
-                self._file.close()
+            self._log.close()
 
     def __enter__(self) -> AnswerStore:
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
-
-
-def _complete_length(path: Path) -> int:
-    """Bytes of `path` holding complete IPC messages (schema + batches), without the EOS marker."""
-    data = path.read_bytes()
-    position = 0
-    while position + 8 <= len(data):
-        if data[position:position + 4] != b"\xff\xff\xff\xff":
-            break
-        length = int.from_bytes(data[position + 4:position + 8], "little")
-        if length == 0:
-            break  # end-of-stream marker
-        header_end = position + 8 + length
-        if header_end > len(data):
-            break
-        try:
-            message = pa.ipc.read_message(pa.py_buffer(data[position:]))
-        except (pa.ArrowException, OSError, ValueError):
-            break
-        end = header_end + message.body.size if message.body is not None else header_end
-        if end > len(data):
-            break
-        position = end
-    return position
 
 
 @dataclass
