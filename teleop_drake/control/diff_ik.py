@@ -14,7 +14,7 @@ from pydrake.multibody.inverse_kinematics import (
     DoDifferentialInverseKinematics,
 )
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from teleop_drake.robot.model import GRIPPER_FRAME
 
@@ -58,6 +58,8 @@ class PostureDiffIK(LeafSystem):
     Output ports: joint_positions (7).
     State (discrete): the commanded positions (7); the last solver status (1); a warning is logged
         when it starts or stops being "solution found".
+    Cache: an arm-plant context, scratch space for the kinematics at the commanded positions (as
+        the Integrator's "robot context"); each context of the diagram has its own.
     """
 
     def __init__(self, arm_plant: MultibodyPlant, period: float, q_nominal,
@@ -67,8 +69,12 @@ class PostureDiffIK(LeafSystem):
         self._frame_E = arm_plant.GetFrameByName(GRIPPER_FRAME)
         self._period = period
         self._gains = (joint_centering_gain, velocity_scale)
-        # Scratch context: the kinematics are evaluated at the state inside the update only.
-        self._arm_context = arm_plant.CreateDefaultContext()
+        # Scratch space, not a function of the context: its positions are set inside the update
+        # before each use, so it depends on nothing and is never recomputed.
+        arm_context = AbstractValue.Make(arm_plant.CreateDefaultContext())
+        self._arm_context = self.DeclareCacheEntry(
+            "arm context", ValueProducer(allocate=arm_context.Clone, calc=lambda context, value: None),
+            {self.nothing_ticket()})
         q_nominal = np.asarray(q_nominal, dtype=float)
         self.DeclareAbstractInputPort("X_AE_desired", AbstractValue.Make(RigidTransform()))
         self.DeclareVectorInputPort("q_nominal", 7)
@@ -85,10 +91,11 @@ class PostureDiffIK(LeafSystem):
         q = context.get_discrete_state(self._q).get_value()
         X_WE_desired = self.GetInputPort("X_AE_desired").Eval(context)
         q_nominal = self.GetInputPort("q_nominal").Eval(context)
-        self._plant.SetPositions(self._arm_context, q)
+        arm_context = self._arm_context.get_mutable_cache_entry_value(context).GetMutableValueOrThrow()
+        self._plant.SetPositions(arm_context, q)
         params = diff_ik_parameters(self._plant, self._period, q_nominal, *self._gains)
         result = DoDifferentialInverseKinematics(
-            self._plant, self._arm_context, X_WE_desired, self._frame_E, params)
+            self._plant, arm_context, X_WE_desired, self._frame_E, params)
         if result.status != DifferentialInverseKinematicsStatus.kNoSolutionFound:
             discrete_state.set_value(self._q, q + self._period * result.joint_velocities)
         # Logged when solving starts or stops succeeding, not on every flip between "stuck" and
