@@ -8,11 +8,12 @@ It succeeds when the first block ends resting on the second.
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.math import RigidTransform
 
 from teleop_drake.diagram import build_teleop, make_blocks, workspace_view_rotation
-from teleop_drake.operators.scripted import ScriptedSource, Waypoint, waypoint_script
-from teleop_drake.operators.scripted_stack import HOVER, R_WG_DOWN, START, block_tops, top_grasps
+from teleop_drake.errors import UsageError
+from teleop_drake.operators.demo_plan import graspable_from_above, pick_place_script
+from teleop_drake.operators.scripted import ScriptedSource
+from teleop_drake.operators.scripted_stack import block_tops
 from teleop_drake.scenario import Scenario
 
 
@@ -25,45 +26,16 @@ class PickPlaceResult:
     offset: np.ndarray  # final position of the placed block relative to the top of the other
 
 
-def graspable_from_above(scenario: Scenario, blocks) -> list[int]:
-    """Blue blocks for which pointing straight down from above gives a grasp suggestion now."""
-    return list(top_grasps(scenario, blocks, colors=("blue",)))
-
-
-def pick_place_script(tops, A: int, B: int, R_WD, speed: float):
-    """Waypoints with times long enough for each move at `speed` (m/s) plus settling."""
-    def travel(a, b):
-        return float(np.linalg.norm(a - b)) / speed + 1.5
-
-    start = START
-    above_A, above_B = tops[A] + [0.004, -0.003, HOVER], tops[B] + [0.004, 0.003, HOVER]
-    t_assist_A = travel(start, above_A) + 1.0
-    t_close = t_assist_A + 5.0
-    t_lift = t_close + 1.0
-    t_over_B = t_lift + 2.0
-    t_assist_B = t_over_B + travel(above_A, above_B) + 1.0
-    t_open = t_assist_B + 5.0
-    t_leave = t_open + 1.0
-    waypoints = [
-        Waypoint(0.0, RigidTransform(R_WG_DOWN, above_A)),
-        Waypoint(t_assist_A, None, assist=True),
-        Waypoint(t_close, None, closed=True),
-        Waypoint(t_lift, RigidTransform(R_WG_DOWN, tops[A] + [0, 0, HOVER]), closed=True),
-        Waypoint(t_over_B, RigidTransform(R_WG_DOWN, above_B), closed=True),
-        Waypoint(t_assist_B, None, closed=True, assist=True),
-        Waypoint(t_open, None, closed=False),
-        Waypoint(t_leave, RigidTransform(R_WG_DOWN, tops[B] + [0, 0, HOVER]), closed=False),
-    ]
-    return waypoint_script(waypoints, R_WD), t_leave + 2.0  # 2 s for the block to settle
-
-
 def run_pick_place(scenario: Scenario, config: str, seed: int | None = None) -> PickPlaceResult:
-    scenario.assist.condition = "exp"
+    """Runs the pick-and-place plan (`operators.demo_plan`) headless under explicit pointing, on a
+    copy of `scenario` (the caller's is left as it is). Raises UsageError when the configuration
+    has fewer than two blue blocks graspable from above."""
+    scenario = scenario.with_assist(condition="exp")
     blocks = make_blocks(scenario, config, seed)
     candidates = graspable_from_above(scenario, blocks)
     if len(candidates) < 2:
-        raise RuntimeError(f"configuration {config}: fewer than two blue blocks can be grasped "
-                           "from above; the scripted demo needs two.")
+        raise UsageError(f"configuration {config}: fewer than two blue blocks can be grasped "
+                         "from above; the scripted demo needs two: pick another configuration.")
     A, B = candidates[0], candidates[1]
     tops = block_tops(blocks)
     script, duration = pick_place_script(tops, A, B, workspace_view_rotation(scenario),

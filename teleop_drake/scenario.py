@@ -19,13 +19,14 @@ from pydrake.common.yaml import yaml_load_typed
 
 from teleop_drake.assist.grasp import GraspConfig
 from teleop_drake.assist.place import PlaceConfig
+from teleop_drake.errors import UsageError
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "models" / "scenarios"
 CLUTTER_CONFIGS = ("1", "2", "3", "random")
 CONDITIONS = ("con", "imp", "exp")
 
 
-class ScenarioError(ValueError):
+class ScenarioError(UsageError):
     """A scenario file that cannot be used; the message names the file, the key and the fix."""
 
 

@@ -259,22 +259,44 @@ def test_compare_sentences():
     assert "no pick failures at all" in compare(base | none)
 
 
-def test_main(tmp_path, capsys):
+def test_analyze_command(tmp_path, capsys):
+    """`teleop-drake analyze` is a real subcommand of the CLI; its errors name the fix, as one
+    line from the CLI (exit 2), as UsageError from `run`, as a usage error from the module's main."""
+    import argparse
+
+    from teleop_drake.cli import main as cli_main
+    from teleop_drake.errors import UsageError
+    from teleop_drake.study.analysis.report import add_arguments, run
+
+    def parse(*argv):
+        parser = argparse.ArgumentParser()
+        add_arguments(parser)
+        return parser.parse_args(argv)
+
     study = tmp_path / "study"
     study.mkdir()
     write_metrics_csv(ROWS, study / "summary.csv")
-    assert main([str(study), "--n-boot", "100", "--title", "CLI"]) == 0
+    assert cli_main(["analyze", str(study), "--n-boot", "100", "--title", "CLI"]) == 0
     out = capsys.readouterr().out
     assert "completion rate" in out and "EXP" in out and "CON" in out
     report = study / "analysis" / "report.md"
     assert report.exists() and report.read_text().startswith("# CLI")
+    assert f"`teleop-drake analyze {study} --title CLI --n-boot 100`" in report.read_text()
     assert (study / "analysis" / "completion.png").exists()
     assert main([str(study), "--out", str(tmp_path / "elsewhere"), "--n-boot", "50"]) == 0
     assert (tmp_path / "elsewhere" / "report.md").exists()
 
     empty = tmp_path / "empty"
     empty.mkdir()
-    with pytest.raises(ValueError, match="no trials in .*summary.csv or \\*.arrows"):
-        main([str(empty)])
-    with pytest.raises(ValueError, match="does not exist"):
-        main([str(tmp_path / "missing")])
+    with pytest.raises(UsageError, match="no trials in .*summary.csv or \\*.arrows"):
+        run(parse(str(empty)))
+    with pytest.raises(UsageError, match="does not exist"):
+        run(parse(str(tmp_path / "missing")))
+    capsys.readouterr()
+    assert cli_main(["analyze", str(empty)]) == 2
+    err = capsys.readouterr().err
+    assert "no trials in" in err and "Traceback" not in err
+    with pytest.raises(SystemExit) as exit_info:
+        main([str(study), "--n-boot", "0"])
+    assert exit_info.value.code == 2
+    assert "--n-boot must be at least 1" in capsys.readouterr().err

@@ -237,13 +237,13 @@ def test_browser_fills_and_submits(tmp_path, chromium):
 
 
 def test_the_session_runner_waits_for_the_questionnaire_and_skips_it_once_done(tmp_path):
-    """`teleop-drake study` calls cli.ask after each condition: it serves the pages and returns
+    """`teleop-drake study` calls study_session.ask after each condition: it serves the pages and returns
     only when all are submitted; asked again (a resumed session), it returns at once."""
     import socket
     import threading
     import time
 
-    from teleop_drake.cli import ask
+    from teleop_drake.study.runtime.study_session import ask
 
     with socket.socket() as s:
         s.bind(("localhost", 0))

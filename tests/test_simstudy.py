@@ -6,6 +6,7 @@ The runner's semantics are tested with fake trial functions (module level, so th
 and Ray can unpickle them) that write small but real trial logs, so metrics and summaries are real.
 """
 
+import copy
 import os
 import sys
 import time
@@ -16,8 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from teleop_drake.study.runtime import simstudy
 from teleop_drake.study.data.trial_log import TrialLogWriter, encode_events, read_trial_log
+from teleop_drake.study.runtime import simstudy
 from teleop_drake.study.runtime.simstudy import SimTrial, is_done, plan_trials, run_study
 
 CONDITIONS = ("con", "imp", "exp")
@@ -289,13 +290,24 @@ def fake_synthetic(monkeypatch):
 
 def test_a_simulated_trial_reaches_its_log_path_only_when_it_ends(tmp_path, fake_synthetic, monkeypatch):
     import teleop_drake.diagram
+    import teleop_drake.scenario
     import teleop_drake.study.runtime.trial as trial_module
 
     monkeypatch.setattr(teleop_drake.diagram, "make_blocks", lambda scenario, config, seed=None: [])
+    loaded = []  # (the scenario load_scenario gave, a copy of it then)
+
+    def load_scenario(name):
+        scenario = real_load_scenario(name)
+        loaded.append((scenario, copy.deepcopy(scenario)))
+        return scenario
+
+    real_load_scenario = teleop_drake.scenario.load_scenario
+    monkeypatch.setattr(teleop_drake.scenario, "load_scenario", load_scenario)
     seen = []
 
     def run_trial(scenario, spec, make_source, log_dir, blocks=None, **_):
         seen.append((scenario.assist.device, scenario.assist.condition, spec, Path(log_dir)))
+        make_source(scenario, None)  # the operator the registry builds for the trial
         path = Path(log_dir) / spec.log_name()
         sim = SimTrial(spec.condition, spec.config, spec.participant[4:], spec.seed,
                        int(spec.trial.split("_r")[1][:3]), spec.time_limit)
@@ -325,6 +337,9 @@ def test_a_simulated_trial_reaches_its_log_path_only_when_it_ends(tmp_path, fake
         simstudy.run_sim_trial(broken, tmp_path, device="auto")
     assert seen[1][0] == "auto"
     assert not broken.log_path(tmp_path).exists() and not any((tmp_path / ".partial").iterdir())
+    # Each trial ran a derived scenario; the loaded ones are as they were loaded.
+    assert len(loaded) == 2 and all(scenario == before for scenario, before in loaded)
+    assert loaded[0][0].assist.device == "auto"  # the scenario file's, not the trial's "cpu"
 
 
 def test_the_command_runs_a_simulated_study(tmp_path, fake_synthetic, settled_blocks_config1, monkeypatch,
@@ -348,8 +363,15 @@ def test_the_command_runs_a_simulated_study(tmp_path, fake_synthetic, settled_bl
     assert log.metadata["seed"] == trials[0].seed == trials[1].seed
     lines = summary(out).splitlines()
     assert len(lines) == 3 and "error" in lines[0]
-    # Resumed: nothing to run.
-    assert simstudy.main(argv + ["--quiet"]) == 0
+    # Resumed, through the teleop-drake command's own subcommand: nothing to run.
+    from teleop_drake.cli import main as cli_main
+
+    assert cli_main(["simstudy", *argv, "--quiet"]) == 0
     assert summary(out).splitlines() == lines
-    with pytest.raises(SystemExit):
+    capsys.readouterr()
+    assert cli_main(["simstudy", "--skill", "grandmaster", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "unknown skill(s) grandmaster; choose from novice" in err and "Traceback" not in err
+    with pytest.raises(SystemExit) as exit_info:
         simstudy.main(["--skill", "grandmaster", "--out", str(out)])
+    assert exit_info.value.code == 2

@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from teleop_drake.errors import UsageError
 from teleop_drake.study.data.metrics import metrics_for_logs
 
 Row = dict[str, Any]
@@ -757,43 +758,60 @@ def write_report(source: Source, out_dir: str | os.PathLike[str], title: str, co
 # ------------------------------------------------------------------------------------------------- CLI
 
 
-def build_parser(prog: str = "teleop-drake analyze") -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog=prog, description="Analyse a study: per-condition table, failure "
-                                     "ratios, completion over time; writes report.md and two PNGs.")
+DESCRIPTION = ("Analyse a study: per-condition table, failure ratios, completion over time; writes "
+               "report.md and two PNGs.")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of `teleop-drake analyze` (its subcommand and this module's `main`)."""
     parser.add_argument("dir", help="study directory (summary.csv, else *.arrows trial logs) or a CSV")
     parser.add_argument("--out", help="output directory (default: DIR/analysis)")
     parser.add_argument("--title", help="report title (default: from DIR)")
     parser.add_argument("--n-boot", type=int, default=2000, help="bootstrap resamples (default 2000)")
     parser.add_argument("--seed", type=int, default=0, help="bootstrap seed (default 0)")
     parser.add_argument("--include-warmups", action="store_true", help="analyse warm-up trials too")
-    return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def command_line(args) -> str:
+    """The `teleop-drake analyze` command that gives this report, for its first lines: DIR and every
+    option whose value is not the default."""
+    words = ["teleop-drake", "analyze", args.dir]
+    for option, value in (("--out", args.out), ("--title", args.title)):
+        if value is not None:
+            words += [option, value]
+    for option, value, default in (("--n-boot", args.n_boot, 2000), ("--seed", args.seed, 0)):
+        if value != default:
+            words += [option, str(value)]
+    if args.include_warmups:
+        words.append("--include-warmups")
+    return shlex.join(words)
+
+
+def run(args) -> int:
     """Read DIR's trials, write the report and plots into --out, print the per-condition table.
-    Raises ValueError (one line, naming the fix) when DIR is missing or holds no trials."""
+    Raises UsageError (one line, naming the fix) when DIR is missing or holds no trials."""
     from teleop_drake.study.data.trial_log import TrialLogError
 
-    if argv is None:
-        command = shlex.join([Path(sys.argv[0]).name, *sys.argv[1:]])
-        argv = sys.argv[1:]
-    else:
-        command = shlex.join(["teleop-drake", "analyze", *argv])
-    args = build_parser().parse_args(argv)
     if args.n_boot < 1:
-        raise ValueError("--n-boot must be at least 1")
+        raise UsageError("--n-boot must be at least 1")
     source = Path(args.dir)
     try:
         rows = load_rows(source)
     except TrialLogError as e:
-        raise ValueError(f"{e}; remove or fix that log, or write a summary.csv") from None
+        raise UsageError(f"{e}; remove or fix that log, or write a summary.csv") from None
+    except ValueError as e:  # load_rows's missing DIR
+        raise UsageError(str(e)) from None
     if not rows:
-        raise ValueError(f"no trials in {source}: expected summary.csv or *.arrows trial logs there; "
+        raise UsageError(f"no trials in {source}: expected summary.csv or *.arrows trial logs there; "
                          f"run the study into it first or pass the directory that holds them")
     base = source if source.is_dir() else source.parent
     out = Path(args.out) if args.out else base / "analysis"
     title = args.title or f"Study analysis: {source.resolve().name}"
-    report = write_report(rows, out, title, command, args.n_boot, args.seed, args.include_warmups)
+    try:
+        report = write_report(rows, out, title, command_line(args), args.n_boot, args.seed,
+                              args.include_warmups)
+    except ValueError as e:  # every trial excluded
+        raise UsageError(str(e)) from None
     surveys = sorted(base.rglob("*_questionnaires.arrows")) if base.is_dir() else []
     if surveys:  # a session study: the participants' answers join the report
         from teleop_drake.study.analysis.survey import survey_report
@@ -808,9 +826,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
-if __name__ == "__main__":
+def main(argv: Sequence[str] | None = None) -> int:
+    """`python -m teleop_drake.study.analysis.report`, as `teleop-drake analyze`; a bad argument or
+    a DIR without trials exits with status 2 and the usage."""
+    parser = argparse.ArgumentParser(prog="teleop-drake analyze", description=DESCRIPTION)
+    add_arguments(parser)
+    args = parser.parse_args(argv)
     try:
-        sys.exit(main())
-    except ValueError as e:
-        print(f"teleop-drake analyze: {e}", file=sys.stderr)
-        sys.exit(2)
+        return run(args)
+    except UsageError as e:
+        parser.error(str(e))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

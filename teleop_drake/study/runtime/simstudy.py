@@ -45,6 +45,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from teleop_drake.errors import UsageError
 from teleop_drake.study.data.metrics import format_metrics_table, metrics_for_logs, write_metrics_csv
 from teleop_drake.study.data.trial_log import TrialLogError, read_trial_log
 
@@ -154,19 +155,17 @@ def run_sim_trial(trial: SimTrial, out_dir: str | os.PathLike[str], device: str 
     GPU)."""
     # Imported here: Drake and Warp load only in the processes that simulate.
     from teleop_drake.diagram import make_blocks
-    from teleop_drake.operators.synthetic import make_synthetic_factory
+    from teleop_drake.operators.registry import InputChoice, make_source_factory
     from teleop_drake.scenario import load_scenario
     from teleop_drake.study.runtime.events import STACKING
     from teleop_drake.study.runtime.trial import TrialSpec, run_trial
 
     start = time.perf_counter()
     out_dir = Path(out_dir)
-    scenario = load_scenario(trial.scenario)
-    scenario.assist.device = device
-    scenario.assist.condition = trial.condition
+    scenario = load_scenario(trial.scenario).with_assist(device=device, condition=trial.condition)
     # The seed only matters for config "random"; the fixed configurations have their own.
     blocks = make_blocks(scenario, trial.config, trial.seed)
-    factory = make_synthetic_factory(blocks, trial.condition, trial.skill, trial.seed)
+    factory = make_source_factory(InputChoice("synthetic", skill=trial.skill), blocks, trial.seed)
     spec = TrialSpec(trial.condition, trial.config, seed=trial.seed, participant=f"sim-{trial.skill}",
                      trial=trial.name, task=STACKING, time_limit=trial.time_limit)
     partial = out_dir / PARTIAL_DIR / trial.name
@@ -472,11 +471,13 @@ def _comma_list(text: str) -> list[str]:
     return values
 
 
-def build_parser(prog: str = "teleop-drake simstudy") -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog=prog, description="A synthetic user study: the synthetic operator does the stacking task "
-        "headless, every condition x configuration x skill, --trials times each (paired: the same "
-        "simulated person meets every condition). Run the same command again to resume.")
+DESCRIPTION = ("A synthetic user study: the synthetic operator does the stacking task headless, every "
+               "condition x configuration x skill, --trials times each (paired: the same simulated "
+               "person meets every condition). Run the same command again to resume.")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of `teleop-drake simstudy` (its subcommand and this module's `main`)."""
     parser.add_argument("--trials", type=int, default=1, help="trials per cell (default 1)")
     parser.add_argument("--conditions", type=_comma_list, default=list(DEFAULT_CONDITIONS),
                         help="comma list of con, imp, exp (default all)")
@@ -497,45 +498,43 @@ def build_parser(prog: str = "teleop-drake simstudy") -> argparse.ArgumentParser
                         help="run the trials as Ray tasks: join a cluster (auto or an address) or "
                         f"start one here (local); needs {RAY_INSTALL_HINT}")
     parser.add_argument("--quiet", action="store_true", help="no progress output")
-    return parser
 
 
-def _check_arguments(parser: argparse.ArgumentParser, args) -> None:
+def check_arguments(args) -> None:
+    """Raises UsageError naming the first bad option: a count out of range, an unknown condition,
+    configuration or skill, or a missing synthetic operator or Ray."""
     if args.trials < 1:
-        parser.error("--trials must be at least 1")
+        raise UsageError("--trials must be at least 1")
     if args.workers < 1:
-        parser.error("--workers must be at least 1")
+        raise UsageError("--workers must be at least 1")
     if args.time_limit <= 0:
-        parser.error("--time-limit must be positive")
+        raise UsageError("--time-limit must be positive")
     bad = [c for c in args.conditions if c not in DEFAULT_CONDITIONS]
     if bad:
-        parser.error(f"unknown condition(s) {', '.join(bad)}; choose from {', '.join(DEFAULT_CONDITIONS)}")
+        raise UsageError(f"unknown condition(s) {', '.join(bad)}; "
+                         f"choose from {', '.join(DEFAULT_CONDITIONS)}")
     bad = [c for c in args.configs if c not in (*DEFAULT_CONFIGS, "random")]
     if bad:
-        parser.error(f"unknown configuration(s) {', '.join(bad)}; choose from 1, 2, 3, random")
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """`teleop-drake simstudy`: exit status 0 when every trial is done, 1 when some failed, 2 for
-    bad arguments or a missing synthetic operator or Ray."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    _check_arguments(parser, args)
+        raise UsageError(f"unknown configuration(s) {', '.join(bad)}; choose from 1, 2, 3, random")
     try:
         from teleop_drake.operators.synthetic import SKILLS
     except ImportError as e:
-        print(f"teleop-drake simstudy: the synthetic operator (teleop_drake.operators.synthetic) is not "
-              f"available: {e}", file=sys.stderr)
-        return 2
+        raise UsageError(f"the synthetic operator (teleop_drake.operators.synthetic) is not available: "
+                         f"{e}; reinstall teleop_drake") from None
     bad = [s for s in args.skills if s not in SKILLS]
     if bad:
-        parser.error(f"unknown skill(s) {', '.join(bad)}; choose from {', '.join(SKILLS)}")
+        raise UsageError(f"unknown skill(s) {', '.join(bad)}; choose from {', '.join(SKILLS)}")
     if args.ray_address is not None:
         try:
             _import_ray()
         except RuntimeError as e:
-            print(f"teleop-drake simstudy: {e}", file=sys.stderr)
-            return 2
+            raise UsageError(str(e)) from None
+
+
+def run(args) -> int:
+    """`teleop-drake simstudy` with parsed `args`: exit status 0 when every trial is done, 1 when
+    some failed. Raises UsageError for bad arguments or a missing synthetic operator or Ray."""
+    check_arguments(args)
     trials = plan_trials(args.trials, args.conditions, args.configs, args.skills, args.seed,
                          args.time_limit, args.scenario)
     parameters = {"trials_per_cell": args.trials, "conditions": args.conditions, "configs": args.configs,
@@ -556,6 +555,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"teleop-drake simstudy: {len(rows) - len(failed)}/{len(trials)} trials done; "
           f"summary in {out / SUMMARY_CSV}", file=sys.stderr)
     return 1 if failed else 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """`python -m teleop_drake.study.runtime.simstudy`, as `teleop-drake simstudy`; a bad argument
+    exits with status 2 and the usage."""
+    parser = argparse.ArgumentParser(prog="teleop-drake simstudy", description=DESCRIPTION)
+    add_arguments(parser)
+    args = parser.parse_args(argv)
+    try:
+        return run(args)
+    except UsageError as e:
+        parser.error(str(e))
 
 
 def run_sim_trial_auto(trial: SimTrial, out_dir: str | os.PathLike[str]) -> dict[str, Any]:

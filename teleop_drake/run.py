@@ -1,0 +1,206 @@
+"""`teleop-drake run`: drive the Panda through the clutter, in Meshcat or headless.
+
+`run_teleop` is the whole command: one operator (`operators.registry`), the settled clutter, and
+then a headless run timed against the simulated clock, a study trial with its log
+(`log_dir`), or an interactive session in real time whose "Condition" buttons switch the
+assistance, the blocks staying where they are. Meshcat helpers shared with `study` live here too.
+"""
+
+from __future__ import annotations
+
+import gc
+import sys
+import time
+from pathlib import Path
+
+from teleop_drake.errors import UsageError
+from teleop_drake.operators.registry import InputChoice, choose_input, make_source_factory
+from teleop_drake.scenario import CONDITIONS, Scenario
+
+
+def run_teleop(scenario: Scenario, *, config: str = "1", seed: int | None = None,
+               input_spec: str = "auto", headless: bool = False, duration: float | None = None,
+               port: int | None = None, views: str = "one", record: str | None = None,
+               log_dir: str | None = None, participant: str = "none") -> int:
+    """Runs the teleop diagram of `scenario` on clutter `config` (`seed` for "random") with the
+    operator `input_spec` names; returns the exit status. `scenario` is not changed (a condition
+    switch makes a new one). Raises UsageError for options that do not fit together, an unusable operator
+    or a busy Meshcat port."""
+    from teleop_drake.diagram import make_blocks
+
+    if duration is not None and duration <= 0:
+        raise UsageError("--duration must be a positive number of seconds.")
+    if headless and duration is None:
+        raise UsageError("--headless needs --duration SECONDS.")
+    choice = choose_input(input_spec, headless)
+    blocks = make_blocks(scenario, config, seed)
+    factory = make_source_factory(choice, blocks)
+    meshcats = (None, None) if headless else start_views(scenario, port, views)
+    if log_dir is not None:
+        from teleop_drake.study.runtime.trial import TrialSpec
+
+        spec = TrialSpec(scenario.assist.condition, config, seed, str(participant), trial="run",
+                         time_limit=duration or 420.0)
+        return run_logged_trial(scenario, spec, factory, log_dir, meshcats, blocks, choice)
+    if headless:
+        return run_headless(scenario, blocks, factory, duration, record)
+    return run_conditions(scenario, blocks, choice, factory, meshcats, duration, record)
+
+
+def run_headless(scenario: Scenario, blocks, factory, duration: float, record: str | None) -> int:
+    """As fast as possible for `duration` simulated seconds; prints the real-time rate."""
+    from teleop_drake.diagram import build_teleop
+
+    teleop = build_teleop(scenario, blocks, factory, None, record_path=record)
+    simulator = teleop.create_simulator()
+    try:
+        start = time.perf_counter()
+        simulator.AdvanceTo(duration)
+        wall = time.perf_counter() - start
+    finally:
+        close_source(teleop)
+    print(f"real_time_rate={duration / wall:.3f} sim_seconds={duration:.3f}")
+    return 0
+
+
+def run_conditions(scenario: Scenario, blocks, choice: InputChoice, factory, meshcats,
+                   duration: float | None, record: str | None) -> int:
+    """The interactive session: real time until stopped, rebuilding the diagram whenever a
+    "Condition: X" button switches the assistance (the blocks stay where they are; the robot starts
+    again from its home posture; each condition's recorded input goes to its own file)."""
+    from teleop_drake.diagram import build_teleop
+
+    meshcat, wrist = meshcats
+    record_path = record
+    while True:
+        teleop = build_teleop(scenario, blocks, factory, meshcat, record_path=record_path,
+                              wrist_meshcat=wrist)
+        simulator = teleop.create_simulator()
+        try:
+            switch_to = run_interactive(teleop, simulator, duration, choice.kind)
+        finally:
+            if close_source(teleop):
+                choice = choice.without_device()
+        if switch_to is None:
+            return 0
+        blocks = current_blocks(teleop, simulator)
+        scenario = scenario.with_assist(condition=switch_to)
+        if record is not None:  # each condition's input in its own file, none overwritten
+            record_path = Path(record).with_suffix(f".{switch_to}{Path(record).suffix}")
+        print(f"teleop-drake: switching to condition {switch_to}"
+              f"{'' if record_path is None else f' (recording to {record_path})'}.",
+              file=sys.stderr)
+        clear_views(meshcats)
+        factory = make_source_factory(choice, blocks)
+        gc.collect()  # the old diagram, on the main thread (Drake objects die where made)
+
+
+def run_interactive(teleop, simulator, duration: float | None, input_kind: str) -> str | None:
+    """Runs in real time until stopped (returns None) or until a "Condition: X" button asks for
+    another condition (returns X)."""
+    meshcat = teleop.meshcat
+    meshcat.AddButton("Stop session", "Escape")
+    current = teleop.scenario.assist.condition
+    switches = {f"Condition: {c}": c for c in CONDITIONS if c != current}
+    for name in switches:
+        meshcat.AddButton(name)
+    announce(teleop, input_kind)
+    print(f"teleop-drake: condition {current}; Ctrl-C or the 'Stop session' button ends the "
+          "session, the 'Condition' buttons switch.", file=sys.stderr)
+    simulator.set_target_realtime_rate(1.0)
+    context = simulator.get_context()
+    switch_to = None
+    while meshcat.GetButtonClicks("Stop session") == 0 and switch_to is None:
+        if duration is not None and context.get_time() >= duration:
+            break
+        simulator.AdvanceTo(context.get_time() + 0.1)
+        switch_to = next((c for name, c in switches.items() if meshcat.GetButtonClicks(name)), None)
+    rate = simulator.get_actual_realtime_rate()
+    print(f"teleop-drake: {'condition' if switch_to else 'session'} ended at "
+          f"t={context.get_time():.1f} s (real-time rate {rate:.2f}).", file=sys.stderr)
+    return switch_to
+
+
+def run_logged_trial(scenario: Scenario, spec, factory, log_dir, meshcats, blocks,
+                     choice: InputChoice) -> int:
+    """One study trial; prints where its log is and how it ended."""
+    from teleop_drake.study.runtime.trial import run_trial
+
+    meshcat = meshcats[0]
+    stop = None
+    if meshcat is not None:
+        meshcat.AddButton("Stop trial", "Escape")
+        stop = lambda: meshcat.GetButtonClicks("Stop trial") > 0  # noqa: E731
+    result = run_trial(scenario, spec, factory, log_dir, meshcats, blocks,
+                       realtime_rate=0.0 if meshcat is None else 1.0, stop_requested=stop,
+                       on_ready=lambda teleop: announce(teleop, choice.kind))
+    print(f"trial_log={result.path} success={'true' if result.success else 'false'} "
+          f"sim_seconds={result.duration:.2f} events={len(result.events)}")
+    return 0
+
+
+def close_source(teleop) -> bool:
+    """Stops the SpaceMouse reader (which closes the device) and the two-view page; returns
+    whether there was a reader, so that the next diagram's opens the device again."""
+    reader = getattr(teleop.source, "reader", None)
+    if reader is not None:
+        reader.stop()
+    if teleop.page is not None:
+        teleop.page.stop()
+    return reader is not None
+
+
+def current_blocks(teleop, simulator):
+    """The blocks at their poses in the simulation now."""
+    from teleop_drake.clutter import BlockSpec
+
+    plant = teleop.plant
+    context = plant.GetMyContextFromRoot(simulator.get_context())
+    return [BlockSpec(b.name, b.color, b.size, plant.EvalBodyPoseInWorld(context, body))
+            for b, body in zip(teleop.scene.blocks, teleop.scene.block_bodies)]
+
+
+def start_views(scenario: Scenario, port: int | None, views: str):
+    """(workspace Meshcat, wrist Meshcat or None); the wrist one listens on the next port."""
+    port = port or scenario.meshcat.port
+    meshcat = start_meshcat(scenario.meshcat.host, port)
+    if views == "one":
+        return meshcat, None
+    return meshcat, start_meshcat(scenario.meshcat.host, port + 1, stats=False)
+
+
+def start_meshcat(host: str, port: int, stats: bool = True):
+    """A Meshcat on `port`; UsageError naming another port when this one is taken."""
+    from pydrake.geometry import Meshcat, MeshcatParams
+
+    try:
+        return Meshcat(MeshcatParams(host=host, port=port, show_stats_plot=stats))
+    except RuntimeError as e:
+        raise UsageError(
+            f"Meshcat could not listen on port {port} ({e}); another session may be running. "
+            f"Stop it or pick another port, e.g. --port {port + 1}."
+        ) from None
+
+
+def clear_views(meshcats) -> None:
+    """Empties the views for the next diagram: its scene and its buttons."""
+    for m in meshcats:
+        if m is not None:
+            m.Delete()
+            m.DeleteAddedControls()
+
+
+def announce(teleop, input_kind: str) -> None:
+    """Where to point the browser (the two-view page, or the one Meshcat), and the keys."""
+    if teleop.meshcat is None:
+        return
+    if teleop.page is not None:
+        print(f"teleop-drake: two views at {teleop.page.url} — open it in a browser.",
+              file=sys.stderr)
+    else:
+        print(f"teleop-drake: Meshcat at {teleop.meshcat.web_url()} — open it in a browser.",
+              file=sys.stderr)
+    if input_kind == "keyboard":
+        print("teleop-drake: keyboard: click the Meshcat page, then W/S A/D R/F move, "
+              "I/K U/O J/L rotate, G gripper, Space assist, V view, H home, Esc stop.",
+              file=sys.stderr)

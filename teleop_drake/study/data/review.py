@@ -1,0 +1,64 @@
+"""`teleop-drake metrics` and `teleop-drake replay`: looking back at trial logs."""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from teleop_drake.errors import UsageError
+
+
+def write_metrics(logs: list[str], csv: str | None = None) -> Path:
+    """Prints the per-trial metrics of `logs` (trial logs or directories of them) as a table and
+    writes them as CSV to `csv` (default: metrics.csv in the first directory given, or beside the
+    first log); returns the CSV's path. UsageError when a path is missing or holds no logs."""
+    from teleop_drake.study.data.metrics import format_metrics_table, metrics_for_logs, write_metrics_csv
+    from teleop_drake.study.data.trial_log import TrialLogError
+
+    for path in logs:
+        if not Path(path).exists():
+            raise UsageError(f"{path} does not exist.")
+    try:
+        rows = metrics_for_logs(logs)
+    except TrialLogError as e:
+        raise UsageError(str(e)) from None
+    if not rows:
+        raise UsageError(f"no trial logs (*.arrows) found in {' '.join(logs)}.")
+    first = Path(logs[0])
+    csv_path = Path(csv) if csv else (first if first.is_dir() else first.parent) / "metrics.csv"
+    write_metrics_csv(rows, csv_path)
+    print(format_metrics_table(rows))
+    print(f"wrote {csv_path}", file=sys.stderr)
+    return csv_path
+
+
+def replay_log(log_path: str, html: str | None = None, stride: int | None = None,
+               port: int | None = None) -> None:
+    """Replays a trial log in Meshcat (on `port`, default 7000) as an animation of every
+    `stride`-th row (default: 10 frames per second): written to `html` as a self-contained page,
+    or served until Ctrl-C. UsageError for a bad stride, an unreadable log or a busy port."""
+    from teleop_drake.run import start_meshcat
+    from teleop_drake.study.data.replay import Replay
+    from teleop_drake.study.data.trial_log import TrialLogError, read_trial_log
+
+    if stride is not None and stride < 1:
+        raise UsageError("--stride must be at least 1.")
+    try:
+        log = read_trial_log(log_path)
+        if log.truncated:
+            print(f"teleop-drake: {log_path} ends early (the run was killed?); replaying "
+                  f"{log.table.num_rows} rows.", file=sys.stderr)
+        meshcat = start_meshcat("localhost", port or 7000)
+        replay = Replay(log, meshcat)
+    except TrialLogError as e:
+        raise UsageError(str(e)) from None
+    replay.record(stride or max(1, round(0.1 / log.metadata.get("log_period", 0.05))))
+    if html:
+        Path(html).write_text(meshcat.StaticHtml())
+        print(f"wrote {html}: open it in a browser, play or scrub under Animations.")
+        return
+    print(f"teleop-drake: replay of {log_path} at {meshcat.web_url()} (Animations: play, scrub). "
+          "Ctrl-C ends.", file=sys.stderr)
+    while True:
+        time.sleep(1.0)
