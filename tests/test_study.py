@@ -167,3 +167,173 @@ def test_a_killed_run_leaves_a_log_that_metrics_reads(tmp_path):
     assert "con" in out.stdout and (log_dir / "metrics.csv").exists()
     (row,) = metrics_for_logs([log_dir])
     assert row["truncated"] and row["duration"] == pytest.approx(t[-1])
+
+
+# The runtime's systems alone: FixValue'd inputs, a Simulator, and the state in the Context ------
+H = 0.016  # half of a 3.2 cm block
+
+
+def _recorder(tmp_path, time_limit=0.25):
+    """A TrialRecorder over one blue block and two finger bodies (body indices 0, 1, 2), writing
+    to a real trial log."""
+    from teleop_drake.study.data.trial_log import TrialLogWriter
+    from teleop_drake.study.runtime.events import BlockInfo, EventDetector
+    from teleop_drake.study.runtime.recorder import TrialRecorder
+
+    writer = TrialLogWriter(tmp_path / "recorder.arrows", {"test": True})
+    detector = EventDetector([BlockInfo("blue_0", "blue", np.full(3, H))], TaskSpec(("blue",), 3))
+    return TrialRecorder(writer, detector, [0], [1, 2], period=0.05, time_limit=time_limit), writer
+
+
+def _gripper_poses(opening):
+    """The block on the table, and the fingers `opening` either side of a gripper at X_WG."""
+    from pydrake.math import RigidTransform
+
+    X_WG = RigidTransform([0.5, 0.3, 0.3])
+    fingers = [X_WG @ RigidTransform([0.0, y, 0.0]) for y in (opening, -opening)]
+    return X_WG, [RigidTransform([0.5, 0.0, H])] + fingers
+
+
+def _fix_recorder_inputs(recorder, context, opening=0.04, closed=0.0):
+    """Every input but `suggestion` and `assist_engaged` (unconnected, as in `con`); `closed` may be
+    None to leave the gripper port alone."""
+    from pydrake.multibody.math import SpatialVelocity
+
+    X_WG, poses = _gripper_poses(opening)
+    port = recorder.GetInputPort
+    for name, value in (("twist", np.zeros(6)), ("buttons", np.zeros(4)), ("panda_state", np.zeros(18)),
+                        ("q_cmd", np.zeros(7))):
+        port(name).FixValue(context, value)
+    for name in ("X_WG_goal", "X_WG_filtered", "X_WG"):
+        port(name).FixValue(context, X_WG)
+    port("body_poses").FixValue(context, poses)
+    port("body_velocities").FixValue(context, [SpatialVelocity(np.zeros(3), np.zeros(3))] * 3)
+    if closed is not None:
+        port("gripper_closed").FixValue(context, [closed])
+
+
+def test_recorder_rows_and_status_come_from_the_same_update(tmp_path):
+    """Open, then closed on nothing: the row at 0.15 carries the air grasp, the row at the time
+    limit the time-out, and trial_status (what a runner's monitor reads) says so at that very row
+    time, before the update at that time has run."""
+    from pydrake.systems.analysis import Simulator
+
+    from teleop_drake.study.data.trial_log import read_trial_log
+
+    recorder, writer = _recorder(tmp_path)
+    simulator = Simulator(recorder)
+    context = simulator.get_mutable_context()
+    _fix_recorder_inputs(recorder, context)
+    status = recorder.GetOutputPort("trial_status")
+    simulator.AdvanceTo(0.12)
+    assert status.Eval(context).t == pytest.approx(0.1) and status.Eval(context).events == ()
+    _fix_recorder_inputs(recorder, context, opening=0.001, closed=1.0)  # shut on nothing
+    simulator.AdvanceTo(0.25)  # the row at 0.25 is written; the update at 0.25 comes next step
+    at_limit = status.Eval(context)
+    assert at_limit.t == pytest.approx(0.25) and at_limit.timed_out and at_limit.over
+    assert [e["code"] for e in at_limit.decoded_events()] == ["erair", "timeout"]
+    simulator.AdvanceTo(0.27)
+    assert status.Eval(context) == at_limit  # the update committed what the row showed
+    writer.close()
+    log = read_trial_log(writer.path)
+    np.testing.assert_allclose(log.column("t"), np.arange(6) * 0.05, atol=1e-9)
+    assert log.events == at_limit.decoded_events()
+    assert [e["t"] for e in log.events] == [0.15, 0.25]  # each in the row of its update
+    np.testing.assert_array_equal(log.column("gripper_closed"), [0, 0, 0, 1, 1, 1])
+    assert not log.column("assist_engaged").any()  # unconnected: not engaged
+
+
+def test_recorder_state_lives_in_the_context(tmp_path):
+    """The gripper opens and closes and the assistance toggles (sine waves), so the detector's
+    memory matters: two contexts advanced alternately, a reset one and a fresh one all see the same
+    statuses and memories."""
+    from context_checks import assert_state_lives_in_the_context
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import Sine
+
+    builder = DiagramBuilder()
+    recorder, _ = _recorder(tmp_path, time_limit=1.2)
+    builder.AddSystem(recorder)
+    for name, frequency in (("gripper_closed", 2.0), ("assist_engaged", 1.3)):
+        wave = builder.AddSystem(Sine(1.0, 2 * np.pi * frequency, 0.0, 1))
+        builder.Connect(wave.get_output_port(0), recorder.GetInputPort(name))
+    for k in range(recorder.num_input_ports()):
+        if not builder.IsConnectedOrExported(recorder.get_input_port(k)):
+            builder.ExportInput(recorder.get_input_port(k))
+    diagram = builder.Build()
+
+    def prepare(diagram, root_context):
+        _fix_recorder_inputs(recorder, recorder.GetMyMutableContextFromRoot(root_context),
+                             opening=0.001, closed=None)
+
+    def probe(diagram, root_context):
+        context = recorder.GetMyContextFromRoot(root_context)
+        return [recorder.GetOutputPort("trial_status").Eval(context),
+                context.get_abstract_state(0).get_value()]
+
+    runs = assert_state_lives_in_the_context(diagram, probe, [0.12, 0.5, 0.83, 1.1, 1.3], prepare)
+    codes = [e["code"] for e in runs[-1][0].decoded_events()]
+    assert codes.count("erair") == 3 and codes[-1] == "timeout"
+    assert {"assist_on", "assist_off"} <= set(codes)
+
+
+def test_countdown_draws_the_label_its_update_computes():
+    """A second at a time: the text counts down, one Meshcat button shows it, and on success it
+    says done; on_status gets every tick's text."""
+    from pydrake.geometry import Meshcat, MeshcatParams
+    from pydrake.systems.analysis import Simulator
+
+    from teleop_drake.study.runtime.countdown import Countdown, CountdownLabel
+    from teleop_drake.study.runtime.events import WARMUP
+    from teleop_drake.study.runtime.recorder import TrialStatus
+
+    meshcat = Meshcat(MeshcatParams(host="localhost"))
+    texts = []
+    countdown = Countdown(10.0, WARMUP, meshcat, texts.append)
+    simulator = Simulator(countdown)
+    context = simulator.get_mutable_context()
+    countdown.GetInputPort("trial_status").FixValue(context, TrialStatus())
+    simulator.AdvanceTo(2.5)
+    assert texts == [countdown_text(s, WARMUP) for s in (10, 9, 8)]
+    assert list(meshcat.GetButtonNames()) == [texts[-1]]
+    countdown.GetInputPort("trial_status").FixValue(context, TrialStatus(success=True))
+    simulator.AdvanceTo(4.5)
+    done = countdown_text(0, WARMUP, done=True)
+    assert texts[3:] == [done, done] and list(meshcat.GetButtonNames()) == [done]
+    assert context.get_abstract_state(0).get_value() == CountdownLabel(done, None, False)
+
+
+def _succeeds_at(t_success):
+    """A TrialStatus source for the Countdown. Output port trial_status
+    (AbstractValue[TrialStatus]): success from `t_success` on. No state."""
+    from pydrake.common.value import AbstractValue
+    from pydrake.systems.framework import LeafSystem
+
+    from teleop_drake.study.runtime.recorder import TrialStatus
+
+    source = LeafSystem()
+    source.DeclareAbstractOutputPort(
+        "trial_status", lambda: AbstractValue.Make(TrialStatus()),
+        lambda context, value: value.set_value(TrialStatus(success=context.get_time() >= t_success)))
+    return source
+
+
+def test_countdown_state_lives_in_the_context():
+    from context_checks import assert_state_lives_in_the_context
+    from pydrake.systems.framework import DiagramBuilder
+
+    from teleop_drake.study.runtime.countdown import Countdown
+
+    builder = DiagramBuilder()
+    countdown = builder.AddSystem(Countdown(10.0, STACKING))
+    source = builder.AddSystem(_succeeds_at(2.5))
+    builder.Connect(source.GetOutputPort("trial_status"), countdown.GetInputPort("trial_status"))
+    diagram = builder.Build()
+
+    def probe(diagram, root_context):
+        return countdown.GetMyContextFromRoot(root_context).get_abstract_state(0).get_value()
+
+    # 1.0 is a tick: AdvanceTo(1.0) ends on its publish; its update opens the next step.
+    runs = assert_state_lives_in_the_context(diagram, probe, [0.5, 1.0, 2.2, 3.5, 4.5])
+    assert [r.shown for r in runs[:3]] == [countdown_text(s, STACKING) for s in (10, 10, 8)]
+    assert runs[-1].shown.startswith("Done") and not runs[-1].new
