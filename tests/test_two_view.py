@@ -19,7 +19,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
 
-from teleop_drake.viz.cameras import P_GC_WRIST, P_GT_WRIST
+from teleop_drake.messages import WORKSPACE_VIEW, WRIST_VIEW
+from teleop_drake.viz.cameras import P_GC_WRIST, P_GT_WRIST, ViewCamera
 from teleop_drake.viz.two_view import TwoViewPage, TwoViewSwitch, add_two_views
 
 WIDTH, HEIGHT = 960, 600
@@ -207,3 +208,116 @@ def test_assistance_drawn_in_both_meshcats(red_and_blue):
         # msgpack's true (0xc3) ends a packed "visible" property that is on.
         assert meshcat._GetPackedProperty(f"{ROOT}/ghost_plain", "visible").endswith(b"\xc3")
         assert meshcat._GetPackedProperty(f"{ROOT}/ray_ok", "visible").endswith(b"\xc3")
+
+
+PERIOD = 0.01
+EYE, TARGET = [1.5, 0.0, 0.8], [0.5, 0.0, 0.1]
+X_WG_1 = RigidTransform(RotationMatrix.MakeXRotation(np.pi), [0.5, 0.1, 0.4])
+X_WG_2 = RigidTransform(RotationMatrix.MakeXRotation(np.pi), [0.4, -0.1, 0.3])
+
+
+@pytest.fixture(scope="module")
+def camera_meshcats():
+    """A Meshcat for the camera under test and one to pack the expected camera poses with."""
+    return Meshcat(MeshcatParams(host="localhost")), Meshcat(MeshcatParams(host="localhost"))
+
+
+def packed_camera(reference, eye, target) -> bytes:
+    reference.SetCameraPose(eye, target)
+    return camera_position(reference)
+
+
+def packed_wrist_camera(reference, X_WG) -> bytes:
+    return packed_camera(reference, X_WG @ P_GC_WRIST, X_WG @ P_GT_WRIST)
+
+
+def test_view_camera_with_fixed_inputs(camera_meshcats):
+    meshcat, reference = camera_meshcats
+    camera = ViewCamera(meshcat, PERIOD, EYE, TARGET)
+    simulator = Simulator(camera)
+    context = simulator.get_mutable_context()
+    view, X_WG = camera.GetInputPort("view"), camera.GetInputPort("X_WG")
+    view.FixValue(context, [WORKSPACE_VIEW])
+    X_WG.FixValue(context, X_WG_1)
+    simulator.AdvanceTo(0.05)
+    assert camera_position(meshcat) == packed_camera(reference, EYE, TARGET)
+    meshcat.SetCameraPose([0.0, 2.0, 1.0], TARGET)  # the operator orbits the workspace camera...
+    simulator.AdvanceTo(0.10)
+    assert camera_position(meshcat) == packed_camera(reference, [0.0, 2.0, 1.0], TARGET)  # ...kept
+    view.FixValue(context, [WRIST_VIEW])
+    simulator.AdvanceTo(0.15)
+    assert camera_position(meshcat) == packed_wrist_camera(reference, X_WG_1)
+    X_WG.FixValue(context, X_WG_2)  # the wrist camera follows the gripper
+    simulator.AdvanceTo(0.20)
+    assert camera_position(meshcat) == packed_wrist_camera(reference, X_WG_2)
+    view.FixValue(context, [WORKSPACE_VIEW])  # selected again: back at its pose
+    simulator.AdvanceTo(0.25)
+    assert camera_position(meshcat) == packed_camera(reference, EYE, TARGET)
+
+    fresh = camera.CreateDefaultContext()  # ForcedPublish points the input's view at once
+    view.FixValue(fresh, [WRIST_VIEW])
+    X_WG.FixValue(fresh, X_WG_1)
+    camera.ForcedPublish(fresh)
+    assert camera_position(meshcat) == packed_wrist_camera(reference, X_WG_1)
+
+
+def exported(system, name: str):
+    """`system` alone in a diagram, its input ports exported under their names."""
+    builder = DiagramBuilder()
+    builder.AddNamedSystem(name, system)
+    for i in range(system.num_input_ports()):
+        builder.ExportInput(system.get_input_port(i), system.get_input_port(i).get_name())
+    return builder.Build()
+
+
+def advance(simulator, diagram, t, inputs: dict) -> list[float]:
+    """Fixes `inputs` (port name -> value), advances to `t`; returns the discrete state."""
+    context = simulator.get_mutable_context()
+    for name, value in inputs.items():
+        diagram.GetInputPort(name).FixValue(context, value)
+    simulator.AdvanceTo(t)
+    return context.get_discrete_state_vector().CopyToVector().tolist()
+
+
+def check_contexts_and_reset(diagram, run_a, run_b, observe):
+    """Runs `run_a` and `run_b` ([(t, inputs)]) each alone, then in two contexts of `diagram`
+    advanced alternately: the states agree step by step. Then resets run A's context and runs it
+    again: its states and what `observe()` sees after each step (the drawing) come out the same,
+    although run B drew last."""
+
+    def run(simulator, steps):
+        return [(advance(simulator, diagram, *step), observe()) for step in steps]
+
+    alone_a, alone_b = run(Simulator(diagram), run_a), run(Simulator(diagram), run_b)
+    sim_a, sim_b = Simulator(diagram), Simulator(diagram)
+    for (state_a, _), (state_b, _), step_a, step_b in zip(alone_a, alone_b, run_a, run_b):
+        assert advance(sim_a, diagram, *step_a) == state_a
+        assert advance(sim_b, diagram, *step_b) == state_b
+    context = sim_a.get_mutable_context()
+    context.SetTime(0.0)
+    diagram.SetDefaultContext(context)
+    sim_a.Initialize()
+    assert run(sim_a, run_a) == alone_a
+
+
+def test_view_camera_contexts_independent_and_reset_reproduces_run(camera_meshcats):
+    meshcat, _ = camera_meshcats
+    diagram = exported(ViewCamera(meshcat, PERIOD, EYE, TARGET), "camera")
+    ws, wrist = [WORKSPACE_VIEW], [WRIST_VIEW]
+    # A starts and ends in the workspace view; B ends in the wrist view, so the rerun of A must set
+    # the workspace camera again from its reset state.
+    run_a = [(0.03, {"view": ws, "X_WG": X_WG_1}), (0.06, {"view": wrist}), (0.09, {"X_WG": X_WG_2}),
+             (0.12, {"view": ws})]
+    run_b = [(0.03, {"view": wrist, "X_WG": X_WG_2}), (0.06, {"view": ws}), (0.09, {"X_WG": X_WG_1}),
+             (0.12, {"view": wrist})]
+    check_contexts_and_reset(diagram, run_a, run_b, lambda: camera_position(meshcat))
+
+
+def test_switch_contexts_independent_and_reset_reproduces_run():
+    page = TwoViewPage("http://localhost:1", "http://localhost:2")  # state only, never served
+    diagram = exported(TwoViewSwitch(page, PERIOD), "switch")
+    # A starts and ends on the workspace; B's last step brings the wrist to the front after A's,
+    # so the rerun of A must apply its first view again from its reset state.
+    run_a = [(0.03, {"view": [0.0]}), (0.06, {"view": [1.0]}), (0.09, {}), (0.12, {"view": [0.0]})]
+    run_b = [(0.03, {"view": [1.0]}), (0.06, {"view": [0.0]}), (0.09, {}), (0.12, {"view": [1.0]})]
+    check_contexts_and_reset(diagram, run_a, run_b, lambda: page.foreground)
