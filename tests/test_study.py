@@ -215,12 +215,12 @@ def _fix_recorder_inputs(recorder, context, opening=0.04, closed=0.0):
 def test_recorder_rows_and_status_come_from_the_same_update(tmp_path):
     """Open, then closed on nothing: the row at 0.15 carries the air grasp, the row at the time
     limit the time-out, and trial_status (what a runner's monitor reads) says so at that very row
-    time, before the update at that time has run."""
+    time, before the update at that time has run, but not an ulp before it."""
     from pydrake.systems.analysis import Simulator
 
     from teleop_drake.study.data.trial_log import read_trial_log
 
-    recorder, writer = _recorder(tmp_path)
+    recorder, writer = _recorder(tmp_path, time_limit=0.3)
     simulator = Simulator(recorder)
     context = simulator.get_mutable_context()
     _fix_recorder_inputs(recorder, context)
@@ -228,18 +228,20 @@ def test_recorder_rows_and_status_come_from_the_same_update(tmp_path):
     simulator.AdvanceTo(0.12)
     assert status.Eval(context).t == pytest.approx(0.1) and status.Eval(context).events == ()
     _fix_recorder_inputs(recorder, context, opening=0.001, closed=1.0)  # shut on nothing
-    simulator.AdvanceTo(0.25)  # the row at 0.25 is written; the update at 0.25 comes next step
+    simulator.AdvanceTo(0.3)  # an ulp before the last row, at 6 * 0.05
+    assert status.Eval(context).t == pytest.approx(0.25) and not status.Eval(context).over
+    simulator.AdvanceTo(6 * 0.05)  # its row is written; its update comes with the next step
     at_limit = status.Eval(context)
-    assert at_limit.t == pytest.approx(0.25) and at_limit.timed_out and at_limit.over
+    assert at_limit.t == 6 * 0.05 and at_limit.timed_out and at_limit.over
     assert [e["code"] for e in at_limit.decoded_events()] == ["erair", "timeout"]
-    simulator.AdvanceTo(0.27)
+    simulator.AdvanceTo(0.32)
     assert status.Eval(context) == at_limit  # the update committed what the row showed
     writer.close()
     log = read_trial_log(writer.path)
-    np.testing.assert_allclose(log.column("t"), np.arange(6) * 0.05, atol=1e-9)
+    np.testing.assert_allclose(log.column("t"), np.arange(7) * 0.05, atol=1e-9)
     assert log.events == at_limit.decoded_events()
-    assert [e["t"] for e in log.events] == [0.15, 0.25]  # each in the row of its update
-    np.testing.assert_array_equal(log.column("gripper_closed"), [0, 0, 0, 1, 1, 1])
+    assert [e["t"] for e in log.events] == [0.15, 0.3]  # each in the row of its update
+    np.testing.assert_array_equal(log.column("gripper_closed"), [0, 0, 0, 1, 1, 1, 1])
     assert not log.column("assist_engaged").any()  # unconnected: not engaged
 
 

@@ -111,9 +111,10 @@ class TrialRecorder(LeafSystem):
         """Whether the context is at a row time whose update has not run yet: between the publish
         and the update at t (see the class docstring), the state is one row behind."""
         t = context.get_time()
-        k = round(t / self._period)
-        return abs(t - k * self._period) < 1e-9 and t > context.get_abstract_state(
-            self._status).get_value().t
+        # Drake times a periodic event at exactly offset + k * period; a step of another system
+        # may end an ulp before (0.003 * 100 = 0.3 < 0.05 * 6), and there no row was written.
+        on_a_row = t == round(t / self._period) * self._period
+        return on_a_row and t > context.get_abstract_state(self._status).get_value().t
 
     def _calc_status(self, context, value) -> None:
         # At a row time, the row just written counts, so a monitor stops on the row that saw the end.
