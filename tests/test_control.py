@@ -5,7 +5,7 @@ import pytest
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
 
 from teleop_drake import se3
@@ -55,9 +55,10 @@ def test_integrator_moves_goal_at_commanded_speed_in_world_view():
     )
     simulator.AdvanceTo(0.5)
     X = goal(simulator, integrator)
-    # 50 updates of 1 mm each (the source and the integrator sample at the same instants, so the
-    # first twist arrives one period late: 0.49 s of motion by t = 0.5).
-    np.testing.assert_allclose(X.translation() - X_WG_START.translation(), [0.049, 0, 0], atol=1e-9)
+    # 50 updates of 1 mm each, at t = 0, 0.01, ..., 0.49 (the one due at 0.5 runs when time goes on):
+    # the source's unrestricted update runs before the integrator's discrete one at each instant,
+    # so the twist counts from t = 0.
+    np.testing.assert_allclose(X.translation() - X_WG_START.translation(), [0.05, 0, 0], atol=1e-9)
     assert se3.angle_between(X.rotation(), X_WG_START.rotation()) < 1e-12
 
 
@@ -309,3 +310,147 @@ def test_integrator_follows_assist_at_bounded_speed_and_resumes_without_a_jump()
     simulator.AdvanceTo(1.0)
     assert X_WG_START.translation()[2] - goal(simulator, integrator).translation()[2] == pytest.approx(
         moved, abs=1e-12)
+
+
+# State lives in the Context: each stateful control system, in a small diagram, through
+# `context_checks.assert_state_lives_in_the_context` -------------------------------------------
+
+def _held(*spans):
+    """A script holding the given buttons over [start, end) spans, and a varying twist."""
+    def script(t):
+        buttons = np.zeros(NUM_BUTTONS)
+        for button, start, end in spans:
+            buttons[button] = float(start <= t < end)
+        return np.array([0.0, 0.0, 0.6 * np.sin(3 * t), 0.5, np.cos(2 * t), -0.3]), buttons
+    return script
+
+
+def _port(system, name):
+    return lambda diagram, root: system.GetOutputPort(name).Eval(system.GetMyContextFromRoot(root))
+
+
+def _probes(*getters):
+    return lambda diagram, root: [get(diagram, root) for get in getters]
+
+
+def _integrator_case():
+    builder = DiagramBuilder()
+    source = builder.AddSystem(ScriptedSource(_held((Button.VIEW, 0.2, 0.3),
+                                                    (Button.HOME, 0.6, 0.7)), PERIOD))
+    integrator = builder.AddSystem(TwistIntegrator(PERIOD, X_WG_START, max_lead_distance=0.2))
+    builder.Connect(source.GetOutputPort("twist"), integrator.GetInputPort("twist"))
+    builder.Connect(source.GetOutputPort("buttons"), integrator.GetInputPort("buttons"))
+    builder.ExportInput(integrator.GetInputPort("X_WG_measured"), "X_WG_measured")
+    diagram = builder.Build()
+
+    def prepare(diagram, root):
+        diagram.GetInputPort("X_WG_measured").FixValue(root, X_WG_START)
+
+    probe = _probes(*(_port(integrator, n) for n in ("X_WG_goal", "view", "homing")))
+    return diagram, probe, prepare
+
+
+def _filter_case():
+    builder = DiagramBuilder()
+    f = builder.AddSystem(SE3LowPassFilter(PERIOD, 0.05, X_WG_START))
+    builder.ExportInput(f.GetInputPort("X_in"), "X_in")
+    diagram = builder.Build()
+    X_in = RigidTransform(RotationMatrix.MakeXRotation(0.5), [0.3, -0.2, 0.1])
+
+    def prepare(diagram, root):
+        diagram.get_input_port(0).FixValue(root, X_in)
+
+    return diagram, _port(f, "X_out"), prepare
+
+
+def _diff_ik_case():
+    arm = make_arm_plant()
+    context = arm.CreateDefaultContext()
+    arm.SetPositions(context, Q_HOME)
+    X_start = arm.CalcRelativeTransform(context, arm.world_frame(), arm.GetFrameByName(GRIPPER_FRAME))
+    X_goal = RigidTransform(RotationMatrix.MakeZRotation(0.4) @ X_start.rotation(),
+                            X_start.translation() + [0.08, -0.1, -0.12])
+    builder = DiagramBuilder()
+    ik = builder.AddSystem(PostureDiffIK(arm, PERIOD, Q_HOME))
+    builder.ExportInput(ik.GetInputPort("X_AE_desired"), "X_AE_desired")
+    builder.ExportInput(ik.GetInputPort("q_nominal"), "q_nominal")
+    diagram = builder.Build()
+
+    def prepare(diagram, root):
+        diagram.GetInputPort("X_AE_desired").FixValue(root, X_goal)
+        diagram.GetInputPort("q_nominal").FixValue(root, Q_HOME + 0.05)
+        ik.SetPositions(ik.GetMyMutableContextFromRoot(root), Q_HOME)
+
+    return diagram, _port(ik, "joint_positions"), prepare
+
+
+def _gripper_case():
+    builder = DiagramBuilder()
+    source = builder.AddSystem(ScriptedSource(_held((Button.GRIPPER, 0.1, 0.2),
+                                                    (Button.GRIPPER, 0.5, 0.55)), PERIOD))
+    gripper = builder.AddSystem(GripperCommand(PERIOD))
+    builder.Connect(source.GetOutputPort("buttons"), gripper.GetInputPort("buttons"))
+    probe = _probes(_port(gripper, "finger_desired_state"), _port(gripper, "closed"))
+    return builder.Build(), probe, lambda diagram, root: None
+
+
+def _assist_driver_case():
+    from teleop_drake.control.assist_driver import AssistDriver
+    from teleop_drake.messages import Suggestion
+
+    R = np.diag([1.0, -1.0, -1.0])
+    suggestion = Suggestion(kind="grasp", R_WG=R, p_WG=np.array([0.5, 0.0, 0.02]), standoff=0.1,
+                            q=Q_HOME + 0.1)
+    builder = DiagramBuilder()
+    source = builder.AddSystem(ScriptedSource(_held((Button.ASSIST, 0.1, 0.4),
+                                                    (Button.ASSIST, 0.6, 0.8)), PERIOD))
+    driver = builder.AddSystem(AssistDriver(PERIOD, Q_HOME))
+    builder.Connect(source.GetOutputPort("buttons"), driver.GetInputPort("buttons"))
+    builder.ExportInput(driver.GetInputPort("suggestion"), "suggestion")
+    builder.ExportInput(driver.GetInputPort("X_WG"), "X_WG")
+    diagram = builder.Build()
+
+    def prepare(diagram, root):
+        diagram.GetInputPort("suggestion").FixValue(root, suggestion)
+        # At the standoff, so the driver goes on to GOING_IN.
+        diagram.GetInputPort("X_WG").FixValue(root, RigidTransform(RotationMatrix(R), [0.5, 0, 0.12]))
+
+    probe = _probes(*(_port(driver, n) for n in ("assist_target", "assist_engaged", "q_nominal")))
+    return diagram, probe, prepare
+
+
+@pytest.mark.parametrize("case", [_integrator_case, _filter_case, _diff_ik_case, _gripper_case,
+                                  _assist_driver_case],
+                         ids=["TwistIntegrator", "SE3LowPassFilter", "PostureDiffIK",
+                              "GripperCommand", "AssistDriver"])
+def test_control_state_lives_in_the_context(case):
+    from context_checks import assert_state_lives_in_the_context
+
+    assert_state_lives_in_the_context(*_with_times(case()))
+
+
+def _with_times(case):
+    diagram, probe, prepare = case
+    return diagram, probe, np.arange(0.05, 1.0, 0.05), prepare
+
+
+class _CountsOnSelf(LeafSystem):
+    """Breaks the rule on purpose: its count is an attribute, shared by all its contexts."""
+
+    def __init__(self):
+        super().__init__()
+        self._count = 0
+        self.DeclareVectorOutputPort("count", 1, lambda c, out: out.SetAtIndex(0, self._count))
+        self.DeclarePeriodicPublishEvent(PERIOD, 0.0, self._tick)
+
+    def _tick(self, context):
+        self._count += 1
+
+
+def test_the_context_check_catches_state_kept_on_the_system():
+    from context_checks import assert_state_lives_in_the_context
+
+    builder = DiagramBuilder()
+    counter = builder.AddSystem(_CountsOnSelf())
+    with pytest.raises(AssertionError, match="alternating contexts"):
+        assert_state_lives_in_the_context(builder.Build(), _port(counter, "count"), [0.1, 0.2])

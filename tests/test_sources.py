@@ -174,3 +174,138 @@ def test_short_button_tap_between_ticks_is_not_lost():
         assert NUM_BUTTONS == 4
     finally:
         reader.stop()
+
+
+def press(meshcat, label: str) -> None:
+    """What the browser sends when a bound key is pressed (or its control-panel button clicked):
+    the msgpack map {"type": "button", "name": label}, encoded by hand (short strings only)."""
+
+    def short(text: str) -> bytes:
+        data = text.encode()
+        assert len(data) < 32, "fixstr holds up to 31 bytes"
+        return bytes([0xA0 | len(data)]) + data
+
+    meshcat._InjectWebsocketMessage(bytes([0x82]) + short("type") + short("button")
+                                    + short("name") + short(label))
+
+
+def keys(code: str):
+    from teleop_drake.operators.keyboard import KEYS
+
+    return next(k for k in KEYS if k.code == code)
+
+
+@pytest.fixture
+def meshcat():
+    from pydrake.geometry import Meshcat, MeshcatParams
+
+    return Meshcat(MeshcatParams(host="localhost"))
+
+
+def test_keyboard_press_holds_an_axis_and_a_toggle_button_counts_once(meshcat):
+    from teleop_drake.operators.keyboard import TOGGLE_HOLD_TIME, KeyboardSource
+
+    source = KeyboardSource(meshcat, PERIOD, hold_time=0.2, speed=0.7)
+    builder = DiagramBuilder()
+    builder.AddSystem(source)
+    simulator = Simulator(builder.Build())
+    context = source.GetMyContextFromRoot(simulator.get_context())
+
+    def sample(t):
+        simulator.AdvanceTo(t)
+        return (source.GetOutputPort("twist").Eval(context).copy(),
+                source.GetOutputPort("buttons").Eval(context).copy())
+
+    assert not np.any(sample(0.1)[0])
+    press(meshcat, keys("KeyW").label)  # forward: device +y
+    twist, _ = sample(0.15)
+    np.testing.assert_array_equal(twist, [0, 0, 0, 0, 0.7, 0])
+    press(meshcat, keys("KeyW").label)  # a key repeat extends the hold...
+    assert sample(0.3)[0][4] == 0.7
+    assert sample(0.4)[0][4] == 0.0  # ...which ends `hold_time` after the last one
+
+    press(meshcat, keys("KeyG").label)
+    assert sample(0.42)[1][Button.GRIPPER] == 1.0
+    press(meshcat, keys("KeyG").label)  # a repeat while it counts does not extend it
+    assert sample(0.41 + TOGGLE_HOLD_TIME + 0.02)[1][Button.GRIPPER] == 0.0
+
+    press(meshcat, keys("Space").label)  # assist is held like an axis
+    _, buttons = sample(0.6)
+    assert buttons[Button.ASSIST] == 1.0 and buttons[Button.GRIPPER] == 0.0
+    assert sample(0.9)[1][Button.ASSIST] == 0.0
+    source.remove_bindings()
+
+
+def wavy_script(t):
+    return [0.3 * np.sin(4 * t), 0, 0, 0, 0.5, 0], [float(t > 0.5), 0, 0, 0]
+
+
+class FixedReader:
+    """Stands in for SpaceMouseReader (the device's thread, outside the simulator): every drain
+    gives the same sample, so contexts can be compared. Its yaw is NaN, a glitching device."""
+
+    def drain(self):
+        return np.array([0.0, 0.0, np.nan, 0.0, 0.5, 0.0]), np.array([1.0, 0.0, 0.0, 0.0])
+
+
+def _source_case(source, prepare=lambda diagram, root: None):
+    builder = DiagramBuilder()
+    builder.AddSystem(source)
+    for name in ("X_WG",):
+        if source.HasInputPort(name):
+            builder.ExportInput(source.GetInputPort(name), name)
+
+    def probe(diagram, root):
+        context = source.GetMyContextFromRoot(root)
+        return [source.GetOutputPort("twist").Eval(context), source.GetOutputPort("buttons").Eval(context),
+                source.rejected_count(context)]
+
+    return builder.Build(), probe, prepare
+
+
+def _closed_loop_case():
+    from pydrake.math import RigidTransform
+
+    def script(t, X_WG):
+        return [X_WG.translation()[0] * np.sin(5 * t), 0, 0, 0, 0.5, 0], [0, float(t > 0.5), 0, 0]
+
+    def prepare(diagram, root):
+        diagram.GetInputPort("X_WG").FixValue(root, RigidTransform([0.5, 0.0, 0.3]))
+
+    return _source_case(ScriptedSource(script, PERIOD, dead_band=0.1, closed_loop=True), prepare)
+
+
+def _replay_case(tmp_path):
+    path = tmp_path / "op.jsonl"
+    builder = DiagramBuilder()
+    source = builder.AddSystem(ScriptedSource(wavy_script, PERIOD))
+    recorder = builder.AddSystem(OperatorRecorder(path, PERIOD))
+    builder.Connect(source.GetOutputPort("twist"), recorder.GetInputPort("twist"))
+    builder.Connect(source.GetOutputPort("buttons"), recorder.GetInputPort("buttons"))
+    Simulator(builder.Build()).AdvanceTo(1.0)
+    recorder.close()
+    return _source_case(ReplaySource(path, PERIOD))
+
+
+def _keyboard_case(meshcat):
+    from teleop_drake.operators.keyboard import KeyboardSource
+
+    source = KeyboardSource(meshcat, PERIOD, hold_time=0.3)
+    # Clicked before the runs: every fresh context sees them as new presses at t = 0.
+    for code in ("KeyW", "KeyJ", "Space"):
+        press(meshcat, keys(code).label)
+    return _source_case(source)
+
+
+@pytest.mark.parametrize("case", ["scripted", "closed_loop", "replay", "keyboard", "spacemouse"])
+def test_source_state_lives_in_the_context(case, tmp_path, meshcat):
+    from context_checks import assert_state_lives_in_the_context
+
+    diagram, probe, prepare = {
+        "scripted": lambda: _source_case(ScriptedSource(wavy_script, PERIOD, dead_band=0.1)),
+        "closed_loop": _closed_loop_case,
+        "replay": lambda: _replay_case(tmp_path),
+        "keyboard": lambda: _keyboard_case(meshcat),
+        "spacemouse": lambda: _source_case(SpaceMouseSource(FixedReader(), PERIOD)),
+    }[case]()
+    assert_state_lives_in_the_context(diagram, probe, np.arange(0.05, 1.0, 0.05), prepare)

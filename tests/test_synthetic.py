@@ -2,12 +2,26 @@
 simulation through the same ports a person uses."""
 
 import copy
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
 
-from teleop_drake.operators.synthetic import SKILLS, Mind, block_yaw, isolation, nearest_yaw
+from teleop_drake.messages import NO_SUGGESTION, NUM_BUTTONS, Button, Suggestion
+from teleop_drake.operators.base import OperatorSource, scene_inputs
+from teleop_drake.operators.synthetic import (
+    GRASP_DEPTH,
+    HOVER,
+    SKILLS,
+    Mind,
+    SyntheticOperator,
+    block_yaw,
+    isolation,
+    nearest_yaw,
+)
 from teleop_drake.study.runtime.events import TaskSpec
 
 
@@ -56,13 +70,15 @@ def _trial(scenario, blocks, condition, time_limit, tmp_path, seed=1):
     from teleop_drake.operators.synthetic import make_synthetic_factory
     from teleop_drake.study.runtime.trial import TrialSpec, run_trial
 
-    scenario.assist.device = "cpu"
+    scenario = scenario.with_assist(device="cpu")
     spec = TrialSpec(condition, "1", trial="synthetic", task=TaskSpec(("blue", "pink"), 3),
                      time_limit=time_limit)
     return run_trial(scenario, spec, make_synthetic_factory(blocks, condition, "intermediate", seed),
                      tmp_path, blocks=blocks)
 
 
+@pytest.mark.slow
+@pytest.mark.integration
 def test_in_exp_it_points_takes_the_ghost_and_stacks_a_block(scenario, settled_blocks_config1,
                                                              tmp_path):
     result = _trial(scenario, settled_blocks_config1, "exp", 25.0, tmp_path)
@@ -74,6 +90,8 @@ def test_in_exp_it_points_takes_the_ghost_and_stacks_a_block(scenario, settled_b
     assert place["tower_height"] == 2
 
 
+@pytest.mark.slow
+@pytest.mark.integration
 def test_in_con_it_grasps_by_itself_without_assist(scenario, settled_blocks_config1, tmp_path):
     result = _trial(scenario, settled_blocks_config1, "con", 15.0, tmp_path)
     codes = [e["code"] for e in result.events]
@@ -81,6 +99,8 @@ def test_in_con_it_grasps_by_itself_without_assist(scenario, settled_blocks_conf
     assert "assist_on" not in codes  # there is nothing to engage in con
 
 
+@pytest.mark.slow
+@pytest.mark.integration
 def test_in_exp_it_completes_a_tower_on_configuration_1(scenario, settled_blocks_config1, tmp_path):
     """The issue's acceptance test, and the suite's longest (about 155 simulated seconds): in the
     dense clutter of configuration 1 two blocks have no ghost from above; the operator points at
@@ -89,7 +109,7 @@ def test_in_exp_it_completes_a_tower_on_configuration_1(scenario, settled_blocks
     from teleop_drake.operators.synthetic import make_synthetic_factory
     from teleop_drake.study.runtime.trial import TrialSpec, run_trial
 
-    scenario.assist.device = "cpu"
+    scenario = scenario.with_assist(device="cpu")
     spec = TrialSpec("exp", "1", trial="tower", task=TaskSpec(("pink",), 3), time_limit=175.0)
     result = run_trial(scenario, spec, make_synthetic_factory(settled_blocks_config1, "exp",
                                                               "intermediate", 1),
@@ -97,3 +117,127 @@ def test_in_exp_it_completes_a_tower_on_configuration_1(scenario, settled_blocks
     towers = [e for e in result.events if e["code"] == "tower"]
     assert result.success and towers and towers[0]["color"] == "pink", \
         [e for e in result.events if e["code"] not in ("suggestion", "snap")]
+
+
+# The operator alone, its scene inputs fixed ------------------------------------------------------
+SIZE = np.array([0.05, 0.05, 0.05])
+BLOCKS = [SimpleNamespace(color="blue", size=SIZE) for _ in range(3)]
+# Block 0 is the most isolated, so it is the base; block 1 is the first brought to it.
+P_WB = [np.array([0.3, 0.3, 0.025]), np.array([0.5, -0.1, 0.025]), np.array([0.5, 0.0, 0.025])]
+R_DOWN = RotationMatrix(np.diag([1.0, -1.0, -1.0]))
+X_FAR = RigidTransform(R_DOWN, [0.4, 0.0, 0.4])
+X_ABOVE_1 = RigidTransform(R_DOWN, P_WB[1] + [0, 0, SIZE[2] / 2 + HOVER])  # where it lines up
+GHOST_ON_1 = Suggestion(kind="grasp", R_WG=R_DOWN.matrix(), p_WG=P_WB[1] + [0, 0, 0.01])
+
+
+def operator_alone(condition="exp"):
+    builder = DiagramBuilder()
+    operator = builder.AddSystem(SyntheticOperator(BLOCKS, condition, SKILLS["intermediate"],
+                                                   RotationMatrix(), seed=3, period=0.01))
+    for name, port in scene_inputs(operator).items():
+        builder.ExportInput(port, name)
+    return builder.Build(), operator
+
+
+def fix(diagram, root, X_WG=X_FAR, poses=None, closed=False, suggestion=NO_SUGGESTION):
+    poses = [RigidTransform(p) for p in P_WB] if poses is None else poses
+    diagram.GetInputPort("X_WG").FixValue(root, X_WG)
+    diagram.GetInputPort("block_poses").FixValue(root, poses)
+    diagram.GetInputPort("gripper_closed").FixValue(root, [float(closed)])
+    diagram.GetInputPort("suggestion").FixValue(root, suggestion)
+
+
+def test_it_is_an_operator_source_watching_the_scene_inputs():
+    _, operator = operator_alone()
+    assert isinstance(operator, OperatorSource)
+    assert set(scene_inputs(operator)) == {"X_WG", "block_poses", "gripper_closed", "suggestion"}
+    assert [operator.get_output_port(i).get_name() for i in range(2)] == ["twist", "buttons"]
+
+
+class Run:
+    """The operator alone in a Simulator, stepped one update at a time."""
+
+    def __init__(self, condition):
+        self.diagram, self.operator = operator_alone(condition)
+        self.simulator = Simulator(self.diagram)
+        self.root = self.simulator.get_mutable_context()
+        self.context = self.operator.GetMyContextFromRoot(self.root)
+        self.fix()
+
+    def fix(self, **inputs):
+        fix(self.diagram, self.root, **inputs)
+
+    def phase(self):
+        return self.operator.phase(self.context)
+
+    def output(self, name):
+        return self.operator.GetOutputPort(name).Eval(self.context).copy()
+
+    def until(self, phase, within):
+        """Advances until the operator is in `phase`; returns the time it got there."""
+        t_end = self.root.get_time() + within
+        while self.phase() != phase:
+            assert self.root.get_time() < t_end, f"still {self.phase()}, not {phase}"
+            self.simulator.AdvanceTo(self.root.get_time() + 0.01)
+        return self.root.get_time()
+
+
+def test_in_exp_it_lines_up_points_takes_the_ghost_closes_and_lifts():
+    run = Run("exp")
+    assert run.phase() == "choose"
+    run.until("to_block", 0.05)
+    run.simulator.AdvanceTo(0.1)
+    assert np.linalg.norm(run.output("twist")) > 0 and not np.any(run.output("buttons"))
+    run.fix(X_WG=X_ABOVE_1)  # lined up above block 1, no ghost yet
+    run.until("point_grasp", 0.05)
+    run.simulator.AdvanceTo(1.0)
+    assert run.phase() == "point_grasp"  # it waits (its patience is 3 s)
+    run.fix(X_WG=X_ABOVE_1, suggestion=GHOST_ON_1)
+    t = run.until("assist_grasp", 0.05)  # it has pointed for longer than its delay
+    run.simulator.AdvanceTo(t + 0.02)  # it holds assist from the next update on
+    assert run.output("buttons")[Button.ASSIST] == 1.0 and not np.any(run.output("twist"))
+    X_at_ghost = RigidTransform(R_DOWN, GHOST_ON_1.p_WG)
+    run.fix(X_WG=X_at_ghost, suggestion=GHOST_ON_1)  # assist took it there
+    t_close = run.until("closing", 2.0)
+    assert t_close - t > 1.5  # it holds assist until the arm has surely stopped
+    buttons = run.output("buttons")
+    assert buttons[Button.ASSIST] == 0.0 and buttons[Button.GRIPPER] == 1.0
+    in_hand = [RigidTransform(P_WB[0]), RigidTransform(GHOST_ON_1.p_WG), RigidTransform(P_WB[2])]
+    run.fix(X_WG=X_at_ghost, poses=in_hand, closed=True)
+    run.until("lift", 1.1)
+    assert run.output("twist")[5] > 0 and run.output("buttons")[Button.GRIPPER] == 0.0  # up: +z
+    run.until("to_tower", 1.6)  # the block came up with the gripper
+    assert run.operator.rejected_count(run.context) == 0
+
+
+def test_in_con_a_lift_without_the_block_opens_and_counts_a_failure():
+    run = Run("con")
+    run.fix(X_WG=X_ABOVE_1)
+    run.until("descend", 0.1)  # nobody offers anything in con: it goes down by itself
+    # At the grasp: the gripper centre GRASP_DEPTH below the block's top.
+    X_grasp = RigidTransform(R_DOWN, P_WB[1] + [0, 0, SIZE[2] / 2 - GRASP_DEPTH])
+    run.fix(X_WG=X_grasp)
+    run.until("closing", 8.1)  # arrived, or out of time on its pointing error: it closes anyway
+    assert run.output("buttons")[Button.GRIPPER] == 1.0
+    run.until("lift", 1.1)
+    run.fix(X_WG=RigidTransform(R_DOWN, X_grasp.translation() + [0, 0, HOVER]), closed=True)
+    run.until("nudge_above", 1.6)  # lifted, but the block stayed: the first failure nudges it
+    assert run.output("buttons")[Button.GRIPPER] == 1.0  # opening again, in the same press
+
+
+def test_the_operator_state_lives_in_the_context():
+    from context_checks import assert_state_lives_in_the_context
+
+    diagram, operator = operator_alone("exp")
+
+    def prepare(diagram, root):
+        fix(diagram, root, X_WG=X_ABOVE_1, suggestion=GHOST_ON_1)
+
+    def probe(diagram, root):
+        context = operator.GetMyContextFromRoot(root)
+        return [operator.phase(context), operator.GetOutputPort("twist").Eval(context),
+                operator.GetOutputPort("buttons").Eval(context)]
+
+    runs = assert_state_lives_in_the_context(diagram, probe, np.arange(0.05, 1.0, 0.05), prepare)
+    assert [r[0] for r in runs][-1] == "assist_grasp"
+    assert NUM_BUTTONS == len(runs[0][2])

@@ -5,7 +5,8 @@ Every source outputs
     pyspacemouse's HID_Z_UP), normalised to [-1, 1], dead band already applied;
   - ``buttons``: 4 levels (1 held, 0 released), indexed by `Button`.
 so nothing downstream knows which device is in use. Sources hold their latest sample in declared
-discrete state, refreshed by a periodic update; the output calcs only copy that state.
+discrete state, refreshed by a periodic unrestricted update (so a source may also keep abstract
+state of its own); the output calcs only copy that state.
 """
 
 from __future__ import annotations
@@ -18,8 +19,6 @@ from pydrake.systems.framework import LeafSystem
 from teleop_drake.messages import NUM_BUTTONS
 
 log = logging.getLogger(__name__)
-
-
 
 
 def sanitize_twist(raw, dead_band: float) -> tuple[np.ndarray, bool]:
@@ -52,9 +51,12 @@ class OperatorSource(LeafSystem):
     """Base of all operator sources.
 
     Output ports: ``twist`` (6), ``buttons`` (4); see the module docstring.
-    Subclasses implement `read(context, discrete_state) -> (twist_raw, buttons)`, called every
-    `period` (a subclass may keep its own declared state in `discrete_state`); the result is
-    sanitised (NaN rejected, clipped, dead band) and stored in discrete state.
+    State (discrete): the latest sanitised twist (6) and buttons (4); the count of rejected
+        samples (1); plus whatever a subclass declares.
+    Subclasses implement `read(context, state) -> (twist_raw, buttons)`, called every `period` from
+    one unrestricted update: `context` is the current state, `state` the next one (it starts as a
+    copy of the current one), where a subclass writes its own declared state, discrete or abstract.
+    The result is sanitised (NaN rejected, clipped, dead band) and stored in discrete state.
     """
 
     def __init__(self, period: float, dead_band: float):
@@ -65,30 +67,26 @@ class OperatorSource(LeafSystem):
         self._rejected = self.DeclareDiscreteState(1)  # count of non-finite samples
         self.DeclareStateOutputPort("twist", self._twist)
         self.DeclareStateOutputPort("buttons", self._buttons)
-        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._update)
 
-    def read(self, context, discrete_state) -> tuple[np.ndarray, np.ndarray]:
-        raise NotImplementedError
+    def read(self, context, state) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError(
+            f"{type(self).__name__} must implement read(context, state) -> (twist, buttons)")
 
-    def _update(self, context, discrete_state):
-        raw, buttons = self.read(context, discrete_state)
+    def _update(self, context, state):
+        raw, buttons = self.read(context, state)
         twist, ok = sanitize_twist(raw, self._dead_band)
         rejected = context.get_discrete_state(self._rejected).GetAtIndex(0)
         if not ok:
             if rejected == 0:
                 log.warning("%s: non-finite input %s rejected; holding still.",
                             self.GetSystemName(), raw)
-            discrete_state.set_value(self._rejected, [rejected + 1])
+            state.get_mutable_discrete_state(self._rejected).SetFromVector([rejected + 1])
         buttons = np.asarray(buttons, dtype=float).reshape(NUM_BUTTONS)
         buttons = np.where(np.isfinite(buttons) & (buttons > 0.5), 1.0, 0.0)
-        discrete_state.set_value(self._twist, twist)
-        discrete_state.set_value(self._buttons, buttons)
+        state.get_mutable_discrete_state(self._twist).SetFromVector(twist)
+        state.get_mutable_discrete_state(self._buttons).SetFromVector(buttons)
 
     def rejected_count(self, context) -> int:
         """How many samples were rejected as non-finite (for diagnostics and tests)."""
         return int(context.get_discrete_state(self._rejected).GetAtIndex(0))
-
-
-def zero_sample() -> tuple[np.ndarray, np.ndarray]:
-    return np.zeros(6), np.zeros(NUM_BUTTONS)
-

@@ -53,6 +53,8 @@ class KeyboardSource(OperatorSource):
     (the two views): keys count in whichever view has the keyboard focus.
 
     Output ports: ``twist`` (6), ``buttons`` (4) — the shared operator contract.
+    State (discrete, besides the base's): the click count last seen per key (len(KEYS)); until
+        when each key counts as held (len(KEYS), s).
     """
 
     def __init__(self, meshcat, period: float = 0.01, hold_time: float = 0.55, speed: float = 0.7):
@@ -67,7 +69,7 @@ class KeyboardSource(OperatorSource):
         self._clicks = self.DeclareDiscreteState(len(KEYS))
         self._held_until = self.DeclareDiscreteState(np.full(len(KEYS), -1.0))
 
-    def read(self, context, discrete_state):
+    def read(self, context, state):
         t = context.get_time()
         seen = context.get_discrete_state(self._clicks).get_value()
         held_until = context.get_discrete_state(self._held_until).get_value().copy()
@@ -79,8 +81,8 @@ class KeyboardSource(OperatorSource):
                 if key.button is not None and key.button != Button.ASSIST:
                     hold = TOGGLE_HOLD_TIME if held_until[i] < t else held_until[i] - t
                 held_until[i] = t + hold
-        discrete_state.set_value(self._clicks, clicks)
-        discrete_state.set_value(self._held_until, held_until)
+        state.get_mutable_discrete_state(self._clicks).SetFromVector(clicks)
+        state.get_mutable_discrete_state(self._held_until).SetFromVector(held_until)
         twist = np.zeros(6)
         buttons = np.zeros(NUM_BUTTONS)
         for i, key in enumerate(KEYS):

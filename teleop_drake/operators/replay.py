@@ -70,7 +70,7 @@ class ReplaySource(OperatorSource):
     def duration(self) -> float:
         return float(self._times[-1])
 
-    def read(self, context, discrete_state):
+    def read(self, context, state):
         t = context.get_time()
         i = int(np.searchsorted(self._times, t + 1e-9, side="right")) - 1
         if i < 0 or t > self._times[-1] + 1e-9:

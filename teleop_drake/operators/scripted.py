@@ -35,7 +35,7 @@ class ScriptedSource(OperatorSource):
         if closed_loop:
             self.DeclareAbstractInputPort("X_WG", AbstractValue.Make(RigidTransform()))
 
-    def read(self, context, discrete_state):
+    def read(self, context, state):
         if self._closed_loop:
             return self._script(context.get_time(), self.GetInputPort("X_WG").Eval(context))
         return self._script(context.get_time())

@@ -14,10 +14,11 @@ from pydrake.math import RigidTransform, RotationMatrix
 
 from teleop_drake.assist.collision.types import scene_boxes
 from teleop_drake.assist.grasp import GraspPlanner
-from teleop_drake.diagram import make_collision_filter, workspace_view_rotation
+from teleop_drake.diagram import make_collision_filter
 from teleop_drake.operators.scripted import Waypoint, waypoint_script
 from teleop_drake.operators.synthetic import block_top
 from teleop_drake.scenario import Scenario
+from teleop_drake.se3 import workspace_device_rotation
 
 HOVER = 0.25  # m above a block's top while pointing at it
 R_WG_DOWN = RotationMatrix.MakeZRotation(0.3) @ RotationMatrix(np.diag([1.0, -1.0, -1.0]))
@@ -104,4 +105,6 @@ def stack_script(scenario: Scenario, blocks, condition: str, colors=("blue", "pi
             plan.move(RigidTransform(R_WG_DOWN, above_tower), closed=False)
             top_z += blocks[k].size.min()
     plan.hold(2.0, closed=False)
-    return waypoint_script(plan.waypoints, workspace_view_rotation(scenario)), plan.t
+    m = scenario.meshcat
+    R_WD = workspace_device_rotation(m.workspace_camera_position, m.workspace_camera_target)
+    return waypoint_script(plan.waypoints, R_WD), plan.t

@@ -167,6 +167,6 @@ class SpaceMouseSource(OperatorSource):
     def reader(self) -> SpaceMouseReader:
         return self._reader
 
-    def read(self, context, discrete_state):
+    def read(self, context, state):
         twist, buttons = self._reader.drain()
         return self._gain * twist, buttons

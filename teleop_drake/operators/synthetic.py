@@ -27,11 +27,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.systems.framework import LeafSystem
 
 from teleop_drake.messages import NO_SUGGESTION, NUM_BUTTONS, Button
-from teleop_drake.operators.base import sanitize_twist
-from teleop_drake.se3 import rotation_log
+from teleop_drake.operators.base import OperatorSource
+from teleop_drake.se3 import rotation_log, workspace_device_rotation
 
 R_DOWN = np.diag([1.0, -1.0, -1.0])  # gripper approach axis pointing down, fingers along y
 
@@ -156,20 +155,20 @@ def away_from_neighbour(p_WB: np.ndarray, k: int) -> np.ndarray:
     return np.r_[away / max(np.linalg.norm(away), 1e-9), 0.0]
 
 
-class SyntheticOperator(LeafSystem):
+class SyntheticOperator(OperatorSource):
     """A simulated person at the device (see the module docstring).
 
-    Input ports: X_WG (AbstractValue[RigidTransform]); body_poses (AbstractValue[list
-        [RigidTransform]]); suggestion (AbstractValue[Suggestion], only its ghost is looked at;
-        unconnected in con); gripper_closed (1).
-    Output ports: ``twist`` (6), ``buttons`` (4) — the operator contract of inputs/base.py.
-    State: twist and buttons (discrete); the Mind (abstract), all set by one periodic
-        unrestricted update.
+    Input ports (the `SCENE_INPUTS` of operators/base.py): X_WG (AbstractValue[RigidTransform]);
+        block_poses (AbstractValue[list[RigidTransform]]); suggestion (AbstractValue[Suggestion],
+        only its ghost is looked at; unconnected in con); gripper_closed (1).
+    Output ports: ``twist`` (6), ``buttons`` (4) — the shared operator contract.
+    State: the base's (discrete); the Mind (abstract; None until the first update), set with the
+        sample by the base's periodic unrestricted update.
     """
 
     def __init__(self, blocks, condition: str, skill: Skill, R_WD, seed: int = 0,
                  period: float = 0.01, colours=("blue", "pink")):
-        super().__init__()
+        super().__init__(period, dead_band=0.0)  # its twist is already a clean deflection
         self._blocks = blocks
         self._sizes = np.array([b.size for b in blocks], dtype=float)
         self._condition = condition
@@ -182,12 +181,7 @@ class SyntheticOperator(LeafSystem):
         self.DeclareAbstractInputPort("block_poses", AbstractValue.Make([RigidTransform()]))
         self.DeclareAbstractInputPort("suggestion", AbstractValue.Make(NO_SUGGESTION))
         self.DeclareVectorInputPort("gripper_closed", 1)
-        self._twist = self.DeclareDiscreteState(6)
-        self._buttons = self.DeclareDiscreteState(NUM_BUTTONS)
         self._mind = self.DeclareAbstractState(AbstractValue.Make(None))
-        self.DeclareStateOutputPort("twist", self._twist)
-        self.DeclareStateOutputPort("buttons", self._buttons)
-        self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._update)
 
     def phase(self, context) -> str:
         mind = context.get_abstract_state(self._mind).get_value()
@@ -198,9 +192,11 @@ class SyntheticOperator(LeafSystem):
         poses = self.GetInputPort("block_poses").Eval(context)
         port = self.GetInputPort("suggestion")
         s = port.Eval(context) if port.HasValue(context) else NO_SUGGESTION
+        # A copy of X_WG: Eval returns the upstream cache entry's value, which is overwritten when
+        # the scene changes, and the Mind keeps what it saw for the reaction delay.
         return Seen(np.array([X.translation() for X in poses]),
                     np.array([X.rotation().matrix() for X in poses]),
-                    self.GetInputPort("X_WG").Eval(context), s.kind,
+                    RigidTransform(self.GetInputPort("X_WG").Eval(context)), s.kind,
                     None if not s.valid else np.asarray(s.p_WG),
                     None if s.p_WO is None else np.asarray(s.p_WO),
                     self.GetInputPort("gripper_closed").Eval(context)[0] > 0.5)
@@ -233,7 +229,7 @@ class SyntheticOperator(LeafSystem):
         return RigidTransform(RotationMatrix.MakeZRotation(yaw) @ RotationMatrix(R_DOWN), p)
 
     # The update -------------------------------------------------------------------------------
-    def _update(self, context, state):
+    def read(self, context, state):
         t = context.get_time()
         seen = self._look(context)
         mind = context.get_abstract_state(self._mind).get_value()
@@ -246,10 +242,8 @@ class SyntheticOperator(LeafSystem):
         buttons = np.zeros(NUM_BUTTONS)
         buttons[Button.ASSIST] = float(mind.assist)
         buttons[Button.GRIPPER] = float(t < mind.press_until)
-        twist, _ = sanitize_twist(twist, 0.0)
-        state.get_mutable_discrete_state(self._twist).SetFromVector(twist)
-        state.get_mutable_discrete_state(self._buttons).SetFromVector(buttons)
         state.get_mutable_abstract_state(self._mind).set_value(mind)
+        return twist, buttons
 
     def _servo(self, mind: Mind, seen: Seen) -> np.ndarray:
         """A proportional move toward the goal from the pose seen `delay` ago, with slowly varying
@@ -466,14 +460,14 @@ class SyntheticOperator(LeafSystem):
 
 
 def make_synthetic_factory(blocks, condition: str, skill: str = "intermediate", seed: int = 0):
-    """A SourceFactory for build_teleop: the synthetic operator for these blocks and condition."""
-    from teleop_drake.diagram import workspace_view_rotation
-
+    """A SourceFactory for build_teleop: the synthetic operator for these blocks and condition,
+    driving in the device axes of the workspace view."""
     if skill not in SKILLS:
         raise ValueError(f"unknown skill '{skill}'; use one of {', '.join(SKILLS)}")
 
     def factory(scenario, meshcat):
-        return SyntheticOperator(blocks, condition, SKILLS[skill], workspace_view_rotation(scenario),
-                                 seed, scenario.control.period)
+        m = scenario.meshcat
+        R_WD = workspace_device_rotation(m.workspace_camera_position, m.workspace_camera_target)
+        return SyntheticOperator(blocks, condition, SKILLS[skill], R_WD, seed, scenario.control.period)
 
     return factory
