@@ -9,6 +9,9 @@ headless with Meshcat, and headless Chromium takes the picture (Debian's chromiu
 import sys
 from pathlib import Path
 
+# The Chromium harness lives with the tests (tests/browser.py), which pytest puts on the path.
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+
 import browser
 import numpy as np
 from pydrake.geometry import Meshcat, MeshcatParams

@@ -97,6 +97,9 @@ def samples(log: pathlib.Path) -> list[dict]:
     return [json.loads(line) for line in lines[1:] if line.endswith("}")]  # skip a partial line
 
 
+@pytest.mark.slow
+@pytest.mark.browser
+@pytest.mark.integration  # the CLI end to end
 def test_keyboard_session_in_browser(tmp_path, chromium):
     log = tmp_path / "op.jsonl"
     proc, stderr, url = start_session(free_port(), log)

@@ -3,9 +3,12 @@
 
 import browser
 import numpy as np
+import pytest
 from PIL import Image
 
 
+@pytest.mark.slow
+@pytest.mark.browser
 def test_screenshot_shows_red_meshcat_box(tmp_path, chromium):
     from pydrake.geometry import Box, Meshcat, MeshcatParams, Rgba
 

@@ -84,6 +84,8 @@ def test_page_state_and_html_without_browser():
     assert page.foreground == "wrist"  # stopped, the state stays readable
 
 
+@pytest.mark.slow
+@pytest.mark.browser
 def test_two_views_in_browser_swap_without_reload(tmp_path, chromium, red_and_blue):
     red, blue = red_and_blue
     with TwoViewPage(red.web_url(), blue.web_url()) as page:
