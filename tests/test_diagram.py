@@ -14,6 +14,8 @@ from teleop_drake.messages import NUM_BUTTONS, Button
 from teleop_drake.operators.scripted import ScriptedSource, Waypoint, demo_script, waypoint_script
 
 
+@pytest.mark.slow
+@pytest.mark.integration
 def test_scripted_driving_moves_the_gripper_where_commanded(scenario, settled_blocks_config1):
     target = RigidTransform(
         RotationMatrix.MakeZRotation(0.5) @ RotationMatrix(np.diag([1.0, -1.0, -1.0])),
@@ -29,6 +31,8 @@ def test_scripted_driving_moves_the_gripper_where_commanded(scenario, settled_bl
     assert se3.angle_between(X_WG.rotation(), target.rotation()) < np.deg2rad(2)
 
 
+@pytest.mark.slow
+@pytest.mark.integration
 def test_home_returns_to_the_start_posture(scenario, settled_blocks_config1):
     def script(t):
         twist, buttons = np.zeros(6), np.zeros(NUM_BUTTONS)
@@ -49,6 +53,8 @@ def test_home_returns_to_the_start_posture(scenario, settled_blocks_config1):
     assert np.max(np.abs(q - teleop.q0)) < np.deg2rad(3)
 
 
+@pytest.mark.slow
+@pytest.mark.integration
 def test_ten_second_headless_run_is_stable(scenario, settled_blocks_config1):
     teleop = build_teleop(scenario, settled_blocks_config1,
                           lambda s, m: ScriptedSource(demo_script, s.control.period))
@@ -72,6 +78,26 @@ def test_ten_second_headless_run_is_stable(scenario, settled_blocks_config1):
             assert np.linalg.norm(v.translational()) < 2.0, f"{body.name()} flung at t={t}"
 
 
+@pytest.mark.slow
+@pytest.mark.integration
+def test_the_whole_diagram_keeps_its_state_in_the_context(scenario, settled_blocks_config1):
+    """Two runs side by side, a reset context and a fresh one all give the same arm and blocks,
+    bit for bit (the station, control and operator systems, together)."""
+    from context_checks import assert_state_lives_in_the_context
+
+    teleop = build_teleop(scenario, settled_blocks_config1,
+                          lambda s, m: ScriptedSource(demo_script, s.control.period))
+
+    def probe(diagram, root):
+        return [teleop.plant.GetPositions(teleop.plant.GetMyContextFromRoot(root)),
+                teleop.X_WG(root)]
+
+    assert_state_lives_in_the_context(teleop.diagram, probe, np.arange(0.1, 0.31, 0.1),
+                                      lambda diagram, root: teleop.reset(root))
+
+
+@pytest.mark.slow
+@pytest.mark.integration
 def test_cli_headless_prints_the_real_time_rate():
     result = subprocess.run(
         [sys.executable, "-m", "teleop_drake.cli", "run", "--headless", "--input", "scripted",
@@ -86,6 +112,7 @@ def test_cli_headless_prints_the_real_time_rate():
     assert float(match.group(1)) > 0
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize(
     "args, message",
     [
@@ -104,6 +131,7 @@ def test_cli_input_errors_are_clear(args, message, capsys):
     assert message in err and "Traceback" not in err
 
 
+@pytest.mark.integration
 def test_cli_port_in_use_is_reported(capsys):
     from pydrake.geometry import Meshcat, MeshcatParams
 

@@ -1,4 +1,5 @@
-"""Operator sources: dead band, clipping, NaN rejection, recording/replay and the SpaceMouse reader."""
+"""Operator sources: dead band, clipping, NaN rejection, recording/replay, the SpaceMouse reader,
+Meshcat key presses, and each source's state kept in the Context."""
 
 import json
 import threading
@@ -13,7 +14,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from teleop_drake.messages import NUM_BUTTONS, Button
-from teleop_drake.operators.base import sanitize_twist
+from teleop_drake.operators.base import sanitize_twist, scene_inputs
 from teleop_drake.operators.replay import OperatorLogError, OperatorRecorder, ReplaySource
 from teleop_drake.operators.scripted import ScriptedSource, demo_script
 from teleop_drake.operators.spacemouse import (
@@ -251,9 +252,8 @@ class FixedReader:
 def _source_case(source, prepare=lambda diagram, root: None):
     builder = DiagramBuilder()
     builder.AddSystem(source)
-    for name in ("X_WG",):
-        if source.HasInputPort(name):
-            builder.ExportInput(source.GetInputPort(name), name)
+    for name, port in scene_inputs(source).items():
+        builder.ExportInput(port, name)
 
     def probe(diagram, root):
         context = source.GetMyContextFromRoot(root)

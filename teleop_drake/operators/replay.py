@@ -60,6 +60,7 @@ class ReplaySource(OperatorSource):
     """Plays back an operator log (zero-order hold; zeros after the last sample).
 
     Output ports: ``twist`` (6), ``buttons`` (4) — the shared operator contract.
+    State: the base's (the latest sample); the log itself is read once, in the constructor.
     """
 
     def __init__(self, path, period: float = 0.01):
@@ -82,6 +83,7 @@ class OperatorRecorder(LeafSystem):
     """Writes the operator contract to an operator log every `period` (a publish event).
 
     Input ports: ``twist`` (6), ``buttons`` (4).
+    State: none; the file is its side effect, written in the publish event only.
     """
 
     def __init__(self, path, period: float = 0.01, metadata: dict | None = None):

@@ -24,6 +24,7 @@ class ScriptedSource(OperatorSource):
 
     Input ports (closed loop only): X_WG (AbstractValue[RigidTransform]).
     Output ports: ``twist`` (6), ``buttons`` (4) — the shared operator contract.
+    State: the base's (the latest sample); `script` must be a pure function of its arguments.
     """
 
     def __init__(

@@ -149,6 +149,8 @@ class SpaceMouseSource(OperatorSource):
     """A SpaceMouse as an operator source (HID_Z_UP axes, dead band, clipping, sensitivity).
 
     Output ports: ``twist`` (6), ``buttons`` (4) — the shared operator contract.
+    State: the base's (the latest sample). The reader is the device, outside the simulator: each
+        update drains it, so every context of a diagram drains the same device; simulate one.
     """
 
     def __init__(
