@@ -59,6 +59,8 @@ def air_grasp_trial(scenario, settled_blocks_config1, tmp_path):
     return result, settled_blocks_config1
 
 
+@pytest.mark.slow
+@pytest.mark.integration
 def test_trial_log_has_metadata_rows_and_events_from_the_simulation(air_grasp_trial):
     from teleop_drake.study.data.metrics import metrics_for_logs
     from teleop_drake.study.data.trial_log import read_trial_log
@@ -80,6 +82,8 @@ def test_trial_log_has_metadata_rows_and_events_from_the_simulation(air_grasp_tr
     assert row["pick_failures"] == 1 and row["completion"] is False
 
 
+@pytest.mark.slow
+@pytest.mark.integration
 def test_replay_reproduces_the_logged_body_poses(air_grasp_trial):
     from pydrake.geometry import Meshcat
 
@@ -107,6 +111,8 @@ def test_replay_reproduces_the_logged_body_poses(air_grasp_trial):
     assert len(meshcat.StaticHtml()) > still + frames * len(replay.scene.block_bodies) * 20
 
 
+@pytest.mark.slow
+@pytest.mark.integration
 def test_a_stack_in_the_simulation_is_pick_release_place(scenario, settled_blocks_config1,
                                                           tmp_path):
     """The scripted stacker under exp puts one blue block on another: the detector sees the pick,
@@ -115,8 +121,7 @@ def test_a_stack_in_the_simulation_is_pick_release_place(scenario, settled_block
     from teleop_drake.operators.scripted_stack import stack_script
     from teleop_drake.study.runtime.trial import TrialSpec, run_trial
 
-    scenario.assist.device = "cpu"
-    scenario.assist.condition = "exp"
+    scenario = scenario.with_assist(device="cpu", condition="exp")
     blocks = settled_blocks_config1
     script, _ = stack_script(scenario, blocks, "exp", colors=("blue",))
     spec = TrialSpec("exp", "1", trial="stack", task=TaskSpec(("blue",), 3), time_limit=27.0)
@@ -131,6 +136,8 @@ def test_a_stack_in_the_simulation_is_pick_release_place(scenario, settled_block
     assert codes.index("pickt") < codes.index("release") < codes.index("place")
 
 
+@pytest.mark.slow
+@pytest.mark.integration
 def test_a_killed_run_leaves_a_log_that_metrics_reads(tmp_path):
     """SIGKILL a headless trial mid-run: the log holds everything up to its last flush."""
     log_dir = tmp_path / "logs"
