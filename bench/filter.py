@@ -48,19 +48,24 @@ UPDATE_PATTERNS = {
 
 
 class PatternAdapter:
-    """Gives a plain `collides` filter the `collides_pattern` the planner calls."""
+    """Gives a plain `collides` filter the `collides_pattern` the planner calls. Such filters have
+    no broad phase: the near count they report is the scene's size."""
 
     def __init__(self, inner):
         self.inner = inner
+        self.scene_size = 0  # of the scene set last (the adapter is a benchmark's, used once)
 
     def set_scene(self, scene):
         self.inner.set_scene(scene)
+        self.scene_size = len(scene)
 
-    def collides(self, candidates, hand, ignore_ids=()):
-        return self.inner.collides(candidates, hand)
+    def collides(self, candidates, hand, ignore_ids=(), return_near_count=False):
+        colliding = self.inner.collides(candidates, hand)
+        return (colliding, self.scene_size) if return_near_count else colliding
 
-    def collides_pattern(self, R_WA, p_WA, pattern, hand, ignore_ids=()):
-        return self.inner.collides(CandidatePoses(*apply_pattern(R_WA, p_WA, pattern)), hand)
+    def collides_pattern(self, R_WA, p_WA, pattern, hand, ignore_ids=(), return_near_count=False):
+        return self.collides(CandidatePoses(*apply_pattern(R_WA, p_WA, pattern)), hand, ignore_ids,
+                             return_near_count)
 
 
 def make_filter(method: str, device: str):
@@ -179,7 +184,7 @@ def run_implicit_benchmarks(devices, bench_scene, reach=None):
     of the best few) while the gripper moves through the anchors' pointing poses at 30 Hz,
     empty-handed and holding a cube (placements)."""
     from teleop_drake.assist.collision.types import Boxes
-    from teleop_drake.assist.implicit import ImplicitPlanner
+    from teleop_drake.assist.implicit import ImplicitPlanner, MotionWindow
     from teleop_drake.messages import Held
 
     base = bench_scene.boxes
@@ -196,14 +201,14 @@ def run_implicit_benchmarks(devices, bench_scene, reach=None):
             if reach is not None:
                 stage += "_reach"
             planner = ImplicitPlanner(make_filter("warp", device), reach=reach)
-            times, offered, goals = [], 0, 0
+            times, offered, goals, window = [], 0, 0, MotionWindow()
             for k in range(60):
                 R, p = poses[k % len(poses)]
                 t = time.perf_counter()
-                s = planner.update(k / 30.0, R, p, True, scene, holding)
+                s, window, inference = planner.update(window, k / 30.0, R, p, True, scene, holding)
                 times.append(time.perf_counter() - t)
                 offered += s.valid
-                goals = len(planner.last.goals) if planner.last is not None else goals
+                goals = len(inference.goals)
             times = times[1:]  # the first builds buffers and loads kernels
             records.append({"stage": stage, "method": "warp", "device": device, "n": goals,
                             "median_ms": statistics.median(times) * 1000, "repeats": len(times),

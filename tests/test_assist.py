@@ -158,15 +158,19 @@ class ReferenceFilter:
     def set_scene(self, scene):
         self.scene = scene
 
-    def collides(self, candidates, hand, ignore_ids=()):
+    def collides(self, candidates, hand, ignore_ids=(), return_near_count=False):
         from teleop_drake.assist.collision.reference import candidates_collide_reference
 
-        return candidates_collide_reference(candidates, hand, self.scene, ignore_ids)
+        colliding = candidates_collide_reference(candidates, hand, self.scene, ignore_ids)
+        # No broad phase here: every box not ignored is near.
+        near = int(np.count_nonzero(~np.isin(self.scene.ids, list(ignore_ids))))
+        return (colliding, near) if return_near_count else colliding
 
-    def collides_pattern(self, R_WA, p_WA, pattern, hand, ignore_ids=()):
+    def collides_pattern(self, R_WA, p_WA, pattern, hand, ignore_ids=(), return_near_count=False):
         from teleop_drake.assist.collision.types import CandidatePoses
 
-        return self.collides(CandidatePoses(*apply_pattern(R_WA, p_WA, pattern)), hand, ignore_ids)
+        return self.collides(CandidatePoses(*apply_pattern(R_WA, p_WA, pattern)), hand, ignore_ids,
+                             return_near_count)
 
 
 def clutter_scene():
@@ -298,6 +302,9 @@ def test_assistance_in_imp_mode_offers_the_inferred_goal():
     def suggestion():
         return assistance.GetOutputPort("suggestion").Eval(context)
 
+    def window():
+        return assistance.motion_window(context)
+
     inputs(X_start)
     simulator = Simulator(assistance, context)
     simulator.AdvanceTo(0.1)
@@ -311,16 +318,16 @@ def test_assistance_in_imp_mode_offers_the_inferred_goal():
         simulator.AdvanceTo(0.1 + 0.1 * i)
         if i >= 7:
             assert suggestion().target_id == 1, i
-    np.testing.assert_allclose(planner.p_WS, X_start.translation())
+    np.testing.assert_allclose(window().p_WS, X_start.translation())
     # Still, assist held (twist zero): no restart; released: S := U after 2 s.
     inputs(X_goal, buttons=[1.0, 0, 0, 0])
     simulator.AdvanceTo(3.6)
-    np.testing.assert_allclose(planner.p_WS, X_start.translation())
+    np.testing.assert_allclose(window().p_WS, X_start.translation())
     inputs(X_goal, buttons=[0.0, 0, 0, 0])
     simulator.AdvanceTo(5.5)
-    np.testing.assert_allclose(planner.p_WS, X_start.translation())
+    np.testing.assert_allclose(window().p_WS, X_start.translation())
     simulator.AdvanceTo(5.7)
-    np.testing.assert_allclose(planner.p_WS, X_goal.translation())
+    np.testing.assert_allclose(window().p_WS, X_goal.translation())
     # Closed on block 1 (fingers 16 mm each side, the block between the pads): placements.
     X_lifted = RigidTransform(R_WG, [0.45, 0.12, 0.2])
     p_block = X_lifted.translation() + [0, 0, -0.001]
@@ -333,5 +340,5 @@ def test_assistance_in_imp_mode_offers_the_inferred_goal():
     assert held is not None and held.box == 1
     offer = suggestion()
     assert offer.kind == "place" and offer.held_id == 1 and offer.snapped and offer.diagnostics.n_free > 0
-    np.testing.assert_allclose(planner.p_WS, X_lifted.translation())  # the pick restarted it
+    np.testing.assert_allclose(window().p_WS, X_lifted.translation())  # the pick restarted it
     assert assistance.reachability_checks(context) == 0  # no checker given

@@ -326,9 +326,11 @@ def test_pattern_matches_collides(cpu_filter, real_scene, block, yaw, hand):
     assert len(pattern) == 7125
     candidates = CandidatePoses(*apply_pattern(R_WA, p_WA, pattern))
     cpu_filter.set_scene(scene)
-    fast = cpu_filter.collides_pattern(R_WA, p_WA, pattern, hand, ignore_ids=[block])
-    assert 0 < cpu_filter.last_near_count < len(scene)
-    general = cpu_filter.collides(candidates, hand, ignore_ids=[block])
+    fast, near = cpu_filter.collides_pattern(R_WA, p_WA, pattern, hand, ignore_ids=[block],
+                                             return_near_count=True)
+    assert 0 < near < len(scene)
+    general, general_near = cpu_filter.collides(candidates, hand, ignore_ids=[block], return_near_count=True)
+    assert 0 < general_near < len(scene)
     lo, hi = check_filter(fast, candidates, hand, scene, ignore_ids=[block])
     check_filter(general, candidates, hand, scene, ignore_ids=[block])
     assert np.array_equal(fast[lo == hi], general[lo == hi])  # they differ only at float32 rounding

@@ -13,6 +13,7 @@ from teleop_drake.assist.grasp import pose_distances, snap_grasps
 from teleop_drake.assist.implicit import (
     ImplicitConfig,
     ImplicitPlanner,
+    MotionWindow,
     goal_log_scores,
     goal_probabilities,
     grasp_goals,
@@ -45,12 +46,13 @@ def pose(R, p) -> RigidTransform:
 
 def approach(planner, scene, X_start, X_goal, steps=20, held=None, dt=0.1):
     """Moves the gripper along the straight line (geodesic in rotation) from X_start to X_goal,
-    operator input on throughout; the planner's Inference after each step."""
-    history = []
+    operator input on throughout, from a fresh motion window; the Inference after each step."""
+    history, window = [], MotionWindow()
     for i in range(steps + 1):
         X = se3.interpolate(X_start, X_goal, i / steps)
-        planner.update(i * dt, X.rotation().matrix(), X.translation(), True, scene, held)
-        history.append(planner.last)
+        _, window, inference = planner.update(window, i * dt, X.rotation().matrix(), X.translation(),
+                                              True, scene, held)
+        history.append(inference)
     return history
 
 
@@ -102,10 +104,10 @@ def test_heading_for_a_grasp_makes_it_the_argmax_before_arrival(collision_filter
     planner = ImplicitPlanner(collision_filter)
     R_start = RotationMatrix.MakeZRotation(0.3).matrix() @ R_DOWN
     X_start = pose(R_start, scene.centers[0] + [0, 0, 0.2])
-    first = planner.update(0.0, R_start, X_start.translation(), False, scene)
+    first, _, inference = planner.update(MotionWindow(), 0.0, R_start, X_start.translation(), False, scene)
     assert first.kind == "grasp" and first.target_id == 0 and first.snapped
-    row = nearest_free_goal(planner.last, target, R_start)
-    goal = planner.last.goals
+    row = nearest_free_goal(inference, target, R_start)
+    goal = inference.goals
     history = approach(planner, scene, X_start, pose(goal.R_WG[row], goal.p_WG[row]))
     assert history[1].goals.target_ids[history[1].best] == 0
     assert all(h.best == row for h in history[12:]), [h.best for h in history]
@@ -121,9 +123,9 @@ def test_heading_for_a_grasp_in_the_settled_clutter(collision_filter, settled_bl
     planner = ImplicitPlanner(collision_filter)
     R_start = RotationMatrix.MakeZRotation(0.4).matrix() @ R_DOWN
     X_start = pose(R_start, [0.5, 0.0, 0.25])
-    planner.update(0.0, R_start, X_start.translation(), False, scene)
-    row = nearest_free_goal(planner.last, target, R_start)
-    goal = planner.last.goals
+    _, _, inference = planner.update(MotionWindow(), 0.0, R_start, X_start.translation(), False, scene)
+    row = nearest_free_goal(inference, target, R_start)
+    goal = inference.goals
     history = approach(planner, scene, X_start, pose(goal.R_WG[row], goal.p_WG[row]))
     assert history[0].best != row
     assert all(h.best == row for h in history[14:]), [h.best for h in history]
@@ -148,9 +150,8 @@ def test_heading_for_a_placement_makes_it_the_argmax_before_arrival(collision_fi
     p_start = base.centers[2] + [0, 0, 0.2]
     scene, held = held_cube(base, 0, R_start, p_start)
     planner = ImplicitPlanner(collision_filter)
-    first = planner.update(0.0, R_start, p_start, False, scene, held)
+    first, _, inference = planner.update(MotionWindow(), 0.0, R_start, p_start, False, scene, held)
     assert first.kind == "place" and first.held_id == 0 and first.target_id == 2
-    inference = planner.last
     assert set(inference.goals.target_ids) == {1, 2, TABLE_ID}  # not on the held block itself
     row = nearest_free_goal(inference, 1, R_start)
     goals = inference.goals
@@ -165,7 +166,7 @@ def test_heading_for_a_placement_makes_it_the_argmax_before_arrival(collision_fi
     np.testing.assert_array_equal(inference.free, ~reference)
     assert reference[goals.target_ids == TABLE_ID].any()  # table cells under the blocks
     assert all(not reference[h.best] for h in history)
-    offer = planner.update(2.1, goals.R_WG[row], goals.p_WG[row], True, scene, held)
+    offer, _, _ = planner.update(MotionWindow(), 2.1, goals.R_WG[row], goals.p_WG[row], True, scene, held)
     assert offer.kind == "place" and offer.target_id == 1 and offer.snapped
     # The held cube sits centred on the slab's top face, `clearance` above it, level.
     top = base.centers[1] + [0, 0, SLAB[2] + planner.place_config.clearance + CUBE[2]]
@@ -179,9 +180,12 @@ def test_window_restarts_after_two_seconds_without_input_and_not_before(collisio
     planner = ImplicitPlanner(collision_filter, config=ImplicitConfig(reset_after=2.0))
     p0 = np.array([0.5, 0.0, 0.3])
 
+    window = MotionWindow()
+
     def at(t, dx, active, held=None):
-        planner.update(t, R_DOWN, p0 + [dx, 0, 0], active, scene, held)
-        return planner.p_WS.copy()
+        nonlocal window
+        _, window, _ = planner.update(window, t, R_DOWN, p0 + [dx, 0, 0], active, scene, held)
+        return window.p_WS
 
     np.testing.assert_allclose(at(0.0, 0.0, False), p0)  # the first update starts a window
     at(0.5, 0.01, True)
@@ -209,11 +213,11 @@ def test_collided_goals_are_never_offered(collision_filter):
     planner = ImplicitPlanner(collision_filter)
     R_start = R_DOWN
     X_start = pose(R_start, [0.5, -0.2, 0.25])
-    planner.update(0.0, R_start, X_start.translation(), False, scene)
-    goals = planner.last.goals
+    _, _, inference = planner.update(MotionWindow(), 0.0, R_start, X_start.translation(), False, scene)
+    goals = inference.goals
     reference = candidates_collide_reference(CandidatePoses(goals.R_WG, goals.p_WG),
                                              planner.hand_with_corridor, scene)
-    np.testing.assert_array_equal(planner.last.free, ~reference)
+    np.testing.assert_array_equal(inference.free, ~reference)
     # The top grasp of cube 0 with the fingers along y, as the gripper points now: collided.
     row = int(np.argmin(pose_distances(goals.R_WG, goals.p_WG, R_DOWN,
                                        scene.centers[0] + [0, 0, CUBE[2] - 0.015])))
@@ -239,8 +243,11 @@ def test_with_reach_the_offer_has_its_arm_configuration(collision_filter, p_bloc
     reach = ReachabilityChecker(q_nominal=q0)
     planner = ImplicitPlanner(collision_filter, reach=reach)
     scene = box_scene([(*p_block, CUBE)])
-    offer = planner.update(0.0, R_DOWN, scene.centers[0] + [0, 0, 0.2], False, scene, q_seed=q0)
+    offer, _, _ = planner.update(MotionWindow(), 0.0, R_DOWN, scene.centers[0] + [0, 0, 0.2], False,
+                                 scene, q_seed=q0)
     assert offer.diagnostics.reach_checks > 0
+    # Each check solves the pose and, where the pose has a solution, its standoff.
+    assert offer.diagnostics.reach_checks <= offer.diagnostics.ik_calls <= 2 * offer.diagnostics.reach_checks
     if not reachable:
         assert not offer.valid and offer.diagnostics.unreachable and offer.diagnostics.n_free > 0
         return

@@ -1,6 +1,7 @@
 """Reachability: frankik's frames against Drake, IK accuracy and limits, unreachable targets, the
 arm-scene and self-collision model (conservative, broad phase loses nothing) and the standoff."""
 
+import pickle
 from functools import cache
 
 import frankik
@@ -124,10 +125,10 @@ def test_table_poses_from_above_are_solved_accurately(x, y, z, yaw):
     q = ch.solve(R, p, ch.q_nominal)
     assert q is not None
     assert_reproduces(q, R, p)
-    q = ch.reachable(R, p, TABLE, ch.q_nominal, standoff=0.1)
-    assert q is not None
-    assert_reproduces(q, R, p)
-    assert_reproduces(ch.last_standoff_q, R, p + [0, 0, 0.1])
+    found = ch.check(R, p, TABLE, ch.q_nominal, standoff=0.1)
+    assert found.q is not None
+    assert_reproduces(found.q, R, p)
+    assert_reproduces(found.q_standoff, R, p + [0, 0, 0.1])
 
 
 @settings(max_examples=60, deadline=None)
@@ -195,18 +196,30 @@ def test_the_search_goes_past_the_nearest_solution():
 def test_standoff_must_be_reachable_and_free():
     ch = checker()
     R, p = down(0.0), np.array([0.75, 0.0, 0.1])
-    calls = ch.ik_calls
-    assert ch.reachable(R, p, TABLE, ch.q_nominal, standoff=0.1) is not None  # from above
-    assert ch.ik_calls == calls + 2
-    assert_reproduces(ch.last_standoff_q, R, p + [0, 0, 0.1])
+    found = ch.check(R, p, TABLE, ch.q_nominal, standoff=0.1)  # from above
+    assert found.q is not None and found.ik_calls == 2
+    assert_reproduces(found.q_standoff, R, p + [0, 0, 0.1])
+    assert ch.check(R, p, TABLE, ch.q_nominal).ik_calls == 1  # no standoff: the pose alone
     # Approaching toward -x: the standoff lies 10 cm further out, beyond reach.
+    found = ch.check(R, p, TABLE, ch.q_nominal, standoff=0.1, approach_W=[-1.0, 0, 0])
+    assert found.q is None and found.q_standoff is None and found.ik_calls == 2
     assert ch.reachable(R, p, TABLE, ch.q_nominal, standoff=0.1, approach_W=[-1.0, 0, 0]) is None
-    assert ch.last_standoff_q is None
     # Approaching along +y, with a box where the standoff's wrist would be but clear of the pose.
     R, p = down(0.0), np.array([0.5, 0.0, 0.1])
     wall = with_boxes(([0.5, -0.2, 0.15], [0.05, 0.05, 0.15], 3))
     assert ch.reachable(R, p, wall, ch.q_nominal) is not None
     assert ch.reachable(R, p, wall, ch.q_nominal, standoff=0.1, approach_W=[0, 1.0, 0]) is None
+
+
+def test_checks_change_nothing_on_the_checker():
+    """One checker serves every context of a diagram: what a check finds is returned, not kept."""
+    ch = ReachabilityChecker()
+    before = pickle.dumps(vars(ch))
+    R, p = down(0.0), np.array([0.75, 0.0, 0.1])
+    assert ch.check(R, p, TABLE, ch.q_nominal, standoff=0.1).q is not None
+    assert ch.check(R, p, TABLE, ch.q_nominal, standoff=0.1, approach_W=[-1.0, 0, 0]).q is None
+    assert ch.solve(R, p) is not None
+    assert pickle.dumps(vars(ch)) == before
 
 
 def test_the_hand_capsule_is_checked_only_on_request():

@@ -90,14 +90,16 @@ def snap_grasps(block: int, scene: Boxes, depth: float) -> CandidatePoses:
 
 def first_reachable(reach, poses, scene: Boxes, q_seed, standoff, approach_W=None, held_ids=()):
     """The first of `poses` [(R_WG, p_WG)] whose pose and standoff have collision-free IK
-    solutions: (index, q, checks made), or (None, None, checks) when none has. `held_ids`: boxes
-    the arm carries (not obstacles)."""
+    solutions: (index, q, checks made, IK solves made), or (None, None, checks, solves) when none
+    has. `held_ids`: boxes the arm carries (not obstacles)."""
+    ik_calls = 0
     for k, (R, p) in enumerate(poses):
-        q = reach.reachable(R, p, scene, q_seed, standoff=standoff, approach_W=approach_W,
+        found = reach.check(R, p, scene, q_seed, standoff=standoff, approach_W=approach_W,
                             held_ids=held_ids)
-        if q is not None:
-            return k, q, k + 1
-    return None, None, len(poses)
+        ik_calls += found.ik_calls
+        if found.q is not None:
+            return k, found.q, k + 1, ik_calls
+    return None, None, len(poses), ik_calls
 
 
 class GraspPlanner:
@@ -138,8 +140,8 @@ class GraspPlanner:
             return previous if near_last else Suggestion(diagnostics=SuggestionDiagnostics(hit=hit))
         self.filter.set_scene(scene)
         R_WA, p_WA = grasp_anchor(hit, R_WG, c.grasp_depth)
-        colliding = self.filter.collides_pattern(R_WA, p_WA, self.pattern, self.hand_with_corridor,
-                                                 ignore_ids)
+        colliding, n_near = self.filter.collides_pattern(R_WA, p_WA, self.pattern, self.hand_with_corridor,
+                                                         ignore_ids, return_near_count=True)
         free = self.order[~colliding[self.order]]  # nearest first
         n_free = len(free)
         count = min(n_free, 1 if self.reach is None else self.max_reach_checks)
@@ -148,12 +150,12 @@ class GraspPlanner:
         snapped = self._snap(hit.box, scene, ignore_ids, poses[0] if poses else (R_WA, p_WA))
         if snapped is not None:
             poses.insert(0, snapped)
-        best, q, checks = (0, None, 0) if poses else (None, None, 0)
+        best, q, checks, ik_calls = (0, None, 0, 0) if poses else (None, None, 0, 0)
         if poses and self.reach is not None:
-            best, q, checks = first_reachable(self.reach, poses, scene, q_seed, c.standoff)
+            best, q, checks, ik_calls = first_reachable(self.reach, poses, scene, q_seed, c.standoff)
         diagnostics = SuggestionDiagnostics(
-            hit=hit, R_WA=R_WA, p_WA=p_WA, n_candidates=len(self.pattern), n_free=n_free,
-            compute_ms=(time.perf_counter() - start) * 1000, reach_checks=checks,
+            hit=hit, R_WA=R_WA, p_WA=p_WA, n_candidates=len(self.pattern), n_free=n_free, n_near=n_near,
+            compute_ms=(time.perf_counter() - start) * 1000, reach_checks=checks, ik_calls=ik_calls,
             unreachable=best is None and bool(poses))
         if best is None:
             return Suggestion(diagnostics=diagnostics)

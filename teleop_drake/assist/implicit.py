@@ -11,7 +11,9 @@
 
 S is the gripper pose at the start of the current motion window, U the current one. The window
 restarts (S := U) at the first update, when the held state changes (pick, release), and while the
-operator has given no input for `reset_after` seconds.
+operator has given no input for `reset_after` seconds. The planner keeps no window itself: each
+update takes the current `MotionWindow` and returns the next (the Assistance keeps it in its
+Context), so one planner serves any number of contexts.
 
 No Drake systems here: `teleop_drake.assist.system` adapts this to the diagram.
 """
@@ -20,6 +22,7 @@ No Drake systems here: `teleop_drake.assist.system` adapts this to the diagram.
 
 import time
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -47,6 +50,28 @@ class ImplicitConfig:
     table_spacing: float = 0.05  # m between table placements (a grid aligned with the world axes)
     table_reach: list[float] = field(default_factory=lambda: [0.25, 0.75])  # m, radii from the base
     support_tilt_deg: float = 10.0  # a block's top face supports placements when this near level
+
+
+@dataclass(frozen=True)
+class MotionWindow:
+    """What the implicit planner remembers between updates: the pose S the current motion window
+    started at (None before the first update), the time of the last input or of the window's start,
+    and the box held when it started (None: empty-handed). The arrays are read-only."""
+
+    R_WS: np.ndarray | None = None
+    p_WS: np.ndarray | None = None
+    last_input: float = 0.0
+    held_box: int | None = None
+
+    @property
+    def started(self) -> bool:
+        return self.R_WS is not None
+
+
+def _read_only(a) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
 
 
 @dataclass(frozen=True)
@@ -171,12 +196,22 @@ def table_grid(scene: Boxes, spacing: float, reach) -> np.ndarray:
     return np.column_stack([X.ravel()[keep], Y.ravel()[keep], np.full(keep.sum(), c[2] + h[2])])
 
 
+class Step(NamedTuple):
+    """One update of the implicit planner: the offer, the motion window to pass to the next
+    update, and the inference behind the offer."""
+
+    suggestion: Suggestion
+    window: MotionWindow
+    inference: Inference
+
+
 class ImplicitPlanner:
-    """Holds the goal models, the collision filter and the motion window; `update` runs one step.
+    """Holds the goal models and the collision filter; `update` runs one step from a motion window
+    to the next. Nothing on the planner changes after construction.
 
     With a `reach` checker (assist/reach.py), the best `max_reach_checks` free goals are checked in
     score order and the first with collision-free IK for its pose and standoff is offered, with
-    its joint configuration (as the explicit planners do). `last` holds the latest Inference."""
+    its joint configuration (as the explicit planners do)."""
 
     def __init__(self, collision_filter, grasp_config: GraspConfig | None = None,
                  place_config: PlaceConfig | None = None, reach=None,
@@ -190,24 +225,18 @@ class ImplicitPlanner:
         # The same checked volume as GraspPlanner: the open hand swept back to the standoff.
         self.hand_with_corridor = swept_back(panda_hand_boxes(g.finger_opening, g.hand_margin), g.standoff)
         self._placement = PlacementPlanner(collision_filter, self.place_config)  # for its assembly
-        self.R_WS = self.p_WS = None  # the window's start S; None until the first update
-        self._last_input = None  # time of the last input, or of the last new window
-        self._held_box = None
-        self.last: Inference | None = None
 
-    def track(self, t: float, R_WG, p_WG, active: bool, held: Held | None) -> bool:
-        """Updates the motion window with the current pose U at time t; True if it restarted."""
+    def track(self, window: MotionWindow, t: float, R_WG, p_WG, active: bool,
+              held: Held | None) -> MotionWindow:
+        """The motion window after the current pose U at time t: restarted at U on the first
+        update, when the held block changes, and while idle for `reset_after` seconds."""
         held_box = None if held is None else held.box
-        # A time before the last input means a new simulation began: a new window too.
-        new_window = (self.R_WS is None or held_box != self._held_box or t < self._last_input)
-        if active or new_window:
-            self._last_input = t
+        new_window = not window.started or held_box != window.held_box
+        last_input = t if active or new_window else window.last_input
         # While idle past `reset_after`, S follows U: the window starts where input resumes.
-        restart = new_window or t - self._last_input >= self.config.reset_after
-        if restart:
-            self.R_WS, self.p_WS = np.array(R_WG, dtype=float), np.array(p_WG, dtype=float)
-        self._held_box = held_box
-        return restart
+        if new_window or t - last_input >= self.config.reset_after:
+            return MotionWindow(_read_only(R_WG), _read_only(p_WG), last_input, held_box)
+        return MotionWindow(window.R_WS, window.p_WS, last_input, held_box)
 
     def goals(self, scene: Boxes, held: Held | None) -> tuple[Goals, Boxes, tuple]:
         """The goal set for the held state, the boxes checked at each goal's `R_WC, p_WC`, and the
@@ -224,53 +253,61 @@ class ImplicitPlanner:
                       p_WF - R_WO @ p_OF, R_WF[:, :, 2])
         return goals, boxes, (int(scene.ids[held.box]),)
 
-    def update(self, t: float, R_WG, p_WG, active: bool, scene: Boxes, held: Held | None = None,
-               q_seed=None) -> Suggestion:
-        """One step at time t from the current gripper pose (R_WG, p_WG): `active` says whether
-        the operator gave input since the last update, `held` what the gripper holds."""
+    def update(self, window: MotionWindow, t: float, R_WG, p_WG, active: bool, scene: Boxes,
+               held: Held | None = None, q_seed=None) -> Step:
+        """One step at time t from the current gripper pose (R_WG, p_WG) and the motion window so
+        far: `active` says whether the operator gave input since the last update, `held` what the
+        gripper holds."""
         start = time.perf_counter()
-        self.track(t, R_WG, p_WG, active, held)
+        window = self.track(window, t, R_WG, p_WG, active, held)
         goals, boxes, ignore = self.goals(scene, held)
         self.filter.set_scene(scene)
-        free = ~self.filter.collides(CandidatePoses(goals.R_WC, goals.p_WC), boxes, ignore)
+        colliding, n_near = self.filter.collides(CandidatePoses(goals.R_WC, goals.p_WC), boxes, ignore,
+                                                 return_near_count=True)
+        free = ~colliding
         log_scores = np.full(len(goals), -np.inf)
-        log_scores[free] = goal_log_scores(self.R_WS, self.p_WS, R_WG, p_WG, goals.R_WG[free],
+        log_scores[free] = goal_log_scores(window.R_WS, window.p_WS, R_WG, p_WG, goals.R_WG[free],
                                            goals.p_WG[free], self.config.beta)
         order = np.flatnonzero(free)[np.argsort(-log_scores[free], kind="stable")]
-        best, q, checks = self._choose(goals, order, scene, ignore, q_seed)
-        self.last = Inference(goals, free, log_scores, goal_probabilities(log_scores), best,
-                              self.R_WS, self.p_WS, np.array(R_WG, dtype=float), np.array(p_WG, dtype=float))
+        best, q, checks, ik_calls = self._choose(goals, order, scene, ignore, q_seed)
+        inference = Inference(goals, free, log_scores, goal_probabilities(log_scores), best,
+                              window.R_WS, window.p_WS, np.array(R_WG, dtype=float),
+                              np.array(p_WG, dtype=float))
         if best is None and len(order) == 0:
-            return NO_SUGGESTION
+            return Step(NO_SUGGESTION, window, inference)
         # A placement's anchor is its facet frame, as the explicit planner's.
         anchor = {} if best is None or goals.kind == "grasp" else {"R_WA": goals.R_WC[best],
                                                                   "p_WA": goals.p_WC[best]}
         diagnostics = SuggestionDiagnostics(
-            n_candidates=len(goals), n_free=len(order), compute_ms=(time.perf_counter() - start) * 1000,
-            reach_checks=checks, unreachable=best is None, **anchor)
+            n_candidates=len(goals), n_free=len(order), n_near=n_near,
+            compute_ms=(time.perf_counter() - start) * 1000, reach_checks=checks, ik_calls=ik_calls,
+            unreachable=best is None, **anchor)
         if best is None:
-            return Suggestion(diagnostics=diagnostics)
-        return self._suggestion(goals, best, scene, held, q, diagnostics)
+            return Step(Suggestion(diagnostics=diagnostics), window, inference)
+        return Step(self._suggestion(goals, best, scene, held, q, diagnostics), window, inference)
 
     def _choose(self, goals: Goals, order: np.ndarray, scene: Boxes, ignore, q_seed):
-        """(row, q, checks): the best free goal, or with `reach` the first reachable of the best
-        few; (None, None, checks) when none is."""
+        """(row, q, checks, IK solves): the best free goal, or with `reach` the first reachable of
+        the best few; (None, None, checks, solves) when none is."""
         if len(order) == 0:
-            return None, None, 0
+            return None, None, 0, 0
         if self.reach is None:
-            return int(order[0]), None, 0
+            return int(order[0]), None, 0, 0
         top = order[: self.config.max_reach_checks]
         if goals.kind == "grasp":
             poses = [(goals.R_WG[i], goals.p_WG[i]) for i in top]
-            k, q, checks = first_reachable(self.reach, poses, scene, q_seed, self.grasp_config.standoff)
-            return (None if k is None else int(top[k])), q, checks
+            k, q, checks, ik_calls = first_reachable(self.reach, poses, scene, q_seed,
+                                                     self.grasp_config.standoff)
+            return (None if k is None else int(top[k])), q, checks, ik_calls
+        ik_calls = 0
         for k, i in enumerate(top):  # placements: each comes down along its own support normal
-            q = self.reach.reachable(goals.R_WG[i], goals.p_WG[i], scene, q_seed,
+            found = self.reach.check(goals.R_WG[i], goals.p_WG[i], scene, q_seed,
                                      standoff=self.place_config.standoff,
                                      approach_W=goals.approach_W[i], held_ids=ignore)
-            if q is not None:
-                return int(i), q, k + 1
-        return None, None, len(top)
+            ik_calls += found.ik_calls
+            if found.q is not None:
+                return int(i), found.q, k + 1, ik_calls
+        return None, None, len(top), ik_calls
 
     def _suggestion(self, goals: Goals, i: int, scene: Boxes, held, q, diagnostics) -> Suggestion:
         common = dict(R_WG=goals.R_WG[i], p_WG=goals.p_WG[i], snapped=True,

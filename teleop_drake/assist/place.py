@@ -116,7 +116,8 @@ class PlacementPlanner:
         R_WF = nearest_frame_with_z(-hit.n_W, R_WO @ R_OF)
         p_WF = hit.p_WT + c.clearance * hit.n_W
         self.filter.set_scene(scene)
-        colliding = self.filter.collides_pattern(R_WF, p_WF, self.pattern, boxes, ignore)
+        colliding, n_near = self.filter.collides_pattern(R_WF, p_WF, self.pattern, boxes, ignore,
+                                                         return_near_count=True)
         supported = self._supported(R_WF, p_WF, R_OF, p_OF, hit.box, scene)
         ok = self.order[~colliding[self.order] & supported[self.order]]  # nearest first
         n_free = len(ok)
@@ -127,14 +128,14 @@ class PlacementPlanner:
                              frames[0] if frames else (R_WF, p_WF))
         if snapped is not None:
             frames.insert(0, snapped)
-        best, q, checks = (0, None, 0) if frames else (None, None, 0)
+        best, q, checks, ik_calls = (0, None, 0, 0) if frames else (None, None, 0, 0)
         if frames and self.reach is not None:
             grippers = [(R @ R_FG, R @ p_FG + p) for R, p in frames]
-            best, q, checks = first_reachable(self.reach, grippers, scene, q_seed, c.standoff,
-                                              approach_W=-hit.n_W, held_ids=ignore)
+            best, q, checks, ik_calls = first_reachable(self.reach, grippers, scene, q_seed, c.standoff,
+                                                        approach_W=-hit.n_W, held_ids=ignore)
         diagnostics = SuggestionDiagnostics(
-            hit=hit, R_WA=R_WF, p_WA=p_WF, n_candidates=len(self.pattern), n_free=n_free,
-            compute_ms=(time.perf_counter() - start) * 1000, reach_checks=checks,
+            hit=hit, R_WA=R_WF, p_WA=p_WF, n_candidates=len(self.pattern), n_free=n_free, n_near=n_near,
+            compute_ms=(time.perf_counter() - start) * 1000, reach_checks=checks, ik_calls=ik_calls,
             unreachable=best is None and bool(frames))
         if best is None:
             return Suggestion(diagnostics=diagnostics)

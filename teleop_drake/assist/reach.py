@@ -203,6 +203,17 @@ def _spheres_hit_boxes(centers, radii, R, c, h) -> np.ndarray:
     return np.einsum("ni,ni->n", excess, excess) < radii * radii
 
 
+@dataclass(frozen=True)
+class ReachCheck:
+    """What one `ReachabilityChecker.check` found: `q` for the pose (None unless the pose and its
+    standoff are both reachable), `q_standoff` for the standoff (None where it is unreachable or
+    was not asked for), and the pose IK solves made (one, two with a standoff)."""
+
+    q: np.ndarray | None
+    q_standoff: np.ndarray | None
+    ik_calls: int
+
+
 class ReachabilityChecker:
     """Whether gripper poses X_WG (G = panda_hand_tcp) are reachable, with the joint configuration.
 
@@ -217,8 +228,8 @@ class ReachabilityChecker:
     a 5 degree grid alone missed 3 of 2000 random poses over the table that a 0.5 degree grid finds,
     with the finer fallback 1).
 
-    Counters: `ik_calls` (pose IK solves: two per `reachable` with a standoff), `checked` (calls of
-    `reachable`); `last_standoff_q` is the configuration found for the last standoff.
+    Nothing on the checker changes after construction: `check` returns what one check found
+    (the configurations and the IK solves it made), so one checker serves any number of contexts.
     """
 
     def __init__(self, q_nominal=None, joint_margin: float = np.deg2rad(2.0),
@@ -241,16 +252,12 @@ class ReachabilityChecker:
         pairs = [(i, j) for i in range(len(m.cap_links)) for j in range(len(m.cap_links))
                  if m.cap_links[j] - m.cap_links[i] >= 3]
         self._self_i, self._self_j = np.array(pairs).T
-        self.ik_calls = 0
-        self.checked = 0
-        self.last_standoff_q = None
 
     # ---- IK --------------------------------------------------------------------------------------
 
     def solutions(self, R_WG, p_WG, q_seed=None) -> np.ndarray:
         """The IK solutions found for X_WG within the (shrunk) limits, nearest the seed first. Not
         yet checked by FK (see `_accurate`)."""
-        self.ik_calls += 1
         seed = self.q_nominal if q_seed is None else np.asarray(q_seed, dtype=float)
         X_WG = np.eye(4)
         X_WG[:3, :3], X_WG[:3, 3] = R_WG, p_WG
@@ -353,12 +360,12 @@ class ReachabilityChecker:
         hit[k[_spheres_hit_boxes(centers, m.sphere_radii[s], R[box], c[box], h[box])]] = True
         return hit
 
-    def reachable(self, R_WG, p_WG, scene: Boxes, q_seed=None, ignore_ids=(), standoff: float = 0.0,
-                  approach_W=None, held_ids=()) -> np.ndarray | None:
-        """The configuration for X_WG if it and its standoff (X_WG moved back by `standoff` along
-        -approach_W, default z_G) both have collision-free IK solutions within the limits, else None.
-        The pose is solved from `q_seed` (default q_nominal), the standoff from the pose's solution
-        (so both lie on one branch where possible).
+    def check(self, R_WG, p_WG, scene: Boxes, q_seed=None, ignore_ids=(), standoff: float = 0.0,
+              approach_W=None, held_ids=()) -> ReachCheck:
+        """Whether X_WG and its standoff (X_WG moved back by `standoff` along -approach_W, default
+        z_G) both have collision-free IK solutions within the limits. The pose is solved from
+        `q_seed` (default q_nominal), the standoff from the pose's solution (so both lie on one
+        branch where possible); the standoff is not solved when the pose has no solution.
 
         `ignore_ids`: boxes the hand may touch, such as the block being grasped (the fingers
         straddle it). The links are still checked against them: reaching a block's far face, the
@@ -366,14 +373,17 @@ class ReachabilityChecker:
         change nothing. `held_ids`: boxes not checked at all, such as the held block when placing:
         it moves with the hand, and its scene pose (in the gripper now) is stale; leaving it in
         would reject placements below the current gripper, where the wrist will be."""
-        self.checked += 1
-        self.last_standoff_q = None
         q = self._first(R_WG, p_WG, q_seed, scene, ignore_ids, held_ids)
         if q is None or standoff <= 0.0:
-            return q
+            return ReachCheck(q, None, 1)
         R_WG = np.asarray(R_WG, dtype=float)
         approach = R_WG[:, 2] if approach_W is None else np.asarray(approach_W, dtype=float)
         approach = approach / np.linalg.norm(approach)
         p_WS = np.asarray(p_WG, dtype=float) - standoff * approach
-        self.last_standoff_q = self._first(R_WG, p_WS, q, scene, ignore_ids, held_ids)
-        return None if self.last_standoff_q is None else q
+        q_standoff = self._first(R_WG, p_WS, q, scene, ignore_ids, held_ids)
+        return ReachCheck(None if q_standoff is None else q, q_standoff, 2)
+
+    def reachable(self, R_WG, p_WG, scene: Boxes, q_seed=None, ignore_ids=(), standoff: float = 0.0,
+                  approach_W=None, held_ids=()) -> np.ndarray | None:
+        """`check`'s configuration for X_WG, or None where it or its standoff is unreachable."""
+        return self.check(R_WG, p_WG, scene, q_seed, ignore_ids, standoff, approach_W, held_ids).q

@@ -9,7 +9,7 @@ from pydrake.systems.framework import LeafSystem
 
 from teleop_drake.assist.collision.types import Boxes
 from teleop_drake.assist.grasp import GraspPlanner
-from teleop_drake.assist.implicit import ImplicitPlanner
+from teleop_drake.assist.implicit import ImplicitPlanner, MotionWindow
 from teleop_drake.assist.place import PlacementPlanner, support_facet
 from teleop_drake.messages import NO_SUGGESTION, TABLE_ID, Held, Suggestion
 from teleop_drake.robot.geometry import HELD_OPENING, PAD_REGION
@@ -32,11 +32,13 @@ class Assistance(LeafSystem):
     Output ports:
         suggestion (AbstractValue[Suggestion]): pose, kind, snapped, target, counts, timing.
         held (AbstractValue[object]): the Held record of the block in the gripper, or None.
-    State (abstract): the current Suggestion, the Held record and the running count of
-        inverse-kinematics checks, all recomputed by a periodic unrestricted update. The Held
-        record is taken when the fingers close on a block (its support facet is the face that
-        rests on the support then); its pose in the gripper is refreshed every update, so a block
-        that slips is placed from where it now sits.
+    State (abstract): the current Suggestion, the Held record, the running count of
+        inverse-kinematics checks and, imp only, the implicit planner's MotionWindow; all
+        recomputed by a periodic unrestricted update. The Held record is taken when the fingers
+        close on a block (its support facet is the face that rests on the support then); its pose
+        in the gripper is refreshed every update, so a block that slips is placed from where it now
+        sits. The planners keep nothing between updates: all of it is here, so contexts are
+        independent and a reset context starts afresh.
     """
 
     def __init__(self, grasp_planner: GraspPlanner | None, place_planner: PlacementPlanner | None,
@@ -63,6 +65,8 @@ class Assistance(LeafSystem):
         self._suggestion = self.DeclareAbstractState(AbstractValue.Make(NO_SUGGESTION))
         self._held = self.DeclareAbstractState(AbstractValue.Make(None))
         self._checks = self.DeclareAbstractState(AbstractValue.Make(0))
+        self._window = (None if implicit is None
+                        else self.DeclareAbstractState(AbstractValue.Make(MotionWindow())))
         self.DeclareStateOutputPort("suggestion", self._suggestion)
         self.DeclareStateOutputPort("held", self._held)
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._update)
@@ -70,6 +74,13 @@ class Assistance(LeafSystem):
     def reachability_checks(self, context) -> int:
         """Inverse-kinematics checks made so far (for reports)."""
         return context.get_abstract_state(self._checks).get_value()
+
+    def motion_window(self, context) -> MotionWindow:
+        """imp only: the implicit planner's current motion window (for tests and reports)."""
+        if self._window is None:
+            raise RuntimeError("motion_window: this Assistance is explicit (no implicit planner); "
+                               "build it with `implicit=ImplicitPlanner(...)` to have a motion window")
+        return context.get_abstract_state(self._window).get_value()
 
     def scene_boxes(self, body_poses) -> Boxes:
         """The blocks at their current poses, then the table (id -1)."""
@@ -107,7 +118,9 @@ class Assistance(LeafSystem):
         q_seed = q_port.Eval(context).copy() if q_port.HasValue(context) else None
         held = self._held_block(X_WG, body_poses, scene, held) if closed else None
         if self.implicit is not None:
-            suggestion = self._implicit_suggestion(context, R_WG, p_WG, scene, closed, held, q_seed)
+            suggestion, window = self._implicit_suggestion(context, R_WG, p_WG, scene, closed, held,
+                                                           q_seed)
+            state.get_mutable_abstract_state(self._window).set_value(window)
         elif held is not None and self._place is not None:
             suggestion = self._place.suggest(held, R_WG, p_WG, scene, q_seed)
         elif closed:
@@ -119,18 +132,20 @@ class Assistance(LeafSystem):
         state.get_mutable_abstract_state(self._held).set_value(held)
         state.get_mutable_abstract_state(self._checks).set_value(checks)
 
-    def _implicit_suggestion(self, context, R_WG, p_WG, scene, closed, held, q_seed) -> Suggestion:
-        """The implicit planner's offer; closed on nothing, none (as explicit), though the motion
-        window is still tracked."""
+    def _implicit_suggestion(self, context, R_WG, p_WG, scene, closed, held,
+                             q_seed) -> tuple[Suggestion, MotionWindow]:
+        """The implicit planner's offer and next motion window; closed on nothing, no offer (as
+        explicit), though the motion window is still tracked."""
         twist = self.GetInputPort("twist").Eval(context)
         buttons = self.GetInputPort("buttons")
         pressed = buttons.HasValue(context) and bool(np.any(buttons.Eval(context) > 0.5))
         active = pressed or np.linalg.norm(twist) > self.implicit.config.input_threshold
         t = context.get_time()
+        window = context.get_abstract_state(self._window).get_value()
         if closed and held is None:
-            self.implicit.track(t, R_WG, p_WG, active, None)
-            return NO_SUGGESTION
-        return self.implicit.update(t, R_WG, p_WG, active, scene, held, q_seed)
+            return NO_SUGGESTION, self.implicit.track(window, t, R_WG, p_WG, active, None)
+        suggestion, window, _ = self.implicit.update(window, t, R_WG, p_WG, active, scene, held, q_seed)
+        return suggestion, window
 
 
 def suggestion_pose(suggestion: Suggestion) -> RigidTransform:

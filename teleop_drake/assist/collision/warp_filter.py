@@ -338,8 +338,9 @@ class WarpCollisionFilter:
 
     `device`: a Warp device name; None picks "cuda" when a CUDA device exists, else "cpu".
     `tolerance`: the growth of the hand boxes (see the module docstring). Call `set_scene` once per
-    scene update, then `collides` / `collides_pattern` as often as needed; `last_near_count` tells
-    how many scene boxes the last call's broad phase kept. Not thread safe: the device buffers are
+    scene update, then `collides` / `collides_pattern` as often as needed; with
+    `return_near_count` they also return how many scene boxes their broad phase kept (on CUDA, which
+    has no host broad phase: all but the ignored ones). Not thread safe: the device buffers are
     reused between calls."""
 
     def __init__(self, device: str | None = None, tolerance: float = TOLERANCE):
@@ -362,7 +363,6 @@ class WarpCollisionFilter:
         self._host_broad_phase = self._device.is_cpu  # see the module docstring
         self._scene_key = None
         self.set_scene(Boxes(np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros(0, int)))
-        self.last_near_count = 0  # scene boxes left by the last call's broad phase
 
     def set_scene(self, scene: Boxes) -> None:
         """Takes the scene's boxes (blocks and table); cheap, call it whenever they move. Host work
@@ -387,9 +387,7 @@ class WarpCollisionFilter:
             keep = (np.einsum("mqi,mqi->mq", d, d) <= reach * reach).any(axis=1)
         for i in ignore_ids:  # (np.isin costs ~20 us for these few ids)
             keep &= self._scene_ids != i
-        near = np.flatnonzero(keep)
-        self.last_near_count = len(near)
-        return near
+        return np.flatnonzero(keep)
 
     def _prepared(self, hand: Boxes) -> _Hand:
         if self._hand is None or _hand_key(hand) != self._hand.key:
@@ -452,12 +450,18 @@ class WarpCollisionFilter:
             graph = self._graphs[sizes] = capture.graph
         wp.capture_launch(graph)
 
-    def collides(self, candidates: CandidatePoses, hand: Boxes, ignore_ids=()) -> np.ndarray:
+    def collides(self, candidates: CandidatePoses, hand: Boxes, ignore_ids=(),
+                 return_near_count: bool = False):
         """(n,) bool, True where the hand (boxes in the gripper frame G) at X_WC hits a scene box
-        whose id is not in `ignore_ids`. Works for any candidate poses."""
+        whose id is not in `ignore_ids`. Works for any candidate poses. With `return_near_count`:
+        (that, the number of scene boxes the broad phase kept)."""
+        colliding, near_count = self._collides(candidates, hand, ignore_ids)
+        return (colliding, near_count) if return_near_count else colliding
+
+    def _collides(self, candidates: CandidatePoses, hand: Boxes, ignore_ids) -> tuple[np.ndarray, int]:
         n = len(candidates)
         if n == 0 or len(hand) == 0:
-            return np.zeros(n, dtype=bool)
+            return np.zeros(n, dtype=bool), 0
         prepared = self._prepared(hand)
         p = np.asarray(candidates.positions)
         if self._host_broad_phase:
@@ -471,7 +475,7 @@ class WarpCollisionFilter:
         else:
             near = self._near(None, None, ignore_ids)
         if len(near) == 0:
-            return np.zeros(n, dtype=bool)
+            return np.zeros(n, dtype=bool), 0
         graph = self._use_graphs and n <= GRAPH_MAX_N
         padded = 1 << max(5, (n - 1).bit_length()) if graph else n  # few sizes, few graphs
         inputs = self._inputs
@@ -499,7 +503,7 @@ class WarpCollisionFilter:
         else:
             self._fill_poses(R, p, n)  # casts and copies, in chunks when large
             enqueue()
-        return self._out.read(n) != 0
+        return self._out.read(n) != 0, len(near)
 
     def _fill_poses(self, R: np.ndarray, p: np.ndarray, n: int) -> None:
         """Casts the poses into their host sections and copies everything up to them. Large arrays
@@ -566,13 +570,20 @@ class WarpCollisionFilter:
         return hand.pattern[1:]
 
     def collides_pattern(
-        self, R_WA: np.ndarray, p_WA: np.ndarray, pattern: CandidatePattern, hand: Boxes, ignore_ids=()
-    ) -> np.ndarray:
+        self, R_WA: np.ndarray, p_WA: np.ndarray, pattern: CandidatePattern, hand: Boxes, ignore_ids=(),
+        return_near_count: bool = False,
+    ):
         """Same answer as `collides` on `apply_pattern(R_WA, p_WA, pattern)` (up to float32
-        rounding at the tolerance's boundary), much faster: see the module docstring."""
+        rounding at the tolerance's boundary), much faster: see the module docstring. With
+        `return_near_count`: (that, the number of scene boxes the broad phase kept)."""
+        colliding, near_count = self._collides_pattern(R_WA, p_WA, pattern, hand, ignore_ids)
+        return (colliding, near_count) if return_near_count else colliding
+
+    def _collides_pattern(self, R_WA, p_WA, pattern: CandidatePattern, hand: Boxes,
+                          ignore_ids) -> tuple[np.ndarray, int]:
         n = len(pattern)
         if n == 0 or len(hand) == 0:
-            return np.zeros(n, dtype=bool)
+            return np.zeros(n, dtype=bool), 0
         self._use_pattern(pattern)
         R_AC, group_center, group_half, rotation_index, p_AC = self._pattern_arrays
         prepared = self._prepared(hand)
@@ -583,7 +594,7 @@ class WarpCollisionFilter:
         else:
             near = self._near(None, None, ignore_ids)
         if len(near) == 0:
-            return np.zeros(n, dtype=bool)
+            return np.zeros(n, dtype=bool), 0
         k = len(pattern.rotations)
         inputs = self._inputs
         inputs.reserve(hand=len(hand), scene=len(near), live_count=k)
@@ -615,4 +626,4 @@ class WarpCollisionFilter:
             self._out.enqueue_download(n)
 
         self._submit(("pattern", n, k, len(hand), len(near)), enqueue)
-        return self._out.read(n) != 0
+        return self._out.read(n) != 0, len(near)
