@@ -65,13 +65,15 @@ class TrialRecorder(LeafSystem):
         suggestion (AbstractValue[Suggestion]), assist_engaged (1): left unconnected in `con`.
     Output port:
         trial_status (AbstractValue[TrialStatus]): success, time-out and the events as of the last
-            row, so a runner can stop (a row at or after `time_limit` without success carries a
-            "timeout" event and sets `timed_out`).
+            row written (at a row time, that row's, though its update has not run yet), so a
+            runner's monitor stops on the row that saw the end. A row at or after `time_limit`
+            without success carries a "timeout" event and sets `timed_out`.
     State (abstract): the detector's memory (DetectorMemory) and the TrialStatus, both replaced
         (never changed in place) by a periodic unrestricted update.
     Cache: "sample", the detector stepped on the current inputs from the state: the update at t
         stores it, the publish at t writes it, so both use one computation.
-    Writing the row is a side effect of a periodic publish (like a visualizer). Drake handles the
+    Writing the row is a side effect of a periodic publish, the writer a sink every context writes
+    to (like a visualizer's Meshcat); nothing else is kept outside the Context. Drake handles the
     publish at t *before* the update at t (at the end of the step reaching t; the update starts the
     next step), and both see the same context, so the row written at t is the sample the update at
     t then commits: the same events, the same memory. Changing an input between the two (FixValue
@@ -117,7 +119,6 @@ class TrialRecorder(LeafSystem):
         return on_a_row and t > context.get_abstract_state(self._status).get_value().t
 
     def _calc_status(self, context, value) -> None:
-        # At a row time, the row just written counts, so a monitor stops on the row that saw the end.
         value.set_value(self._sample.Eval(context).status if self._row_due(context)
                         else context.get_abstract_state(self._status).get_value())
 
