@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
+from pydrake.common.value import AbstractValue
 from pydrake.geometry import (
     Box,
     GeometryInstance,
@@ -11,7 +12,7 @@ from pydrake.geometry import (
     SceneGraph,
 )
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 
 from teleop_drake import se3
 from teleop_drake.assist.candidates import PatternConfig, apply_pattern, make_pattern
@@ -342,3 +343,168 @@ def test_assistance_in_imp_mode_offers_the_inferred_goal():
     assert offer.kind == "place" and offer.held_id == 1 and offer.snapped and offer.diagnostics.n_free > 0
     np.testing.assert_allclose(window().p_WS, X_lifted.translation())  # the pick restarted it
     assert assistance.reachability_checks(context) == 0  # no checker given
+
+
+# The Assistance keeps its state in the Context ---------------------------------------------------
+
+
+class SweepingGripper(LeafSystem):
+    """Test input for an Assistance: the gripper pose moves in a straight line from p_start to
+    p_end (pointing down at yaw 0.3) over `move_until` seconds and then rests; the twist is on while
+    it moves. Both outputs are pure functions of time and of the path, a numeric parameter (so each
+    context may sweep its own path).
+
+    Output ports: X_WG (AbstractValue[RigidTransform]), twist (6). Parameter: [p_start, p_end]."""
+
+    def __init__(self, move_until: float):
+        super().__init__()
+        self._R_WG = RotationMatrix.MakeZRotation(0.3) @ RotationMatrix(np.diag([1.0, -1.0, -1.0]))
+        self._move_until = move_until
+        self._path = self.DeclareNumericParameter(BasicVector(np.zeros(6)))
+        self.DeclareAbstractOutputPort("X_WG", lambda: AbstractValue.Make(RigidTransform()), self._calc_X_WG)
+        self.DeclareVectorOutputPort("twist", 6, self._calc_twist)
+
+    def set_path(self, context, p_start, p_end):
+        context.get_mutable_numeric_parameter(self._path).SetFromVector(np.r_[p_start, p_end])
+
+    def _calc_X_WG(self, context, output):
+        p_start, p_end = np.split(context.get_numeric_parameter(self._path).value(), 2)
+        s = min(context.get_time() / self._move_until, 1.0)
+        output.set_value(RigidTransform(self._R_WG, p_start + s * (p_end - p_start)))
+
+    def _calc_twist(self, context, output):
+        moving = context.get_time() < self._move_until
+        output.SetFromVector(np.array([0, 0, 0, 0.5, 0.5, 0]) if moving else np.zeros(6))
+
+
+def assistance_diagram(blocks, scenario, implicit: bool, move_until: float = 1.0):
+    """An Assistance (exp or imp, with reachability, updating at 10 Hz) on the settled clutter's
+    block poses, fed by a SweepingGripper; the fingers are never closed."""
+    from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
+
+    from teleop_drake.assist.collision.warp_filter import WarpCollisionFilter
+    from teleop_drake.assist.grasp import GraspPlanner
+    from teleop_drake.assist.implicit import ImplicitPlanner
+    from teleop_drake.assist.place import PlacementPlanner
+    from teleop_drake.assist.reach import ReachabilityChecker
+    from teleop_drake.assist.system import Assistance
+
+    collision_filter, reach = WarpCollisionFilter("cpu"), ReachabilityChecker()
+    n = len(blocks)
+    if implicit:
+        planners = (None, None, ImplicitPlanner(collision_filter, reach=reach))
+    else:
+        planners = (GraspPlanner(collision_filter, reach=reach),
+                    PlacementPlanner(collision_filter, reach=reach), None)
+    builder = DiagramBuilder()
+    assistance = builder.AddSystem(Assistance(
+        planners[0], planners[1], range(n), [b.size for b in blocks], scenario.table.size,
+        scenario.table.center_xy, [n, n + 1], period=0.1, implicit=planners[2]))
+    gripper = builder.AddSystem(SweepingGripper(move_until))
+    poses = [b.X_WB for b in blocks] + [RigidTransform(), RigidTransform()]  # the fingers: unread
+    body_poses = builder.AddSystem(ConstantValueSource(AbstractValue.Make(poses)))
+    closed = builder.AddSystem(ConstantVectorSource([0.0]))
+    builder.Connect(gripper.GetOutputPort("X_WG"), assistance.GetInputPort("X_WG"))
+    builder.Connect(body_poses.get_output_port(), assistance.GetInputPort("body_poses"))
+    builder.Connect(closed.get_output_port(), assistance.GetInputPort("gripper_closed"))
+    if implicit:
+        builder.Connect(gripper.GetOutputPort("twist"), assistance.GetInputPort("twist"))
+    return builder.Build(), assistance, gripper
+
+
+def suggestion_probe(assistance, implicit: bool):
+    """What an Assistance shows at a time: its suggestion (all but the wall time), its running IK
+    check count and, imp, its motion window."""
+
+    def probe(diagram, root):
+        context = assistance.GetMyContextFromRoot(root)
+        s = assistance.GetOutputPort("suggestion").Eval(context)
+        d = s.diagnostics
+        seen = [str(s.kind), s.target_id, s.snapped, "none" if s.p_WG is None else s.p_WG.copy(),
+                "none" if s.R_WG is None else s.R_WG.copy(), "none" if s.q is None else s.q.copy(),
+                d.n_candidates, d.n_free, d.n_near, d.reach_checks, d.ik_calls, d.unreachable,
+                assistance.reachability_checks(context)]
+        if implicit:
+            window = assistance.motion_window(context)
+            seen += [window.p_WS.copy(), window.last_input]
+        return seen
+
+    return probe
+
+
+def assert_paths_do_not_mix(diagram, gripper, probe, times, paths):
+    """Each path swept by a context of its own, alone; then all of them at once, their contexts
+    advanced alternately: each context sees what it saw alone. (Contexts that did the same thing
+    in lockstep would hide state shared between them; these do different things.)"""
+    from pydrake.systems.analysis import Simulator
+
+    def simulator(path):
+        context = diagram.CreateDefaultContext()
+        gripper.set_path(gripper.GetMyMutableContextFromRoot(context), *path)
+        simulator = Simulator(diagram, context)
+        simulator.Initialize()
+        return simulator
+
+    def seen(simulator, t):
+        simulator.AdvanceTo(t)
+        return probe(diagram, simulator.get_context())
+
+    alone = []
+    for path in paths:
+        one = simulator(path)
+        alone.append([seen(one, t) for t in times])
+    assert any(str(a) != str(b) for a, b in zip(alone[0], alone[1])), "the paths must differ to tell"
+    together = [simulator(path) for path in paths]
+    for k, t in enumerate(times):
+        for i, one in enumerate(together):
+            np.testing.assert_equal(seen(one, t), alone[i][k], err_msg=f"path {i}, t={t}")
+    return alone
+
+
+def _over(blocks, name):
+    k = [b.name for b in blocks].index(name)
+    return blocks[k].X_WB.translation() + [0.0, 0.0, 0.25]
+
+
+def test_explicit_assistance_state_lives_in_the_context(settled_blocks_config1, scenario):
+    """Sweeping the ray across the clutter: the grasps offered (and the running IK check count)
+    are the same for contexts advanced alternately, sweeping two paths, as for each alone; and
+    again after a context is reset (`assert_state_lives_in_the_context`)."""
+    from context_checks import assert_state_lives_in_the_context
+
+    blocks = settled_blocks_config1
+    diagram, assistance, gripper = assistance_diagram(blocks, scenario, implicit=False)
+    probe, times = suggestion_probe(assistance, False), [0.05, 0.35, 0.65, 0.95, 1.25]
+    p, q = _over(blocks, "blue_1"), _over(blocks, "blue_0")
+    paths = [(p - [0.06, 0.0, 0.0], p + [0.06, 0.0, 0.0]), (q + [0.0, 0.06, 0.0], q - [0.0, 0.06, 0.0])]
+    alone = assert_paths_do_not_mix(diagram, gripper, probe, times, paths)
+    assert all(any(s[0] == "grasp" for s in run) for run in alone)
+
+    def prepare(diagram, root):
+        gripper.set_path(gripper.GetMyMutableContextFromRoot(root), *paths[0])
+
+    assert_state_lives_in_the_context(diagram, probe, times, prepare)
+
+
+def test_implicit_assistance_state_lives_in_the_context(settled_blocks_config1, scenario):
+    """Heading across the clutter for 1 s, then resting: the inferred goals and the motion window
+    (kept from the start while moving, restarted at the rest pose 2 s after the input stopped) are
+    the same for contexts advanced alternately, on two paths, as for each alone; and again after a
+    context is reset (so no guess at a new run from the time is needed)."""
+    from context_checks import assert_state_lives_in_the_context
+
+    blocks = settled_blocks_config1
+    diagram, assistance, gripper = assistance_diagram(blocks, scenario, implicit=True)
+    probe, times = suggestion_probe(assistance, True), [0.05, 0.55, 1.05, 2.55, 3.15]
+    p, q = _over(blocks, "blue_1"), _over(blocks, "blue_0")
+    paths = [(p - [0.08, 0.0, 0.0], p + [0.0, 0.0, -0.1]), (q + [0.0, 0.08, 0.0], q + [0.0, 0.0, -0.1])]
+    alone = assert_paths_do_not_mix(diagram, gripper, probe, times, paths)
+    for (p_start, p_end), run in zip(paths, alone):
+        for s in run[:4]:  # moving, then resting under 2 s: S kept
+            np.testing.assert_allclose(s[-2], p_start)
+        np.testing.assert_allclose(run[4][-2], p_end)  # 2 s idle: S := U
+
+    def prepare(diagram, root):
+        gripper.set_path(gripper.GetMyMutableContextFromRoot(root), *paths[0])
+
+    assert_state_lives_in_the_context(diagram, probe, times, prepare)
