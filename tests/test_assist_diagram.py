@@ -10,11 +10,11 @@ from teleop_drake.operators.scripted import ScriptedSource, Waypoint, waypoint_s
 
 @pytest.fixture
 def exp_scenario(scenario):
-    scenario.assist.condition = "exp"
-    scenario.assist.device = "cpu"
-    return scenario
+    return scenario.with_assist(condition="exp", device="cpu")
 
 
+@pytest.mark.slow
+@pytest.mark.integration
 def test_point_hold_assist_grasp_and_lift(exp_scenario, settled_blocks_config1):
     blocks = settled_blocks_config1
     target = next(i for i, b in enumerate(blocks) if b.name == "blue_1")

@@ -317,7 +317,9 @@ def test_adversarial(cpu_filter):
 
 
 @pytest.mark.parametrize(
-    "block, yaw, hand", [(0, 0.0, HAND), (3, 0.4, CORRIDOR), (10, -1.2, HAND), (20, 2.0, CORRIDOR)]
+    "block, yaw, hand",
+    [(0, 0.0, HAND)] + [pytest.param(*case, marks=pytest.mark.slow)  # 3-5 s each: near more blocks
+                        for case in [(3, 0.4, CORRIDOR), (10, -1.2, HAND), (20, 2.0, CORRIDOR)]],
 )
 def test_pattern_matches_collides(cpu_filter, real_scene, block, yaw, hand):
     blocks, scene = real_scene

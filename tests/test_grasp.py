@@ -23,6 +23,8 @@ def pick_script(p_top, R_WD, lift=0.2):
     ], R_WD)
 
 
+@pytest.mark.slow
+@pytest.mark.integration
 @pytest.mark.parametrize(
     "units", [(1, 1, 1), (1, 2, 2), (1, 1, 4)], ids=["cube", "slab_on_edge", "tall_stick"]
 )

@@ -84,8 +84,10 @@ def test_no_placement_offered_off_the_edge_of_a_tower():
         assert np.all(np.abs(p_S[:2]) <= CUBE[:2] - planner.config.support_margin + 1e-9)
 
 
+@pytest.mark.slow
+@pytest.mark.integration
 def test_pick_and_place_a_block_on_another(scenario, settled_blocks_config1):
-    scenario.assist.device = "cpu"
+    scenario = scenario.with_assist(device="cpu")
     blocks = settled_blocks_config1
     names = [b.name for b in blocks]
     A, B = names.index("blue_1"), names.index("blue_0")
@@ -124,6 +126,8 @@ def test_pick_and_place_a_block_on_another(scenario, settled_blocks_config1):
     np.testing.assert_allclose(p_A, suggestion.p_WO, atol=0.008)  # where the ghost was
 
 
+@pytest.mark.slow
+@pytest.mark.integration
 def test_demo_pick_place_command(capsys):
     from teleop_drake.cli import main
 
@@ -133,6 +137,8 @@ def test_demo_pick_place_command(capsys):
     assert int(last.split("=")[-1]) > 0
 
 
+@pytest.mark.slow
+@pytest.mark.integration
 @pytest.mark.parametrize("orientation", ["standing", "lying_narrow_grip", "lying_wide_grip"])
 def test_placed_block_stays_for_each_orientation_in_the_gripper(scenario, orientation):
     """A 3.2 x 3.2 x 6.4 cm block, grasped from above three ways (standing; lying, fingers across
@@ -141,7 +147,7 @@ def test_placed_block_stays_for_each_orientation_in_the_gripper(scenario, orient
     from teleop_drake.clutter import BlockSpec
     from teleop_drake.demo import block_tops, pick_place_script
 
-    scenario.assist.device = "cpu"
+    scenario = scenario.with_assist(device="cpu")
     unit = scenario.clutter.unit
     size = np.array([1.0, 1.0, 2.0]) * unit
     # The gripper keeps yaw 0.3 (R_WG_DOWN); the block's yaw decides which side the fingers close on.
