@@ -1,15 +1,13 @@
 """The types that cross systems: what an operator's buttons mean, which view is in front, what
-the assistance offers (a `Suggestion`) and what the gripper holds (`Held`). Plain data, no Drake
-systems, so every wing (operators, control, assistance, views, study) imports them from here and
-none from another wing.
+the assistance offers (a `Suggestion`, among its diagnostics the `RayHit` it pointed at) and what
+the gripper holds (`Held`). Plain data, no Drake systems, so every wing (operators, control,
+assistance, views, study) imports them from here and none from another wing.
 """
 
 from dataclasses import dataclass
 from enum import IntEnum, StrEnum
 
 import numpy as np
-
-from teleop_drake.assist.pointing import RayHit
 
 
 class Button(IntEnum):
@@ -27,6 +25,17 @@ NUM_BUTTONS = len(Button)
 WORKSPACE_VIEW, WRIST_VIEW = 0.0, 1.0
 
 TABLE_ID = -1  # the box id of the table (blocks are 0..n-1)
+
+
+@dataclass(frozen=True)
+class RayHit:
+    """Where the pointing ray (from the gripper along its approach axis) enters a scene box."""
+
+    distance: float  # along the ray, m
+    p_WT: np.ndarray  # the hit point
+    n_W: np.ndarray  # outward unit normal of the face hit
+    box: int  # index into the scene's boxes
+    box_id: int  # the box's id (block index, TABLE_ID for the table)
 
 
 class SuggestionKind(StrEnum):

@@ -18,9 +18,16 @@ import numpy as np
 from teleop_drake.assist.candidates import CandidatePattern, PatternConfig, make_pattern
 from teleop_drake.assist.collision.hand import panda_hand_boxes, swept_back
 from teleop_drake.assist.collision.types import Boxes, CandidatePoses
-from teleop_drake.assist.pointing import RayHit, cast_ray
+from teleop_drake.assist.pointing import cast_ray
 from teleop_drake.frames import BETA, nearest_frame_with_z
-from teleop_drake.messages import NO_SUGGESTION, TABLE_ID, Suggestion, SuggestionDiagnostics, SuggestionKind
+from teleop_drake.messages import (
+    NO_SUGGESTION,
+    TABLE_ID,
+    RayHit,
+    Suggestion,
+    SuggestionDiagnostics,
+    SuggestionKind,
+)
 
 
 @dataclass

@@ -2,20 +2,10 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from teleop_drake.assist.collision.types import Boxes
-
-
-@dataclass(frozen=True)
-class RayHit:
-    distance: float  # along the ray, m
-    p_WT: np.ndarray  # the hit point
-    n_W: np.ndarray  # outward unit normal of the face hit
-    box: int  # index into the Boxes
-    box_id: int  # the box's id (block index, -1 for the table)
+from teleop_drake.messages import RayHit  # defined there: a Suggestion's diagnostics carry one
 
 
 def cast_ray(p_WO, direction_W, scene: Boxes, ignore_ids=(), max_distance: float = 3.0):
