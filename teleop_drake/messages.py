@@ -49,7 +49,9 @@ class SuggestionKind(StrEnum):
 @dataclass(frozen=True)
 class SuggestionDiagnostics:
     """How an update came to its suggestion, for the views, logs and benchmarks; nothing that
-    drives the arm. Counts are this update's own."""
+    drives the arm. The work (reach_checks, ik_calls, compute_ms) is this update's own; an offer
+    kept from the last update (pointing just past a block) keeps the rest from the update that
+    made it."""
 
     hit: RayHit | None = None  # the pointing ray's hit (explicit planners)
     R_WA: np.ndarray | None = None  # the anchor the candidates were placed around

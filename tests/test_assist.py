@@ -253,16 +253,23 @@ def test_only_reachable_grasps_are_offered_and_their_ik_reproduces_them(p_block,
 
 
 def test_pointing_just_past_a_block_keeps_its_grasp_and_farther_drops_it():
+    """The ray just past a block's edge keeps the block's grasp, unchecked this time (so its reach
+    checks are not counted twice); farther across the table, the grasp goes."""
     from teleop_drake.assist.collision.warp_filter import WarpCollisionFilter
     from teleop_drake.assist.grasp import GraspPlanner
+    from teleop_drake.assist.reach import ReachabilityChecker
 
-    planner = GraspPlanner(WarpCollisionFilter("cpu"))
+    q0 = np.array([0.0, -0.35, 0.0, -2.3, 0.0, 1.95, 0.785])
+    planner = GraspPlanner(WarpCollisionFilter("cpu"), reach=ReachabilityChecker(q_nominal=q0))
     scene = single_block_scene(np.array([0.5, 0.0, 0.016]))
     R_WG = np.diag([1.0, -1.0, -1.0])
-    on_block = planner.suggest(R_WG, np.array([0.5, 0.0, 0.2]), scene)
-    assert on_block.kind == "grasp"
-    just_past = planner.suggest(R_WG, np.array([0.5, 0.025, 0.2]), scene, previous=on_block)
-    assert just_past is on_block  # 9 mm past the edge, 2.5 cm across from the last hit: kept
+    on_block = planner.suggest(R_WG, np.array([0.5, 0.0, 0.2]), scene, q_seed=q0)
+    assert on_block.kind == "grasp" and on_block.diagnostics.reach_checks > 0
+    just_past = planner.suggest(R_WG, np.array([0.5, 0.025, 0.2]), scene, previous=on_block, q_seed=q0)
+    # 9 mm past the edge, 2.5 cm across from the last hit: kept, with the block's hit.
+    assert just_past.kind == "grasp" and just_past.p_WG is on_block.p_WG and just_past.q is on_block.q
+    assert just_past.diagnostics.hit is on_block.diagnostics.hit
+    assert just_past.diagnostics.reach_checks == just_past.diagnostics.ik_calls == 0
     far = planner.suggest(R_WG, np.array([0.5, 0.08, 0.2]), scene, previous=on_block)
     assert not far.valid and far.diagnostics.hit.box_id == -1
 

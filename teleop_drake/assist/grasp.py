@@ -11,7 +11,7 @@ No Drake systems here: `teleop_drake.assist.system` adapts this to the diagram.
 # No `from __future__ import annotations`: yaml_load_typed reads the config field types at run time.
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -143,8 +143,13 @@ class GraspPlanner:
             # Measured across the table: the block's top is higher than the table by its height.
             last_hit = previous.diagnostics.hit
             moved = np.linalg.norm((hit.p_WT - last_hit.p_WT)[:2]) if last_hit else np.inf
-            near_last = previous.kind == SuggestionKind.GRASP and moved < c.table_hysteresis
-            return previous if near_last else Suggestion(diagnostics=SuggestionDiagnostics(hit=hit))
+            if previous.kind != SuggestionKind.GRASP or moved >= c.table_hysteresis:
+                return Suggestion(diagnostics=SuggestionDiagnostics(hit=hit))
+            # The same offer, its hit still the block's; but this update checked nothing (a kept
+            # offer's reach checks would otherwise be counted again).
+            kept = replace(previous.diagnostics, reach_checks=0, ik_calls=0,
+                           compute_ms=(time.perf_counter() - start) * 1000)
+            return replace(previous, diagnostics=kept)
         self.filter.set_scene(scene)
         R_WA, p_WA = grasp_anchor(hit, R_WG, c.grasp_depth)
         colliding, n_near = self.filter.collides_pattern(R_WA, p_WA, self.pattern, self.hand_with_corridor,
