@@ -30,7 +30,8 @@ class Assistance(LeafSystem):
         buttons (4), imp only, optional: the source's buttons; any held counts as input too (so
             holding assist, twist still, does not restart the motion window).
     Output ports:
-        suggestion (AbstractValue[Suggestion]): pose, kind, snapped, target, counts, timing.
+        suggestion (AbstractValue[Suggestion]): kind, pose, snapped, target, arm configuration;
+            its diagnostics (ray hit, anchor, counts, timing) apart.
         held (AbstractValue[object]): the Held record of the block in the gripper, or None.
     State (abstract): the current Suggestion, the Held record, the running count of
         inverse-kinematics checks and, imp only, the implicit planner's MotionWindow; all
