@@ -204,6 +204,24 @@ def test_window_restarts_after_two_seconds_without_input_and_not_before(collisio
     np.testing.assert_allclose(at(4.0, 0.09, True), p0 + [0.09, 0, 0])
 
 
+def test_the_planner_keeps_no_window(collision_filter):
+    """An update depends on the window it is given, not on the updates before it: the same window
+    and pose give the same inference after another run's update in between; windows are read-only."""
+    scene = box_scene([(0.45, -0.15, CUBE), (0.45, 0.15, CUBE)])
+    planner = ImplicitPlanner(collision_filter)
+    start = planner.update(MotionWindow(), 0.0, R_DOWN, np.array([0.45, -0.15, 0.2]), True, scene).window
+    step = (0.5, R_DOWN, np.array([0.45, 0.0, 0.1]), True, scene)
+    first = planner.update(start, *step)
+    planner.update(MotionWindow(), 3.0, R_DOWN, np.array([0.45, 0.15, 0.1]), False, scene)
+    again = planner.update(start, *step)
+    np.testing.assert_array_equal(again.inference.log_scores, first.inference.log_scores)
+    assert again.suggestion.target_id == first.suggestion.target_id
+    np.testing.assert_array_equal(again.window.p_WS, first.window.p_WS)
+    assert again.window.last_input == first.window.last_input == 0.5
+    with pytest.raises(ValueError):
+        start.p_WS[0] = 0.0
+
+
 def test_collided_goals_are_never_offered(collision_filter):
     """Cube 0 with cube 1 6 mm away along y: the grasps of either with the fingers closing along y
     put a finger into the other. Heading straight for such a grasp, the inference (scores over all

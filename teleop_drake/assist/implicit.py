@@ -207,7 +207,8 @@ class Step(NamedTuple):
 
 class ImplicitPlanner:
     """Holds the goal models and the collision filter; `update` runs one step from a motion window
-    to the next. Nothing on the planner changes after construction.
+    to the next. Nothing on the planner changes after construction (its collision filter keeps
+    device buffers and the scene last given, which every update sets before it asks).
 
     With a `reach` checker (assist/reach.py), the best `max_reach_checks` free goals are checked in
     score order and the first with collision-free IK for its pose and standoff is offered, with
