@@ -64,10 +64,12 @@ def run_headless(scenario: Scenario, blocks, factory, duration: float, record: s
 
 
 def run_conditions(scenario: Scenario, blocks, choice: InputChoice, factory, meshcats,
-                   duration: float | None, record: str | None) -> int:
+                   duration: float | None, record: str | None,
+                   make_factory=make_source_factory) -> int:
     """The interactive session: real time until stopped, rebuilding the diagram whenever a
     "Condition: X" button switches the assistance (the blocks stay where they are; the robot starts
-    again from its home posture; each condition's recorded input goes to its own file)."""
+    again from its home posture; each condition's recorded input goes to its own file). `factory`
+    makes the first condition's operator, `make_factory(choice, blocks)` the next ones'."""
     from teleop_drake.diagram import build_teleop
 
     meshcat, wrist = meshcats
@@ -91,7 +93,7 @@ def run_conditions(scenario: Scenario, blocks, choice: InputChoice, factory, mes
               f"{'' if record_path is None else f' (recording to {record_path})'}.",
               file=sys.stderr)
         clear_views(meshcats)
-        factory = make_source_factory(choice, blocks)
+        factory = make_factory(choice, blocks)
         gc.collect()  # the old diagram, on the main thread (Drake objects die where made)
 
 

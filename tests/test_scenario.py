@@ -1,5 +1,7 @@
 """Scenario loading: the fixed clutter configurations are reproducible; bad files get clear errors."""
 
+import copy
+
 import numpy as np
 import pytest
 
@@ -82,3 +84,112 @@ def test_cli_reports_bad_scenario_without_traceback(tmp_path, capsys):
     assert main(["run", "--headless", "--duration", "1", "--scenario", str(path)]) == 2
     err = capsys.readouterr().err
     assert "'control.period' must be a float" in err and "Traceback" not in err
+
+
+@pytest.fixture
+def loaded_scenarios(monkeypatch):
+    """Every scenario the CLI loads, each with a copy taken as it was loaded."""
+    import teleop_drake.cli
+
+    loaded = []
+
+    def load(name):
+        scenario = load_scenario(name)
+        loaded.append((scenario, copy.deepcopy(scenario)))
+        return scenario
+
+    monkeypatch.setattr(teleop_drake.cli, "load_scenario", load)
+    return loaded
+
+
+@pytest.mark.slow
+@pytest.mark.integration
+def test_commands_never_change_the_scenario_they_load(tmp_path, loaded_scenarios, monkeypatch,
+                                                      settled_blocks_config1, capsys):
+    """`run` (headless, and as a logged trial) and `study` with --condition/--device or a session's
+    conditions run derived scenarios: the one loaded is as it was loaded."""
+    import teleop_drake.diagram
+
+    monkeypatch.setattr(teleop_drake.diagram, "make_blocks",
+                        lambda scenario, config, seed=None: settled_blocks_config1)
+    quick = ["--headless", "--input", "scripted", "--duration", "0.05"]
+    assert main(["run", *quick, "--condition", "con", "--device", "cpu"]) == 0
+    assert main(["run", *quick, "--condition", "imp", "--device", "cpu",
+                 "--log-dir", str(tmp_path / "run")]) == 0
+    assert main(["study", "--participant", "1", "--input", "scripted", "--headless",
+                 "--warmup-time", "0.05", "--trial-time", "0.05", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "real_time_rate=" in out and out.count("trial_log=") == 7  # 1 run + 6 session trials
+    assert len(loaded_scenarios) == 3
+    for scenario, as_loaded in loaded_scenarios:
+        assert scenario == as_loaded
+        assert (scenario.assist.condition, scenario.assist.device) == ("exp", "auto")
+
+
+def test_the_demo_never_changes_its_callers_scenario(loaded_scenarios, monkeypatch, capsys):
+    """The demo runs explicit pointing and --device on copies, whether it runs or, as here, stops
+    at once (no block to pick: a usage error naming the fix)."""
+    import teleop_drake.demo
+    from teleop_drake.demo import run_pick_place
+    from teleop_drake.errors import UsageError
+    from teleop_drake.scenario import scenario_from_dict
+
+    monkeypatch.setattr(teleop_drake.demo, "make_blocks", lambda scenario, config, seed=None: [])
+    scenario = scenario_from_dict({"assist": {"condition": "con", "device": "cpu"}})
+    as_given = copy.deepcopy(scenario)
+    with pytest.raises(UsageError, match="fewer than two blue blocks.*pick another configuration"):
+        run_pick_place(scenario, "1")
+    assert scenario == as_given
+    assert main(["demo", "pick-place", "--device", "cpu"]) == 2
+    assert "pick another configuration" in capsys.readouterr().err
+    ((loaded, as_loaded),) = loaded_scenarios
+    assert loaded == as_loaded and loaded.assist.device == "auto"
+
+
+@pytest.mark.integration
+def test_switching_conditions_in_a_session_runs_a_new_scenario(tmp_path, settled_blocks_config1,
+                                                               capsys):
+    """The interactive run's "Condition" buttons: the session goes on under the new condition
+    (a new scenario; the caller's keeps its own), recording each condition to its own file."""
+    from pydrake.geometry import Meshcat, MeshcatParams
+
+    from teleop_drake.operators.registry import InputChoice
+    from teleop_drake.operators.scripted import ScriptedSource, demo_script
+    from teleop_drake.run import run_conditions
+
+    class Experimenter(ScriptedSource):
+        """The scripted operator, and an experimenter who clicks `label` 0.2 s in (Meshcat is
+        only ever called from the thread that made it: here, the simulation's)."""
+
+        def __init__(self, period, meshcat, label):
+            super().__init__(demo_script, period)
+            self.DeclarePeriodicPublishEvent(1e6, 0.2, lambda context: press(meshcat, label))
+
+    def factory(scenario, meshcat):  # under exp, switch to con; under con, stop
+        label = "Condition: con" if scenario.assist.condition == "exp" else "Stop session"
+        return Experimenter(scenario.control.period, meshcat, label)
+
+    meshcat = Meshcat(MeshcatParams(host="localhost"))
+    scenario = load_scenario("default").with_assist(device="cpu")
+    as_given = copy.deepcopy(scenario)
+    record = tmp_path / "input.jsonl"
+    assert run_conditions(scenario, settled_blocks_config1, InputChoice("scripted"), factory,
+                          (meshcat, None), None, str(record),
+                          make_factory=lambda choice, blocks: factory) == 0
+    err = capsys.readouterr().err
+    assert "condition exp;" in err and "switching to condition con" in err and "condition con;" in err
+    assert record.exists() and (tmp_path / "input.con.jsonl").exists()
+    assert scenario == as_given
+
+
+def press(meshcat, label: str) -> None:
+    """What the browser sends when a control-panel button is clicked: the msgpack map
+    {"type": "button", "name": label}, encoded by hand (short strings only)."""
+
+    def short(text: str) -> bytes:
+        data = text.encode()
+        assert len(data) < 32, "fixstr holds up to 31 bytes"
+        return bytes([0xA0 | len(data)]) + data
+
+    meshcat._InjectWebsocketMessage(bytes([0x82]) + short("type") + short("button")
+                                    + short("name") + short(label))
