@@ -37,7 +37,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def make_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="teleop-drake", description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog="teleop-drake", description="Assisted teleoperation of a Panda arm in clutter, and "
+        "its user study. Benchmarks are scripts: python bench/realtime.py, python bench/filter.py.")
     commands = parser.add_subparsers(title="commands")
     run = commands.add_parser("run", help="drive the Panda in Meshcat (or headless)")
     run.add_argument("--scenario", default="default", help="a name in models/scenarios/ or a path")
