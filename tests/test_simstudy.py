@@ -342,6 +342,7 @@ def test_a_simulated_trial_reaches_its_log_path_only_when_it_ends(tmp_path, fake
     assert loaded[0][0].assist.device == "auto"  # the scenario file's, not the trial's "cpu"
 
 
+@pytest.mark.integration
 def test_the_command_runs_a_simulated_study(tmp_path, fake_synthetic, settled_blocks_config1, monkeypatch,
                                             capsys):
     """End to end in the real simulation (an idle operator, half a second per trial)."""
