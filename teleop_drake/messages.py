@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from enum import IntEnum, StrEnum
 
 import numpy as np
+from pydrake.math import RigidTransform, RotationMatrix
 
 
 class Button(IntEnum):
@@ -90,6 +91,11 @@ class Suggestion:
             raise ValueError(f"Suggestion kind {self.kind!r} is none of "
                              f"{[k.value for k in SuggestionKind]}: pass one of those, or a SuggestionKind")
         object.__setattr__(self, "kind", SuggestionKind(self.kind))
+
+    @property
+    def X_WG(self) -> RigidTransform:
+        """The suggested gripper pose (only for a valid suggestion)."""
+        return RigidTransform(RotationMatrix(self.R_WG), self.p_WG)
 
     @property
     def valid(self) -> bool:

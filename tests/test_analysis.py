@@ -205,7 +205,7 @@ def test_csv_round_trip_and_directory_sources(tmp_path):
         with TrialLogWriter(logs / f"{name}.arrows", metadata) as writer:
             for i in range(7):
                 now = [e for e in events if e["t"] == 0.5 * i]
-                writer.append({"t": 0.5 * i, "events": encode_events(now)})
+                writer.write_row({"t": 0.5 * i, "events": encode_events(now)})
     rows = load_rows(logs)  # no summary.csv: the trial logs
     assert [(r["condition"], r["pick_failures"], r["place_failures"], r["completion"]) for r in rows] == [
         ("exp", 1, 0, True), ("con", 0, 1, False)]

@@ -109,7 +109,7 @@ def test_metrics_for_logs(tmp_path):
         for i in range(43):  # t = 0 ... 21
             t = 0.5 * i
             events = [by_row[i]] if i in by_row else []
-            writer.append({"t": t, "q": np.zeros(7), "events": encode_events(events)})
+            writer.write_row({"t": t, "q": np.zeros(7), "events": encode_events(events)})
     # A second, cut log (its writer was killed): same events up to the last complete batch.
     cut = tmp_path / "p01" / "trial_02.arrows"
     cut.write_bytes(path.read_bytes()[:-300])

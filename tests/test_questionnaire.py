@@ -188,7 +188,7 @@ def test_a_store_torn_mid_save_keeps_the_complete_saves_and_refuses_other_files(
     assert answers.value(AFTER_CONDITION, "exp", "Q1") == "2"
     trial = tmp_path / "trial.arrows"
     with TrialLogWriter(trial, {}) as log:
-        log.append({"t": 0.0, "x": 1.0})
+        log.write_row({"t": 0.0, "x": 1.0})
     with pytest.raises(TrialLogError, match=f"{trial} cannot be appended to.*lacks \\['participant'"):
         AnswerStore(trial)
 
@@ -278,7 +278,7 @@ def test_metrics_of_a_session_directory_leave_the_answers_file_out(tmp_path):
     from teleop_drake.study.data.trial_log import TrialLogWriter, encode_events
 
     with TrialLogWriter(tmp_path / "p3_1-trial_exp_c1.arrows", {"condition": "exp"}) as log:
-        log.append({"t": 0.05, "events": encode_events([{"t": 0.05, "code": "erair"}])})
+        log.write_row({"t": 0.05, "events": encode_events([{"t": 0.05, "code": "erair"}])})
     store = AnswerStore(tmp_path / "p3_questionnaires.arrows", {"participant": 3})
     store.close()
     (row,) = metrics_for_logs([tmp_path])
@@ -292,7 +292,7 @@ def test_analyze_adds_the_questionnaires_to_the_report(tmp_path):
     for condition in ("con", "imp", "exp"):
         with TrialLogWriter(tmp_path / f"p3_1-trial_{condition}_c1.arrows",
                             {"condition": condition, "participant": "3"}) as log:
-            log.append({"t": 1.0, "events": encode_events([{"t": 0.5, "code": "erair"}])})
+            log.write_row({"t": 1.0, "events": encode_events([{"t": 0.5, "code": "erair"}])})
     store = AnswerStore(tmp_path / "p3_questionnaires.arrows",
                         {"participant": 3, "system_names": SYSTEMS})
     for page in questionnaire_for(AFTER_CONDITION, "System A", "exp")[:1]:

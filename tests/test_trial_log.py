@@ -34,7 +34,7 @@ def _row(i: int) -> dict:
 def _write(path, n: int, flush_period: float = 0.25) -> None:
     with TrialLogWriter(path, METADATA, flush_period=flush_period) as writer:
         for i in range(n):
-            writer.append(_row(i))
+            writer.write_row(_row(i))
 
 
 def test_round_trip(tmp_path):
@@ -114,7 +114,7 @@ def test_killed_writer_leaves_a_readable_log(tmp_path):
         i = 0
         while True:
             t = time.time() - start
-            writer.append({{"t": t, "q": np.full(7, i, dtype=float), "events": []}})
+            writer.write_row({{"t": t, "q": np.full(7, i, dtype=float), "events": []}})
             if i == 0:
                 print("ready", flush=True)
             i += 1
@@ -141,27 +141,27 @@ def test_killed_writer_leaves_a_readable_log(tmp_path):
 
 def test_mismatched_keys(tmp_path):
     writer = TrialLogWriter(tmp_path / "bad.arrows", {})
-    writer.append({"t": 0.0, "x": 1.0})
+    writer.write_row({"t": 0.0, "x": 1.0})
     with pytest.raises(ValueError, match=r"missing key\(s\) \['x'\]"):
-        writer.append({"t": 0.1})
+        writer.write_row({"t": 0.1})
     with pytest.raises(ValueError, match=r"extra key\(s\) \['y'\]"):
-        writer.append({"t": 0.1, "x": 1.0, "y": 2})
+        writer.write_row({"t": 0.1, "x": 1.0, "y": 2})
     with pytest.raises(TypeError, match="column 'x'"):
-        writer.append({"t": 0.1, "x": "one"})
-    writer.append({"t": 0.2, "x": 2.0})  # a rejected row leaves the columns aligned
+        writer.write_row({"t": 0.1, "x": "one"})
+    writer.write_row({"t": 0.2, "x": 2.0})  # a rejected row leaves the columns aligned
     writer.close()
     assert read_trial_log(tmp_path / "bad.arrows").column("x").tolist() == [1.0, 2.0]
 
 
 def test_bad_inputs(tmp_path):
     with pytest.raises(ValueError, match="time column 't'"):
-        TrialLogWriter(tmp_path / "a.arrows", {}).append({"x": 1.0})
+        TrialLogWriter(tmp_path / "a.arrows", {}).write_row({"x": 1.0})
     writer = TrialLogWriter(tmp_path / "b.arrows", {})
-    writer.append({"t": 0.0, "q": np.zeros(3)})
+    writer.write_row({"t": 0.0, "q": np.zeros(3)})
     with pytest.raises(ValueError, match=r"column 'q'.*shape \(3,\)"):
-        writer.append({"t": 0.1, "q": np.zeros(4)})
+        writer.write_row({"t": 0.1, "q": np.zeros(4)})
     with pytest.raises(TypeError, match="column 'm'"):
-        TrialLogWriter(tmp_path / "c.arrows", {}).append({"t": 0.0, "m": np.zeros((2, 2))})
+        TrialLogWriter(tmp_path / "c.arrows", {}).write_row({"t": 0.0, "m": np.zeros((2, 2))})
     with pytest.raises(TypeError, match="not JSON"):
         TrialLogWriter(tmp_path / "d.arrows", {"f": object()})
     with pytest.raises(ValueError, match="no 'code'"):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
 from teleop_drake.assist.collision.types import Boxes
@@ -147,7 +147,3 @@ class Assistance(LeafSystem):
             return NO_SUGGESTION, self.implicit.track(window, t, R_WG, p_WG, active, None)
         suggestion, window, _ = self.implicit.update(window, t, R_WG, p_WG, active, scene, held, q_seed)
         return suggestion, window
-
-
-def suggestion_pose(suggestion: Suggestion) -> RigidTransform:
-    return RigidTransform(RotationMatrix(suggestion.R_WG), suggestion.p_WG)

@@ -1,6 +1,11 @@
 """Dimensions of the Panda hand, shared by the simulation (scene.py) and the collision filter
 (assist/collision/hand.py). Plain numbers, no Drake: the filter also runs where Drake is absent."""
 
+# Frames along z: the hand frame H sits 0.1034 m behind G (panda_hand_tcp); each finger frame sits
+# 0.0584 m in front of H and moves along +-y by the finger opening q.
+Z_HG = 0.1034
+Z_HF = 0.0584
+
 # The URDF's hand and finger collision shapes are coarse avoidance spheres and cylinders (the hand's
 # reaches 8 mm below the top of the finger pads, so no block could be grasped near its top). For
 # contact we use boxes fitted to the model's collision meshes (hand.stl, finger.stl) instead:

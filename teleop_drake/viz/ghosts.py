@@ -14,10 +14,9 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import EventStatus, LeafSystem
 
 from teleop_drake import se3
-from teleop_drake.assist.collision.hand import Z_HF, Z_HG
-from teleop_drake.assist.system import suggestion_pose
 from teleop_drake.clutter import COLORS
 from teleop_drake.messages import NO_SUGGESTION
+from teleop_drake.robot.geometry import Z_HF, Z_HG
 from teleop_drake.robot.model import example_robot_data_share
 from teleop_drake.viz.meshes import stl_as_obj
 
@@ -162,7 +161,7 @@ class AssistanceVisualizer(LeafSystem):
         suggestion = self.GetInputPort("suggestion").Eval(context)
         X_WG = self.GetInputPort("X_WG").Eval(context)
         if suggestion.kind == "place" and se3.pose_distance(
-                X_WG, suggestion_pose(suggestion)) > REACHED_DISTANCE:
+                X_WG, suggestion.X_WG) > REACHED_DISTANCE:
             return suggestion.held_id
         return -1
 
@@ -188,7 +187,7 @@ class AssistanceVisualizer(LeafSystem):
             m.SetTransform(f"{ROOT}/target", RigidTransform(_z_frame(hit.n_W), hit.p_WT))
         shown = None
         if suggestion.valid:
-            X_WS = suggestion_pose(suggestion)
+            X_WS = suggestion.X_WG
             if se3.pose_distance(X_WG, X_WS) > REACHED_DISTANCE:
                 shown = "snapped" if suggestion.snapped else "plain"
                 m.SetTransform(f"{ROOT}/ghost_{shown}", X_WS)

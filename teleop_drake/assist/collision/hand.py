@@ -6,12 +6,8 @@ from __future__ import annotations
 import numpy as np
 
 from teleop_drake.assist.collision.types import Boxes
-from teleop_drake.robot.geometry import FINGER_BOX_SIZE, HAND_BOX_SIZE, P_HAND_BOX
+from teleop_drake.robot.geometry import FINGER_BOX_SIZE, HAND_BOX_SIZE, P_HAND_BOX, Z_HF, Z_HG
 
-# Frames along z: the hand frame H sits 0.1034 m behind G (panda_hand_tcp); each finger frame sits
-# 0.0584 m in front of H and moves along +-y by the finger opening q.
-Z_HG = 0.1034
-Z_HF = 0.0584
 FINGER_REACH_Z = 0.054  # the finger extends from its frame to z = 0.054 (finger.stl: 0.0538)
 FINGER_OUTER_Y = 0.0265  # from the pad surface (y = 0) to the finger's outside
 PALM, LEFT_FINGER, RIGHT_FINGER = 0, 1, 2

@@ -114,7 +114,7 @@ class TrialLogWriter:
         self._last_batch_t = 0.0
         self._closed = False
 
-    def append(self, row: dict[str, Any]) -> None:
+    def write_row(self, row: dict[str, Any]) -> None:
         if self._closed:
             raise ValueError(f"trial log {self.path} is closed")
         if self._schema is None:

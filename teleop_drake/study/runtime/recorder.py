@@ -11,7 +11,6 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.math import SpatialVelocity
 from pydrake.systems.framework import EventStatus, LeafSystem, ValueProducer
 
-from teleop_drake.assist.system import suggestion_pose
 from teleop_drake.messages import NO_SUGGESTION, NUM_BUTTONS
 from teleop_drake.se3 import pose_to_vector
 from teleop_drake.study.data.trial_log import TrialLogWriter, encode_events
@@ -169,8 +168,8 @@ class TrialRecorder(LeafSystem):
         poses = port("body_poses").Eval(context)
         suggestion = self._suggestion(context)
         panda = port("panda_state").Eval(context)
-        X_WS = (pose_to_vector(suggestion_pose(suggestion)) if suggestion.valid else NAN_POSE)
-        self.writer.append({
+        X_WS = (pose_to_vector(suggestion.X_WG) if suggestion.valid else NAN_POSE)
+        self.writer.write_row({
             "t": obs.t,
             "twist": port("twist").Eval(context),
             "buttons": port("buttons").Eval(context),
