@@ -10,7 +10,8 @@ Per condition it uses what the condition offers:
 - con: it aligns over the block, goes down, closes, lifts; carries the block over the tower, goes
   down until the block is just above it, opens. Its failures come from its noise and the clutter.
 - exp: it hovers above the block pointing at it, waits for a ghost on that block, holds assist
-  until the gripper has arrived, closes, lifts; placing likewise, pointing at the tower's top.
+  until the gripper has arrived, closes, lifts; placing likewise, pointing at the tower's top, and
+  letting go when the block is down on its ghost.
 - imp: it heads toward the block; once the ghost sits on that block it holds assist; if it is
   nearly there without one, it finishes by itself as in con.
 
@@ -56,6 +57,7 @@ HOVER = 0.15  # m above the target's top while lining up
 GRASP_DEPTH = 0.015  # m the gripper centre goes below a block's top
 ARRIVED = 0.006  # m: close enough to a pose the operator had in mind
 ARRIVED_ANGLE = np.deg2rad(4)
+ON_GHOST = 0.01  # m between a held block and its ghost when the operator lets go of it
 HOVER_ANGLE = np.deg2rad(15)  # lining up above a target: the yaw is fixed on the way down
 MAX_ATTEMPTS = 4  # failed attempts on a block before it is given up (for this round)
 ROUNDS = 2  # rounds over the given-up blocks (the clutter changes as others are taken)
@@ -379,7 +381,13 @@ class SyntheticOperator(OperatorSource):
                 self._go(mind, "lower", t)  # no ghost there: place it by hand
         elif mind.phase == "assist_place":
             mind.assist = True
-            if (self._still(mind, seen) and elapsed > 1.5) or elapsed > 12.0:
+            # It lets go once it sees the block down on its ghost, as a person watching the block
+            # would (waiting for the arm to stop there presses the block onto the tower, which then
+            # slides as the fingers open), or once the arm has stopped short of it.
+            on_ghost = (seen.ghost_p_WO is not None
+                        and np.linalg.norm(seen.p_WB[k] - seen.ghost_p_WO) < ON_GHOST)
+            if (on_ghost and elapsed > s.delay) or (self._still(mind, seen) and elapsed > 1.5) \
+                    or elapsed > 12.0:
                 mind.assist = False
                 self._toggle_gripper(mind, t)
                 self._go(mind, "releasing", t)
