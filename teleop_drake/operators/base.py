@@ -6,7 +6,9 @@ Every source outputs
   - ``buttons``: 4 levels (1 held, 0 released), indexed by `Button`.
 so nothing downstream knows which device is in use. Sources hold their latest sample in declared
 discrete state, refreshed by a periodic unrestricted update (so a source may also keep abstract
-state of its own); the output calcs only copy that state.
+state of its own); the output calcs only copy that state. Drake runs unrestricted updates before
+discrete ones due at the same instant, so the control systems' updates at t see the sample read
+at t.
 """
 
 from __future__ import annotations
