@@ -8,6 +8,15 @@ import pytest
 os.environ.setdefault("WARP_CACHE_PATH", str(Path(__file__).resolve().parent.parent / ".warp_cache"))
 
 
+def pytest_collection_modifyitems(items):
+    """A test that asks for Chromium is a browser test, and a slow one (a browser takes seconds to
+    start), whether or not its author marked it."""
+    for item in items:
+        if "chromium" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.browser)
+            item.add_marker(pytest.mark.slow)
+
+
 @pytest.fixture(autouse=True)
 def collect_garbage_on_the_main_thread():
     """Drake's Meshcat must be destroyed on the thread that made it, or it aborts the process. A
