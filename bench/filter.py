@@ -3,7 +3,6 @@ Appendix A figure: time per update against the number of candidates.
 
     .venv/bin/python bench/filter.py [--device cpu|cuda|all] [--json out/filter.json]
         [--png out/filter.png] [--max-n 1000000] [--methods warp,original_trimesh,reference_numpy]
-    (also: teleop-drake bench filter ...)
 
 Stages, each on the default scenario's real block layout (configuration 1) with anchors on real
 block faces (see filter_stage.py):
