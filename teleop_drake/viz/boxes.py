@@ -7,14 +7,14 @@ import numpy as np
 from pydrake.geometry import Box, Rgba
 from pydrake.math import RigidTransform, RotationMatrix
 
-from teleop_drake.assist.collision.types import Boxes
 from teleop_drake.clutter import COLORS
 
 TABLE_RGBA = Rgba(0.55, 0.4, 0.25, 1.0)
 
 
-def draw_boxes(meshcat, boxes: Boxes, colors=None, path: str = "/scene") -> None:
-    """Draws every box of `boxes` under `path`: box i in `colors[i]` (a name of
+def draw_boxes(meshcat, boxes, colors=None, path: str = "/scene") -> None:
+    """Draws every box of `boxes` (an `assist.collision.types.Boxes`: centers, rotations,
+    half_extents, ids) under `path`: box i in `colors[i]` (a name of
     `clutter.COLORS` or an Rgba), grey by default, the table (id -1) wooden."""
     for i in range(len(boxes)):
         if boxes.ids[i] < 0:
