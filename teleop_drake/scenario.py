@@ -10,6 +10,7 @@ float" without saying which key), and a semantic check of ranges.
 
 import dataclasses
 import math
+import re
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,10 +35,11 @@ class ScenarioError(UsageError):
 class TableConfig:
     """A box table whose top surface is the plane z = 0; the robot base stands on it at the origin."""
 
-    size: list[float] = field(default_factory=lambda: [1.3, 1.4, 0.05])
-    center_xy: list[float] = field(default_factory=lambda: [0.4, 0.0])
-    friction: float = 0.4
-    rgba: list[float] = field(default_factory=lambda: [0.55, 0.42, 0.30, 1.0])
+    size: list[float] = field(default_factory=lambda: [1.3, 1.4, 0.05], metadata={"range": "(0, 5] m"})
+    center_xy: list[float] = field(default_factory=lambda: [0.4, 0.0], metadata={"range": "[-2, 2] m"})
+    friction: float = field(default=0.4, metadata={"range": "(0, 2]"})
+    rgba: list[float] = field(default_factory=lambda: [0.55, 0.42, 0.30, 1.0],
+                              metadata={"range": "[0, 1]"})
 
 
 @dataclass
@@ -48,59 +50,76 @@ class ClutterConfig:
     a fixed seed, so the same configuration always gives the same blocks and poses.
     """
 
-    unit: float = 0.032
+    unit: float = field(default=0.032, metadata={"range": "(0, 0.1] m"})
     sizes: list[list[int]] = field(
-        default_factory=lambda: [[1, 1, 1], [1, 1, 2], [1, 2, 2], [1, 1, 4], [2, 2, 4]]
+        default_factory=lambda: [[1, 1, 1], [1, 1, 2], [1, 2, 2], [1, 1, 4], [2, 2, 4]],
+        metadata={"range": "[1, 8] units"},
     )
-    task_block_size: list[int] = field(default_factory=lambda: [1, 1, 1])
-    num_task_blocks_per_color: int = 3
-    num_distractors: int = 28
+    task_block_size: list[int] = field(default_factory=lambda: [1, 1, 1],
+                                       metadata={"range": "[1, 8] units"})
+    num_task_blocks_per_color: int = field(default=3, metadata={"range": "[0, 20]"})
+    num_distractors: int = field(default=28, metadata={"range": "[0, 200]"})
     # Region of the table (world x, y) in which block centres are sampled.
-    region_min: list[float] = field(default_factory=lambda: [0.35, -0.32])
-    region_max: list[float] = field(default_factory=lambda: [0.72, 0.32])
+    region_min: list[float] = field(default_factory=lambda: [0.35, -0.32], metadata={"range": "[-2, 2] m"})
+    region_max: list[float] = field(default_factory=lambda: [0.72, 0.32], metadata={"range": "[-2, 2] m"})
     # Minimum gap between block footprints when sampled (they then settle under gravity).
-    min_gap: float = 0.004
-    seeds: dict[str, int] = field(default_factory=lambda: {"1": 101, "2": 202, "3": 303})
-    density: float = 650.0  # kg/m^3, beech/maple wood
-    friction: float = 0.5
-    settle_time: float = 0.4  # s simulated before the operator takes over
+    min_gap: float = field(default=0.004, metadata={"range": "[0, 0.1] m"})
+    # numpy's generators take seeds >= 0; "random" draws them below 2**31 too.
+    seeds: dict[str, int] = field(default_factory=lambda: {"1": 101, "2": 202, "3": 303},
+                                  metadata={"range": "[0, 2147483647]"})
+    density: float = field(default=650.0, metadata={"range": "(0, 20000] kg/m^3"})  # beech/maple wood
+    friction: float = field(default=0.5, metadata={"range": "(0, 2]"})
+    # Simulated before the operator takes over.
+    settle_time: float = field(default=0.4, metadata={"range": "[0, 10] s"})
 
 
 @dataclass
 class RobotConfig:
     """The Panda: start posture, joint PD gains (SAP implicit PD), gripper force and pads."""
 
+    # The range spans all seven joints' limits (joint 4 reaches -3.07, joint 6 3.75).
     q0: list[float] = field(
-        default_factory=lambda: [0.0, -0.35, 0.0, -2.3, 0.0, 1.95, 0.785]
+        default_factory=lambda: [0.0, -0.35, 0.0, -2.3, 0.0, 1.95, 0.785],
+        metadata={"range": "[-3.0718, 3.7525] rad"},
     )
     kp: list[float] = field(
-        default_factory=lambda: [3000.0, 3000.0, 3000.0, 3000.0, 1200.0, 1200.0, 600.0]
+        default_factory=lambda: [3000.0, 3000.0, 3000.0, 3000.0, 1200.0, 1200.0, 600.0],
+        metadata={"range": "(0, 100000] Nm/rad"},
     )
     kd: list[float] = field(
-        default_factory=lambda: [150.0, 150.0, 120.0, 120.0, 40.0, 40.0, 20.0]
+        default_factory=lambda: [150.0, 150.0, 120.0, 120.0, 40.0, 40.0, 20.0],
+        metadata={"range": "[0, 10000] Nm s/rad"},
     )
-    finger_open: float = 0.04  # m, each finger (so 8 cm between pads)
-    finger_kp: float = 2500.0
-    finger_kd: float = 40.0
-    finger_effort_limit: float = 60.0  # N per finger (the Panda hand's continuous force is 70 N)
-    finger_speed: float = 0.1  # m/s per finger when opening or closing
-    pad_friction: float = 1.0
+    # Each finger (so 8 cm between pads); the Panda hand opens no wider.
+    finger_open: float = field(default=0.04, metadata={"range": "(0, 0.04] m"})
+    finger_kp: float = field(default=2500.0, metadata={"range": "(0, 100000] N/m"})
+    finger_kd: float = field(default=40.0, metadata={"range": "[0, 10000] N s/m"})
+    # Per finger (the Panda hand's continuous force is 70 N).
+    finger_effort_limit: float = field(default=60.0, metadata={"range": "(0, 200] N"})
+    # Per finger when opening or closing.
+    finger_speed: float = field(default=0.1, metadata={"range": "(0, 1] m/s"})
+    pad_friction: float = field(default=1.0, metadata={"range": "(0, 2]"})
 
 
 @dataclass
 class ControlConfig:
     """Twist scaling, the pose-goal integrator, the SE(3) low-pass filter and differential IK."""
 
-    period: float = 0.01  # s, rate of integrator, filter and differential IK
-    max_linear_speed: float = 0.15  # m/s at full deflection
-    max_angular_speed: float = 0.8  # rad/s at full deflection
-    max_goal_lead_distance: float = 0.05  # m the goal may run ahead of the measured gripper
-    max_goal_lead_angle: float = 0.35  # rad
-    filter_time_constant: float = 0.05  # s; alpha = 1 - exp(-period / tau)
-    home_speed: float = 0.15  # m/s, also scales the angular homing rate
-    # 1/s: the null space (elbow swivel) goes to the nominal posture with a ~1 s time constant, so
-    # an assisted approach ends in the configuration the reachability check found.
-    joint_centering_gain: float = 1.0
+    # Rate of integrator, filter and differential IK.
+    period: float = field(default=0.01, metadata={"range": "(0, 0.05] s"})
+    # At full deflection; a negative speed would reverse the controls.
+    max_linear_speed: float = field(default=0.15, metadata={"range": "(0, 2] m/s"})
+    max_angular_speed: float = field(default=0.8, metadata={"range": "(0, 10] rad/s"})
+    # How far the goal may run ahead of the measured gripper.
+    max_goal_lead_distance: float = field(default=0.05, metadata={"range": "(0, 0.5] m"})
+    max_goal_lead_angle: float = field(default=0.35, metadata={"range": "(0, 3.1416] rad"})
+    # alpha = 1 - exp(-period / tau); 0: no filtering.
+    filter_time_constant: float = field(default=0.05, metadata={"range": "[0, 1] s"})
+    # Also scales the angular homing rate.
+    home_speed: float = field(default=0.15, metadata={"range": "(0, 2] m/s"})
+    # The null space (elbow swivel) goes to the nominal posture with a ~1 s time constant, so an
+    # assisted approach ends in the configuration the reachability check found.
+    joint_centering_gain: float = field(default=1.0, metadata={"range": "[0, 50] 1/s"})
     start_frame: str = "world"  # "world" (workspace view) or "gripper" (wrist view)
 
 
@@ -108,22 +127,29 @@ class ControlConfig:
 class InputConfig:
     """Operator device settings shared by all sources (values are normalised to [-1, 1])."""
 
-    dead_band: float = 0.08
-    linear_sensitivity: float = 1.0
-    angular_sensitivity: float = 1.0
-    spacemouse_poll_period: float = 0.005  # s, background reader
-    keyboard_hold_time: float = 0.55  # s a key press stays active (covers the OS key-repeat delay)
+    dead_band: float = field(default=0.08, metadata={"range": "[0, 1)"})
+    # Gains on the device's deflection; a negative one would reverse the controls.
+    linear_sensitivity: float = field(default=1.0, metadata={"range": "(0, 10]"})
+    angular_sensitivity: float = field(default=1.0, metadata={"range": "(0, 10]"})
+    # Of the background SpaceMouse reader.
+    spacemouse_poll_period: float = field(default=0.005, metadata={"range": "(0, 0.1] s"})
+    # How long a key press stays active (covers the OS key-repeat delay); 0 or less: keys do nothing.
+    keyboard_hold_time: float = field(default=0.55, metadata={"range": "(0, 2] s"})
 
 
 @dataclass
 class MeshcatConfig:
-    port: int = 7000
+    # A session listens on port to port + 3 (views, two-view page, questionnaires); ports below
+    # 1024 need root.
+    port: int = field(default=7000, metadata={"range": "[1024, 65532]"})
     host: str = "localhost"
-    publish_period: float = 1.0 / 30.0
+    publish_period: float = field(default=1.0 / 30.0, metadata={"range": "(0, 1] s"})
     # Behind the robot's right shoulder, so the arm does not hide the clutter. The workspace control
     # frame follows this camera's yaw (see control.twist_integrator.workspace_device_rotation).
-    workspace_camera_position: list[float] = field(default_factory=lambda: [-0.3, -0.5, 1.0])
-    workspace_camera_target: list[float] = field(default_factory=lambda: [0.55, 0.0, 0.0])
+    workspace_camera_position: list[float] = field(default_factory=lambda: [-0.3, -0.5, 1.0],
+                                                   metadata={"range": "[-10, 10] m"})
+    workspace_camera_target: list[float] = field(default_factory=lambda: [0.55, 0.0, 0.0],
+                                                 metadata={"range": "[-10, 10] m"})
 
 
 @dataclass
@@ -131,10 +157,11 @@ class AssistConfig:
     """Assistance: which condition runs, how often, on which device, and the grasp search."""
 
     condition: str = "exp"  # "con": none; "imp": inferred from the motion; "exp": explicit pointing
-    period: float = 1.0 / 30.0
+    period: float = field(default=1.0 / 30.0, metadata={"range": "(0, 1] s"})
     device: str = "auto"  # collision kernels on "cpu", "cuda", or "auto" (cuda when available)
-    linear_speed: float = 0.12  # m/s while assist drives
-    angular_speed: float = 0.8  # rad/s
+    # While assist drives.
+    linear_speed: float = field(default=0.12, metadata={"range": "(0, 2] m/s"})
+    angular_speed: float = field(default=0.8, metadata={"range": "(0, 10] rad/s"})
     check_reachability: bool = True  # offer only suggestions with collision-free IK (and standoff)
     grasp: GraspConfig = field(default_factory=GraspConfig)
     place: PlaceConfig = field(default_factory=PlaceConfig)
@@ -143,7 +170,7 @@ class AssistConfig:
 @dataclass
 class Scenario:
     name: str = "default"
-    time_step: float = 0.003
+    time_step: float = field(default=0.003, metadata={"range": "(0, 0.01] s"})
     table: TableConfig = field(default_factory=TableConfig)
     clutter: ClutterConfig = field(default_factory=ClutterConfig)
     robot: RobotConfig = field(default_factory=RobotConfig)
@@ -239,48 +266,108 @@ def check_structure(schema, value, path: str) -> None:
         raise ScenarioError(f"'{where}' must be a {schema.__name__}, got {value!r}.")
 
 
-def validate(s: Scenario) -> list[str]:
-    """Semantic checks; returns a list of problems, each naming its key."""
+@dataclass
+class Range:
+    """The values a numeric scenario field accepts, declared on the field as its metadata "range":
+    an interval, then an optional unit, e.g. "(0, 0.05] s" (every element of a list, and every
+    value of a mapping, must lie in it)."""
+
+    text: str
+    low: float
+    high: float
+    low_open: bool
+    high_open: bool
+
+    PATTERN: typing.ClassVar = re.compile(r"([\[(])\s*([^,\s]+)\s*,\s*([^\])\s]+)\s*([\])])(\s+\S.*)?")
+
+    @classmethod
+    def parse(cls, text: str) -> "Range":
+        match = cls.PATTERN.fullmatch(text)
+        if match is None:
+            raise ValueError(f"range {text!r} is not an interval such as '(0, 0.05] s'")
+        opening, low, high, closing, _ = match.groups()
+        return cls(text, float(low), float(high), opening == "(", closing == ")")
+
+    def __contains__(self, x: float) -> bool:
+        above = x > self.low if self.low_open else x >= self.low
+        below = x < self.high if self.high_open else x <= self.high
+        return math.isfinite(x) and above and below
+
+
+def holds_numbers(hint) -> bool:
+    """Whether values of the type `hint` are numbers or lists or mappings of them (a bool is not a
+    number here: it has no range)."""
+    if typing.get_origin(hint) in (list, dict):
+        return holds_numbers(typing.get_args(hint)[-1])
+    return hint in (int, float)
+
+
+def numeric_fields(schema, path: str = ""):
+    """(key path, field) for every field holding numbers in the dataclass `schema` and in the
+    dataclasses inside it, e.g. ("control.period", <its field>)."""
+    hints = typing.get_type_hints(schema)
+    for f in dataclasses.fields(schema):
+        key = f"{path}.{f.name}" if path else f.name
+        if dataclasses.is_dataclass(hints[f.name]):
+            yield from numeric_fields(hints[f.name], key)
+        elif holds_numbers(hints[f.name]):
+            yield key, f
+
+
+def numbers(value, key: str):
+    """(key path, number) for each number in a field's value, e.g. ("robot.kp[3]", 3000.0)."""
+    if isinstance(value, list):
+        for i, item in enumerate(value):
+            yield from numbers(item, f"{key}[{i}]")
+    elif isinstance(value, dict):
+        for name, item in value.items():
+            yield from numbers(item, f"{key}.{name}")
+    else:
+        yield key, value
+
+
+def range_problems(s: Scenario) -> list[str]:
+    """One problem per number outside its field's declared range (NaN and infinities never lie in
+    one), naming its key: a number that loads but cannot run (a Drake assertion, a reversed
+    control) is caught here, before anything is built."""
     problems = []
+    for key, f in numeric_fields(Scenario):
+        allowed = Range.parse(f.metadata["range"])
+        value = s
+        for name in key.split("."):
+            value = getattr(value, name)
+        for where, x in numbers(value, key):
+            if x not in allowed:
+                problems.append(f"{where} must be in {allowed.text}, got {x!r}")
+    return problems
+
+
+def validate(s: Scenario) -> list[str]:
+    """Semantic checks; returns a list of problems, each naming its key: the ranges of the numbers,
+    then what no single range says (lengths, orderings, names)."""
+    problems = range_problems(s)
 
     def need(condition: bool, message: str):
         if not condition:
             problems.append(message)
 
-    def finite(values) -> bool:
-        return all(math.isfinite(v) for v in values)
-
-    need(0 < s.time_step <= 0.01, "time_step must be in (0, 0.01] s")
-    need(len(s.table.size) == 3 and min(s.table.size) > 0, "table.size must be 3 positive numbers")
+    need(len(s.table.size) == 3, "table.size must be 3 numbers")
     need(len(s.table.center_xy) == 2, "table.center_xy must be 2 numbers")
     need(len(s.table.rgba) == 4, "table.rgba must be 4 numbers")
     c = s.clutter
-    need(c.unit > 0, "clutter.unit must be positive")
-    need(all(len(x) == 3 and min(x) > 0 for x in c.sizes), "clutter.sizes must be [a, b, c] units > 0")
+    need(all(len(x) == 3 for x in c.sizes), "clutter.sizes must be [a, b, c] units")
     need(len(c.task_block_size) == 3, "clutter.task_block_size must be 3 integers")
-    need(c.num_distractors >= 0, "clutter.num_distractors must be >= 0")
-    need(c.num_task_blocks_per_color >= 0, "clutter.num_task_blocks_per_color must be >= 0")
     need(len(c.region_min) == 2 and len(c.region_max) == 2, "clutter.region_min/max must be [x, y]")
     if len(c.region_min) == 2 and len(c.region_max) == 2:
         need(all(a < b for a, b in zip(c.region_min, c.region_max)),
              "clutter.region_min must be below clutter.region_max")
     for key in ("1", "2", "3"):
         need(key in c.seeds, f"clutter.seeds must give a seed for configuration '{key}'")
-    need(c.density > 0 and c.friction > 0, "clutter.density and clutter.friction must be positive")
-    r = s.robot
     for key in ("q0", "kp", "kd"):
-        values = getattr(r, key)
-        need(len(values) == 7 and finite(values), f"robot.{key} must be 7 finite numbers")
-    need(0 < r.finger_open <= 0.04, "robot.finger_open must be in (0, 0.04] m")
-    k = s.control
-    need(0 < k.period <= 0.05, "control.period must be in (0, 0.05] s")
-    need(k.filter_time_constant >= 0, "control.filter_time_constant must be >= 0")
-    need(k.start_frame in ("world", "gripper"), "control.start_frame must be 'world' or 'gripper'")
-    need(0 <= s.input.dead_band < 1, "input.dead_band must be in [0, 1)")
-    need(0 < s.meshcat.port < 65536, "meshcat.port must be a TCP port number")
+        need(len(getattr(s.robot, key)) == 7, f"robot.{key} must be 7 numbers")
+    need(s.control.start_frame in ("world", "gripper"),
+         "control.start_frame must be 'world' or 'gripper'")
     a = s.assist
     need(a.condition in CONDITIONS, f"assist.condition must be one of {', '.join(CONDITIONS)}")
     need(a.device in ("auto", "cpu", "cuda"), "assist.device must be 'auto', 'cpu' or 'cuda'")
-    need(0 < a.period <= 1.0, "assist.period must be in (0, 1] s")
-    need(a.grasp.pattern.yaw_count > 0, "assist.grasp.pattern.yaw_count must be positive")
     return problems

@@ -1,13 +1,23 @@
 """Scenario loading: the fixed clutter configurations are reproducible; bad files get clear errors."""
 
 import copy
+import math
+import re
+import typing
 
 import numpy as np
 import pytest
 
 from teleop_drake.cli import main
 from teleop_drake.clutter import clutter_seed, generate_blocks
-from teleop_drake.scenario import ScenarioError, load_scenario
+from teleop_drake.scenario import (
+    Range,
+    Scenario,
+    ScenarioError,
+    load_scenario,
+    numeric_fields,
+    scenario_from_dict,
+)
 
 
 def poses(blocks):
@@ -61,7 +71,7 @@ def test_blocks_start_apart_on_the_table():
         ("robot:\n  q0: [0, 1, x]\n", r"'robot\.q0\[2\]' must be a float"),
         ("clutter: [1,\n", "malformed YAML"),
         ("time_step: -1\n", "time_step must be in"),
-        ("robot:\n  q0: [0, 1]\n", "robot.q0 must be 7 finite numbers"),
+        ("robot:\n  q0: [0, 1]\n", "robot.q0 must be 7 numbers"),
         ("clutter:\n  seeds: {1: 3}\n", "keys must be strings"),
     ],
 )
@@ -78,12 +88,93 @@ def test_unknown_scenario_lists_known_ones():
         load_scenario("nope")
 
 
-def test_cli_reports_bad_scenario_without_traceback(tmp_path, capsys):
+@pytest.mark.parametrize("text, expected", [
+    ("control:\n  period: fast\n", "'control.period' must be a float"),
+    ("control:\n  max_linear_speed: .nan\n", "control.max_linear_speed must be in (0, 2] m/s, got nan"),
+])
+def test_cli_reports_bad_scenario_without_traceback(tmp_path, capsys, text, expected):
     path = tmp_path / "bad.yaml"
-    path.write_text("control:\n  period: fast\n")
+    path.write_text(text)
     assert main(["run", "--headless", "--duration", "1", "--scenario", str(path)]) == 2
     err = capsys.readouterr().err
-    assert "'control.period' must be a float" in err and "Traceback" not in err
+    assert expected in err and "Traceback" not in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize(
+    "text, expected",
+    [  # each loaded, then failed in the run: a Drake assertion, a traceback, or silently
+        ("control:\n  max_linear_speed: .nan\n", "control.max_linear_speed must be in (0, 2] m/s, got nan"),
+        ("control:\n  max_goal_lead_distance: -1\n",
+         "control.max_goal_lead_distance must be in (0, 0.5] m, got -1.0"),
+        ("clutter:\n  friction: .inf\n", "clutter.friction must be in (0, 2], got inf"),
+        ("control:\n  max_linear_speed: -0.15\n",
+         "control.max_linear_speed must be in (0, 2] m/s, got -0.15"),
+        ("input:\n  keyboard_hold_time: -1\n", "input.keyboard_hold_time must be in (0, 2] s, got -1.0"),
+        ("robot:\n  kd: [1, 1, 1, 1, 1, 1, -.inf]\n", "robot.kd[6] must be in [0, 10000] Nm s/rad, got -inf"),
+        ("clutter:\n  seeds: {'1': -5, '2': 2, '3': 3}\n",
+         "clutter.seeds.1 must be in [0, 2147483647], got -5"),
+    ],
+)
+def test_numbers_out_of_range_name_the_key_and_the_range(tmp_path, text, expected):
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(str(path))
+    assert str(info.value) == f"{path}: {expected}"
+
+
+def test_every_numeric_field_declares_a_range_its_default_lies_in():
+    """A field holding numbers cannot be added without a range (its metadata "range")."""
+    fields = dict(numeric_fields(Scenario))
+    # The walk reaches nested configs, lists of lists and mappings, and skips bools and strings.
+    assert {"time_step", "clutter.sizes", "clutter.seeds", "assist.grasp.pattern.yaw_count",
+            "assist.place.pattern.depths", "meshcat.port"} <= set(fields)
+    assert not {"assist.check_reachability", "meshcat.host", "name"} & set(fields)
+    default = Scenario()
+    for key, f in fields.items():
+        assert "range" in f.metadata, f"{key} declares no range"
+        allowed = Range.parse(f.metadata["range"])
+        value = default
+        for name in key.split("."):
+            value = getattr(value, name)
+        flat = value.values() if isinstance(value, dict) else np.ravel(value)
+        assert all(x in allowed for x in flat), f"{key}'s default {value} is outside {allowed.text}"
+
+
+def out_of_range(hint, value):
+    """A value of type `hint` like `value` with its first number (or, in an empty list, one added)
+    replaced by one no range holds: NaN, or 10**12 for an int."""
+    if typing.get_origin(hint) is list:
+        (item,) = typing.get_args(hint)
+        return [out_of_range(item, value[0] if value else None), *value[1:]]
+    if typing.get_origin(hint) is dict:
+        first = next(iter(value))
+        return {**value, first: out_of_range(typing.get_args(hint)[1], value[first])}
+    return 10**12 if hint is int else math.nan
+
+
+def test_every_number_is_range_checked():
+    default = Scenario()
+    for key, _ in numeric_fields(Scenario):
+        *parents, name = key.split(".")
+        value = default
+        for part in parents:
+            value = getattr(value, part)
+        hint = typing.get_type_hints(type(value))[name]
+        data = leaf = {}
+        for part in parents:
+            leaf = leaf.setdefault(part, {})
+        leaf[name] = out_of_range(hint, getattr(value, name))
+        with pytest.raises(ScenarioError, match=rf"^<dict>: {re.escape(key)}\S* must be in "):
+            scenario_from_dict(data)
+
+
+def test_range_bounds_open_and_closed():
+    r = Range.parse("[0, 1) s")
+    assert 0 in r and 0.5 in r and 1 not in r and -1e-12 not in r and math.nan not in r
+    assert math.inf not in Range.parse("(0, inf)")
+    with pytest.raises(ValueError, match="not an interval"):
+        Range.parse("0 to 1")
 
 
 @pytest.fixture

@@ -17,15 +17,17 @@ import numpy as np
 class PatternConfig:
     # Yaw about the approach axis: `yaw_count` values evenly over [-yaw_range, +yaw_range); the
     # hand is symmetric under a half turn, so +-90 degrees covers every finger orientation.
-    yaw_count: int = 15
-    yaw_range_deg: float = 90.0
+    yaw_count: int = field(default=15, metadata={"range": "[1, 360]"})
+    yaw_range_deg: float = field(default=90.0, metadata={"range": "[0, 180] deg"})
     # Tilts of the approach axis: the axis itself plus `tilt_azimuths` directions on each cone.
-    tilt_cones_deg: list[float] = field(default_factory=lambda: [8.0])
-    tilt_azimuths: int = 4
+    tilt_cones_deg: list[float] = field(default_factory=lambda: [8.0], metadata={"range": "[0, 90) deg"})
+    tilt_azimuths: int = field(default=4, metadata={"range": "[1, 64]"})
     # In-plane offsets: the centre plus hexagonal rings (6 k points at radius r_k).
-    ring_radii: list[float] = field(default_factory=lambda: [0.005, 0.010])
+    ring_radii: list[float] = field(default_factory=lambda: [0.005, 0.010],
+                                    metadata={"range": "(0, 0.05] m"})
     # Depths along the approach axis (positive = deeper, toward the surface).
-    depths: list[float] = field(default_factory=lambda: [-0.005, -0.0025, 0.0, 0.0025, 0.005])
+    depths: list[float] = field(default_factory=lambda: [-0.005, -0.0025, 0.0, 0.0025, 0.005],
+                                metadata={"range": "[-0.05, 0.05] m"})
 
 
 @dataclass(frozen=True)

@@ -32,14 +32,20 @@ from teleop_drake.messages import (
 
 @dataclass
 class GraspConfig:
-    grasp_depth: float = 0.015  # m the gripper centre goes inside the face (fingers straddle it)
-    standoff: float = 0.10  # m back along the approach axis where assist starts its straight-in
-    hand_margin: float = 0.002  # m added around the hand boxes in collision checks
-    finger_opening: float = 0.04  # m per finger, the open hand the checks assume
-    snap_distance: float = 0.05  # snap when a snap pose lies within this pose distance
-    table_hysteresis: float = 0.03  # m across the table from the last hit on a block: keep its grasp
-    beta: float = BETA
-    max_ray_distance: float = 1.5
+    # How far the gripper centre goes inside the face (the fingers straddle it).
+    grasp_depth: float = field(default=0.015, metadata={"range": "[0, 0.05] m"})
+    # Back along the approach axis, where assist starts its straight-in.
+    standoff: float = field(default=0.10, metadata={"range": "(0, 0.5] m"})
+    # Added around the hand boxes in collision checks.
+    hand_margin: float = field(default=0.002, metadata={"range": "[0, 0.02] m"})
+    # Per finger, the open hand the checks assume.
+    finger_opening: float = field(default=0.04, metadata={"range": "(0, 0.04] m"})
+    # Snap when a snap pose lies within this pose distance.
+    snap_distance: float = field(default=0.05, metadata={"range": "[0, 1] m"})
+    # Across the table from the last hit on a block: keep its grasp.
+    table_hysteresis: float = field(default=0.03, metadata={"range": "[0, 0.2] m"})
+    beta: float = field(default=BETA, metadata={"range": "(0, 1] m"})
+    max_ray_distance: float = field(default=1.5, metadata={"range": "(0, 10] m"})
     pattern: PatternConfig = field(default_factory=PatternConfig)
 
 

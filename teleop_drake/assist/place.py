@@ -38,14 +38,18 @@ def default_placement_pattern() -> PatternConfig:
 
 @dataclass
 class PlaceConfig:
-    clearance: float = 0.002  # m the object is placed above the support (it then settles)
-    standoff: float = 0.10  # m above the placement, along the support normal, where assist starts
-    corridor_samples: int = 4  # copies of hand + object along the approach, up to the standoff
-    support_margin: float = 0.006  # m the object's centre must lie inside the support face
-    snap_distance: float = 0.05
-    hand_margin: float = 0.002
-    beta: float = BETA
-    max_ray_distance: float = 1.5
+    # How far above the support the object is placed (it then settles).
+    clearance: float = field(default=0.002, metadata={"range": "[0, 0.05] m"})
+    # Above the placement, along the support normal, where assist starts.
+    standoff: float = field(default=0.10, metadata={"range": "(0, 0.5] m"})
+    # Copies of hand + object along the approach, up to the standoff.
+    corridor_samples: int = field(default=4, metadata={"range": "[1, 100]"})
+    # How far the object's centre must lie inside the support face.
+    support_margin: float = field(default=0.006, metadata={"range": "[0, 0.05] m"})
+    snap_distance: float = field(default=0.05, metadata={"range": "[0, 1] m"})
+    hand_margin: float = field(default=0.002, metadata={"range": "[0, 0.02] m"})
+    beta: float = field(default=BETA, metadata={"range": "(0, 1] m"})
+    max_ray_distance: float = field(default=1.5, metadata={"range": "(0, 10] m"})
     pattern: PatternConfig = field(default_factory=default_placement_pattern)
 
 
