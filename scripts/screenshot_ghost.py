@@ -26,7 +26,7 @@ OUT = Path(__file__).resolve().parent.parent / "docs" / "screenshot_ghost.png"
 
 def main():
     scenario = load_scenario("default")
-    scenario.assist.condition = "exp"
+    scenario = scenario.with_assist(condition="exp")
     blocks = make_blocks(scenario, "1")
     target = next(b for b in blocks if b.name == "blue_1")
     p_top = target.X_WB.translation() + [0.0, 0.0, target.size.min() / 2]

@@ -20,6 +20,7 @@ from pydrake.systems.primitives import (
     ConstantVectorSource,
 )
 
+from teleop_drake.assist.collision import make_collision_filter
 from teleop_drake.assist.grasp import GraspPlanner
 from teleop_drake.assist.implicit import ImplicitPlanner
 from teleop_drake.assist.place import PlacementPlanner
@@ -256,13 +257,6 @@ def build_teleop(
         diagram, scenario, station, source, integrator, pose_filter, diff_ik, gripper, meshcat, q0,
         assistance, page,
     )
-
-
-def make_collision_filter(device: str):
-    """The Warp collision filter on `device` ("auto": cuda when available, else cpu)."""
-    from teleop_drake.assist.collision.warp_filter import WarpCollisionFilter
-
-    return WarpCollisionFilter(None if device == "auto" else device)
 
 
 def _add_assistance(builder, scenario, station, source, integrator, gripper, meshcats):

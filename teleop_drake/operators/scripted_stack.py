@@ -12,9 +12,9 @@ from __future__ import annotations
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 
+from teleop_drake.assist.collision import make_collision_filter
 from teleop_drake.assist.collision.types import scene_boxes
 from teleop_drake.assist.grasp import GraspPlanner
-from teleop_drake.diagram import make_collision_filter
 from teleop_drake.operators.scripted import Waypoint, waypoint_script
 from teleop_drake.operators.synthetic import block_top
 from teleop_drake.scenario import Scenario
