@@ -9,6 +9,7 @@ assistance, the blocks staying where they are. Meshcat helpers shared with `stud
 from __future__ import annotations
 
 import gc
+import socket
 import sys
 import time
 from pathlib import Path
@@ -25,17 +26,21 @@ def run_teleop(scenario: Scenario, *, config: str = "1", seed: int | None = None
     """Runs the teleop diagram of `scenario` on clutter `config` (`seed` for "random") with the
     operator `input_spec` names; returns the exit status. `scenario` is not changed (a condition
     switch makes a new one). Raises UsageError for options that do not fit together, an unusable operator
-    or a busy Meshcat port."""
+    or a busy port (checked before anything slow: settling the clutter, compiling the kernels)."""
     from teleop_drake.diagram import make_blocks
 
     if duration is not None and duration <= 0:
         raise UsageError("--duration must be a positive number of seconds.")
     if headless and duration is None:
         raise UsageError("--headless needs --duration SECONDS.")
+    port = None if headless else session_port(scenario, port, views)
     choice = choose_input(input_spec, headless)
     blocks = make_blocks(scenario, config, seed)
     factory = make_source_factory(choice, blocks)
-    meshcats = (None, None) if headless else start_views(scenario, port, views)
+    # The "Condition" buttons of an interactive session can switch to an assisted condition.
+    if scenario.assist.condition != "con" or (not headless and log_dir is None):
+        load_collision_kernels(scenario)
+    meshcats = (None, None) if headless else start_views(scenario.meshcat.host, port, views)
     if log_dir is not None:
         from teleop_drake.study.runtime.trial import TrialSpec
 
@@ -162,26 +167,97 @@ def current_blocks(teleop, simulator):
             for b, body in zip(teleop.scene.blocks, teleop.scene.block_bodies)]
 
 
-def start_views(scenario: Scenario, port: int | None, views: str):
-    """(workspace Meshcat, wrist Meshcat or None); the wrist one listens on the next port."""
-    port = port or scenario.meshcat.port
-    meshcat = start_meshcat(scenario.meshcat.host, port)
+def session_ports(port: int, views: str, questionnaires: bool = False) -> dict[int, str]:
+    """What a session started on `port` listens on: {port: what listens there}. The wrist view, the
+    two-view page and the questionnaire page take the ports after the workspace view's."""
+    ports = {port: "the workspace view (Meshcat)"}
+    if views == "two":
+        ports[port + 1] = "the wrist view (Meshcat, --port + 1)"
+        ports[port + 2] = "the two-view page (--port + 2)"
+    if questionnaires:
+        ports[port + 3] = "the questionnaire page (--port + 3)"
+    return ports
+
+
+def port_is_free(host: str, port: int) -> bool:
+    """Whether a server can listen on (host, port) now; with SO_REUSEADDR, as Meshcat and the pages
+    bind, so that a port left in TIME_WAIT by a session just ended counts as free."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            probe.bind(("" if host == "*" else host, port))
+        except OSError:
+            return False
+    return True
+
+
+def session_port(scenario: Scenario, port: int | None, views: str, questionnaires: bool = False) -> int:
+    """The first port of a session (`port`, default the scenario's), once every port it needs
+    (`session_ports`) is checked free; UsageError naming a busy one, what wanted it, and a --port
+    whose ports are all free."""
+    port = scenario.meshcat.port if port is None else port
+    wanted = session_ports(port, views, questionnaires)
+    top = 65535 - (max(wanted) - port)
+    if not 1024 <= port <= top:
+        raise UsageError(f"--port must be in [1024, {top}] (this session listens on "
+                         f"{offsets_text(wanted, port)}), got {port}.")
+    for p, what in wanted.items():
+        if not port_is_free(scenario.meshcat.host, p):
+            raise UsageError(busy_port_message(scenario.meshcat.host, port, p, what, wanted))
+    return port
+
+
+def offsets_text(wanted: dict[int, str], port: int) -> str:
+    """E.g. "P, P+1 and P+2" for the ports `wanted` of a session on `port`."""
+    names = ["P" if p == port else f"P+{p - port}" for p in sorted(wanted)]
+    return names[0] if len(names) == 1 else f"{', '.join(names[:-1])} and {names[-1]}"
+
+
+def busy_port_message(host: str, port: int, busy: int, what: str, wanted: dict[int, str]) -> str:
+    """Names the busy port and what wanted it, and suggests the next --port P whose ports are all
+    free (for --views two, P and P+1 and the page's port; trying P+1 after a busy P+1 would not
+    help)."""
+    offsets = [p - port for p in wanted]
+    free = next((q for q in range(port + 1, min(port + 200, 65536 - max(offsets)))
+                 if all(port_is_free(host, q + k) for k in offsets)), None)
+    fix = ("pass another --port P" if free is None else f"pass --port {free}")
+    return (f"port {busy}, which {what} needs, is busy (another session or server may be using "
+            f"it). Stop that, or {fix} (with --port P this session listens on "
+            f"{offsets_text(wanted, port)}; all must be free).")
+
+
+def start_views(host: str, port: int, views: str):
+    """(workspace Meshcat, wrist Meshcat or None) on `port` and the next one (`session_port`
+    checked that they are free)."""
+    wanted = session_ports(port, views)
+    meshcat = start_meshcat(host, port, what=wanted[port], wanted=wanted)
     if views == "one":
         return meshcat, None
-    return meshcat, start_meshcat(scenario.meshcat.host, port + 1, stats=False)
+    return meshcat, start_meshcat(host, port + 1, stats=False, what=wanted[port + 1], wanted=wanted)
 
 
-def start_meshcat(host: str, port: int, stats: bool = True):
-    """A Meshcat on `port`; UsageError naming another port when this one is taken."""
+def start_meshcat(host: str, port: int, stats: bool = True, what: str = "Meshcat",
+                  wanted: dict[int, str] | None = None):
+    """A Meshcat on `port`; UsageError naming the port, `what` wanted it, and a free --port when
+    it is taken (`wanted`: all the ports of the session, {port: what} by default)."""
     from pydrake.geometry import Meshcat, MeshcatParams
 
     try:
         return Meshcat(MeshcatParams(host=host, port=port, show_stats_plot=stats))
-    except RuntimeError as e:
-        raise UsageError(
-            f"Meshcat could not listen on port {port} ({e}); another session may be running. "
-            f"Stop it or pick another port, e.g. --port {port + 1}."
-        ) from None
+    except RuntimeError:
+        wanted = wanted or {port: what}
+        raise UsageError(busy_port_message(host, min(wanted), port, what, wanted)) from None
+
+
+def load_collision_kernels(scenario: Scenario) -> None:
+    """Loads the Warp collision kernels on the scenario's device now, compiling them when Warp's
+    kernel cache is cold (seconds: otherwise the first assist update, with the page up, would
+    freeze the simulation that long)."""
+    from teleop_drake.diagram import make_collision_filter
+
+    print("teleop-drake: compiling the collision kernels (first run only)…", file=sys.stderr,
+          flush=True)
+    make_collision_filter(scenario.assist.device).load_kernels()
 
 
 def clear_views(meshcats) -> None:

@@ -364,6 +364,12 @@ class WarpCollisionFilter:
         self._scene_key = None
         self.set_scene(Boxes(np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros(0, int)))
 
+    def load_kernels(self) -> None:
+        """Loads this module's kernels on the filter's device now, compiling them first when Warp's
+        kernel cache is cold (seconds), so that no call stalls for it (Warp loads a module on its
+        first launch)."""
+        wp.load_module(__name__, device=self._device)
+
     def set_scene(self, scene: Boxes) -> None:
         """Takes the scene's boxes (blocks and table); cheap, call it whenever they move. Host work
         only: each call uploads the boxes its broad phase keeps, with its other inputs."""

@@ -26,7 +26,7 @@ def run_session(scenario: Scenario, participant: int, *, input_spec: str = "auto
     status. Each trial runs a copy of `scenario` with the trial's condition. Raises UsageError
     for a bad participant number or times, or an unusable operator or Meshcat port."""
     from teleop_drake.diagram import make_blocks
-    from teleop_drake.run import announce, clear_views, start_views
+    from teleop_drake.run import announce, clear_views, load_collision_kernels, session_port, start_views
     from teleop_drake.study.runtime.session import session_plan
     from teleop_drake.study.runtime.trial import run_trial
 
@@ -38,8 +38,10 @@ def run_session(scenario: Scenario, participant: int, *, input_spec: str = "auto
     if plan_only:
         return 0
     session_dir = Path(out) / f"p{participant}"
+    port = None if headless else session_port(scenario, port, views, questionnaires)
     choice = choose_input(input_spec, headless)
-    meshcat, wrist = (None, None) if headless else start_views(scenario, port, views)
+    load_collision_kernels(scenario)  # every session has assisted trials
+    meshcat, wrist = (None, None) if headless else start_views(scenario.meshcat.host, port, views)
     answers = None
     if meshcat is not None and questionnaires:
         from teleop_drake.study.questionnaires.items import AnswerStore
