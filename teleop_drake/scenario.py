@@ -3,7 +3,10 @@
 A scenario is data. `load_scenario` reads a YAML file (or a name from `models/scenarios/`) into a
 `Scenario` with Drake's `yaml_load_typed`, after a structural check of our own that reports the full
 key path of anything unknown or mistyped (Drake's loader reports e.g. "could not convert string to
-float" without saying which key), and a semantic check of ranges.
+float" without saying which key), and semantic checks: every number must be finite and lie in the
+range its field declares (metadata "range", see `Range`; a test checks that every numeric field has
+one), so that a value which loads but would break the run (NaN in a Drake system, a negative speed
+that reverses the controls) is reported with its key instead.
 """
 
 # No `from __future__ import annotations`: yaml_load_typed reads the field types at run time.
