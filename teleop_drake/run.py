@@ -35,11 +35,11 @@ def run_teleop(scenario: Scenario, *, config: str = "1", seed: int | None = None
         raise UsageError("--headless needs --duration SECONDS.")
     port = None if headless else session_port(scenario, port, views)
     choice = choose_input(input_spec, headless)
-    blocks = make_blocks(scenario, config, seed)
-    factory = make_source_factory(choice, blocks)
     # The "Condition" buttons of an interactive session can switch to an assisted condition.
     if scenario.assist.condition != "con" or (not headless and log_dir is None):
         load_collision_kernels(scenario)
+    blocks = make_blocks(scenario, config, seed)
+    factory = make_source_factory(choice, blocks)
     meshcats = (None, None) if headless else start_views(scenario.meshcat.host, port, views)
     if log_dir is not None:
         from teleop_drake.study.runtime.trial import TrialSpec
@@ -252,9 +252,15 @@ def start_meshcat(host: str, port: int, stats: bool = True, what: str = "Meshcat
 def load_collision_kernels(scenario: Scenario) -> None:
     """Loads the Warp collision kernels on the scenario's device now, compiling them when Warp's
     kernel cache is cold (seconds: otherwise the first assist update, with the page up, would
-    freeze the simulation that long)."""
+    freeze the simulation that long). UsageError for device "cuda" where Warp finds no CUDA
+    device."""
+    import warp as wp
+
     from teleop_drake.diagram import make_collision_filter
 
+    if scenario.assist.device == "cuda" and wp.get_cuda_device_count() == 0:
+        raise UsageError("--device cuda (or assist.device: cuda) needs a CUDA GPU, and Warp finds "
+                         "none here; pass --device cpu, or auto to use a GPU when there is one.")
     print("teleop-drake: compiling the collision kernels (first run only)…", file=sys.stderr,
           flush=True)
     make_collision_filter(scenario.assist.device).load_kernels()

@@ -117,6 +117,17 @@ def test_loading_the_kernels_leaves_nothing_for_the_first_calls_to_compile():
     assert state == {"before": [], "after": ["cpu"], "unchanged": True}
 
 
+def test_cuda_without_a_gpu_is_a_usage_error(capsys):
+    import warp as wp
+
+    if wp.get_cuda_device_count() > 0:
+        pytest.skip("this machine has a CUDA device")
+    assert main(["run", "--headless", "--duration", "0.05", "--device", "cuda",
+                 "--input", "scripted"]) == 2
+    err = capsys.readouterr().err
+    assert "needs a CUDA GPU" in err and "--device cpu" in err and "Traceback" not in err
+
+
 @pytest.mark.slow
 @pytest.mark.integration
 def test_an_interactive_run_loads_the_kernels_before_the_page_is_up(settled_blocks_config1,
