@@ -256,7 +256,7 @@ def load_collision_kernels(scenario: Scenario) -> None:
     device."""
     import warp as wp
 
-    from teleop_drake.diagram import make_collision_filter
+    from teleop_drake.assist.collision import make_collision_filter
 
     if scenario.assist.device == "cuda" and wp.get_cuda_device_count() == 0:
         raise UsageError("--device cuda (or assist.device: cuda) needs a CUDA GPU, and Warp finds "
