@@ -55,7 +55,7 @@ def write_fake_log(trial: SimTrial, path: Path, rows: int | None = None, close: 
     writer = TrialLogWriter(path, metadata, flush_period=0.2)
     for k in range(n):
         t = 0.25 * k
-        writer.append({"t": t, "x": float(rng.normal()), "events": encode_events(events.get(k, []), t)})
+        writer.write_row({"t": t, "x": float(rng.normal()), "events": encode_events(events.get(k, []), t)})
     if close:
         writer.close()
 
