@@ -9,6 +9,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
+from teleop_drake.errors import UsageError
+
 if TYPE_CHECKING:
     from teleop_drake.scenario import ClutterConfig, Scenario
 
@@ -70,7 +72,7 @@ def generate_blocks(clutter: ClutterConfig, seed: int) -> list[BlockSpec]:
             if all(not _rectangles_overlap(candidate, other, clutter.min_gap) for other in placed):
                 break
         else:
-            raise RuntimeError(
+            raise UsageError(
                 f"Could not fit {len(kinds)} blocks in the clutter region; enlarge "
                 "clutter.region_min/region_max or lower clutter.num_distractors."
             )

@@ -284,3 +284,13 @@ def press(meshcat, label: str) -> None:
 
     meshcat._InjectWebsocketMessage(bytes([0x82]) + short("type") + short("button")
                                     + short("name") + short(label))
+
+
+def test_a_clutter_that_does_not_fit_is_a_usage_error():
+    import dataclasses
+
+    from teleop_drake.errors import UsageError
+
+    clutter = dataclasses.replace(Scenario().clutter, num_distractors=400)
+    with pytest.raises(UsageError, match="Could not fit 406 blocks.*lower clutter.num_distractors"):
+        generate_blocks(clutter, 1)
