@@ -98,17 +98,20 @@ def test_replay_survives_a_torn_last_line_and_rejects_non_logs(tmp_path):
 
 
 class FakeSpaceMouse:
-    """Stands in for the HID device only: the reader thread and source logic under test are real."""
+    """Stands in for the HID device only: the reader thread and source logic under test are real.
+    Like pyspacemouse, every read returns the one state object, stamped with a fresh `t` (a
+    deflected SpaceMouse streams reports)."""
 
     def __init__(self, names=("LEFT", "RIGHT")):
         self.names = names
-        self.state = SimpleNamespace(x=0.0, y=0.0, z=0.0, roll=0.0, pitch=0.0, yaw=0.0,
+        self.state = SimpleNamespace(t=0.0, x=0.0, y=0.0, z=0.0, roll=0.0, pitch=0.0, yaw=0.0,
                                      buttons=[0] * len(names))
         self.unplugged = threading.Event()
 
     def read(self):
         if self.unplugged.is_set():
             raise OSError("device disconnected")
+        self.state.t += 1.0
         return self.state
 
     def get_button_name(self, i):
@@ -151,7 +154,7 @@ def test_spacemouse_reader_scales_clips_and_survives_unplugging():
 
         device.unplugged.set()
         assert wait_for(lambda: not reader.connected)
-        twist, buttons = reader.drain()
+        twist, buttons, _ = reader.drain()
         assert np.all(twist == 0) and np.all(buttons == 0)  # holds still while unplugged
 
         plugged_in.set()
@@ -169,7 +172,7 @@ def test_short_button_tap_between_ticks_is_not_lost():
         assert wait_for(lambda: reader._buttons_pressed[Button.HOME] == 1.0)
         device.state.buttons = [0, 0, 0, 0]  # ...and released before the next drain
         time.sleep(0.01)
-        _, buttons = reader.drain()
+        _, buttons, _ = reader.drain()
         assert buttons[Button.HOME] == 1.0
         assert reader.drain()[1][Button.HOME] == 0.0  # reported once
         assert NUM_BUTTONS == 4
@@ -246,7 +249,7 @@ class FixedReader:
     gives the same sample, so contexts can be compared. Its yaw is NaN, a glitching device."""
 
     def drain(self):
-        return np.array([0.0, 0.0, np.nan, 0.0, 0.5, 0.0]), np.array([1.0, 0.0, 0.0, 0.0])
+        return np.array([0.0, 0.0, np.nan, 0.0, 0.5, 0.0]), np.array([1.0, 0.0, 0.0, 0.0]), 0.0
 
 
 def _source_case(source, prepare=lambda diagram, root: None):
@@ -258,7 +261,8 @@ def _source_case(source, prepare=lambda diagram, root: None):
     def probe(diagram, root):
         context = source.GetMyContextFromRoot(root)
         return [source.GetOutputPort("twist").Eval(context), source.GetOutputPort("buttons").Eval(context),
-                source.rejected_count(context)]
+                source.GetOutputPort("input_lost").Eval(context), source.rejected_count(context),
+                source.sample_time(context)]
 
     return builder.Build(), probe, prepare
 

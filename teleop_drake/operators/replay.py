@@ -1,8 +1,9 @@
 """Recording operator input to a JSON Lines file, and playing it back as an operator source.
 
 The file's first line is a header {"format": "teleop_drake.operator_log", "version": 1, ...}; each
-further line is one sample {"t": seconds, "twist": [6], "buttons": [4]}. Lines are flushed as they
-are written, so a crash loses at most the last sample period.
+further line is one sample {"t": seconds, "twist": [6], "buttons": [4]}, with "input_lost": 1 where
+the source had lost its device (its twist is then zero). Lines are flushed as they are written, so
+a crash loses at most the last sample period.
 """
 
 from __future__ import annotations
@@ -57,10 +58,13 @@ def load_operator_log(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 class ReplaySource(OperatorSource):
-    """Plays back an operator log (zero-order hold; zeros after the last sample).
+    """Plays back an operator log (zero-order hold; zeros after the last sample). Each logged line
+    is a fresh sample: once the file ends (or between lines further apart than the silence
+    timeout) the input is lost, as a device's would be.
 
-    Output ports: ``twist`` (6), ``buttons`` (4) — the shared operator contract.
-    State: the base's (the latest sample); the log itself is read once, in the constructor.
+    Output ports: ``twist`` (6), ``buttons`` (4), ``input_lost`` (1) — the operator contract.
+    State: the base's (the latest sample and its time); the log itself is read once, in the
+        constructor.
     """
 
     def __init__(self, path, period: float = 0.01):
@@ -74,15 +78,19 @@ class ReplaySource(OperatorSource):
     def read(self, context, state):
         t = context.get_time()
         i = int(np.searchsorted(self._times, t + 1e-9, side="right")) - 1
-        if i < 0 or t > self._times[-1] + 1e-9:
-            return np.zeros(6), np.zeros(NUM_BUTTONS)
-        return self._twists[i], self._buttons_log[i]
+        if i < 0:
+            return np.zeros(6), np.zeros(NUM_BUTTONS), np.inf  # before the first line
+        age = t - self._times[i]
+        if t > self._times[-1] + 1e-9:
+            return np.zeros(6), np.zeros(NUM_BUTTONS), age
+        return self._twists[i], self._buttons_log[i], age
 
 
 class OperatorRecorder(LeafSystem):
     """Writes the operator contract to an operator log every `period` (a publish event).
 
-    Input ports: ``twist`` (6), ``buttons`` (4).
+    Input ports: ``twist`` (6), ``buttons`` (4); ``input_lost`` (1), optional: when connected,
+        the samples taken while it is 1 say so.
     State: none; the file is its side effect, written in the publish event only.
     """
 
@@ -90,6 +98,7 @@ class OperatorRecorder(LeafSystem):
         super().__init__()
         self.DeclareVectorInputPort("twist", 6)
         self.DeclareVectorInputPort("buttons", NUM_BUTTONS)
+        self.DeclareVectorInputPort("input_lost", 1)
         self._file = open(path, "w", buffering=1)  # line buffered: each sample hits the OS
         header = {"format": FORMAT, "version": 1, "period": period, **(metadata or {})}
         self._file.write(json.dumps(header) + "\n")
@@ -101,6 +110,9 @@ class OperatorRecorder(LeafSystem):
             "twist": [round(v, 6) for v in self.get_input_port(0).Eval(context)],
             "buttons": [int(v) for v in self.get_input_port(1).Eval(context)],
         }
+        lost = self.GetInputPort("input_lost")
+        if lost.HasValue(context) and lost.Eval(context)[0] > 0.5:
+            sample["input_lost"] = 1
         self._file.write(json.dumps(sample) + "\n")
 
     def close(self):

@@ -5,6 +5,13 @@ since the last drain into the next sample (so a tap shorter than a control tick 
 `SpaceMouseSource` system drains that sample in its periodic update. When the device is unplugged
 the sample goes to zero (the robot holds still), the session goes on, and the thread reopens the
 device when it returns.
+
+Each sample carries its age, for the stop on silence (`operators.base`). pyspacemouse returns its
+last state whenever no new HID report came, stamping each report in ``state.t``; a deflected
+SpaceMouse sends reports continuously, one at rest only on a change. So a read is fresh when
+``state.t`` moved on, or when the axes are at rest (nothing to resend; held buttons are not
+repeated either). A driver that keeps returning a deflected report with a stale ``t``, or a read
+that blocks, ages the sample until the source holds still.
 """
 
 from __future__ import annotations
@@ -67,8 +74,10 @@ def sample_from_state(state, button_names) -> tuple[np.ndarray, np.ndarray]:
 class SpaceMouseReader:
     """Background thread that owns the device; `drain()` returns the latest sample."""
 
-    def __init__(self, opener=open_spacemouse, poll_period: float = 0.005, retry_period: float = 1.0):
+    def __init__(self, opener=open_spacemouse, poll_period: float = 0.005, retry_period: float = 1.0,
+                 clock=time.monotonic):
         self._opener = opener
+        self._clock = clock  # of the samples' ages (a test passes its own)
         self._poll_period = poll_period
         self._retry_period = retry_period
         self._lock = threading.Lock()
@@ -76,6 +85,8 @@ class SpaceMouseReader:
         self._buttons_held = np.zeros(NUM_BUTTONS)
         self._buttons_pressed = np.zeros(NUM_BUTTONS)
         self._connected = False
+        self._fresh_at = -np.inf  # clock time of the last fresh read
+        self._report_t = None  # the last report's state.t
         self._stop = threading.Event()
         self._device = None
         self._thread = threading.Thread(target=self._run, name="spacemouse", daemon=True)
@@ -84,6 +95,8 @@ class SpaceMouseReader:
         """Starts the thread; `device` is an already opened device (from `open_spacemouse`)."""
         self._device = device
         self._connected = device is not None
+        if device is not None:
+            self._fresh_at = self._clock()  # it just answered when it was opened
         self._thread.start()
         return self
 
@@ -97,11 +110,13 @@ class SpaceMouseReader:
         with self._lock:
             return self._connected
 
-    def drain(self) -> tuple[np.ndarray, np.ndarray]:
+    def drain(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """(twist, buttons, age): the latest sample, every button pressed since the last drain,
+        and the seconds since the device last gave a fresh read."""
         with self._lock:
             buttons = np.maximum(self._buttons_held, self._buttons_pressed)
             self._buttons_pressed = np.zeros(NUM_BUTTONS)
-            return self._twist.copy(), buttons
+            return self._twist.copy(), buttons, self._clock() - self._fresh_at
 
     def _run(self):
         while not self._stop.is_set():
@@ -117,12 +132,16 @@ class SpaceMouseReader:
                 state = self._device.read()
                 names = [self._device.get_button_name(i) for i in range(len(state.buttons))]
                 twist, buttons = sample_from_state(state, names)
+                report_t = float(state.t)
             except Exception as e:  # unplugged: HID read errors surface as various exceptions
                 log.warning("SpaceMouse lost (%s); holding still until it is back.", e)
                 self._close()
                 self._set_connected(False)
                 continue
             with self._lock:
+                if report_t != self._report_t or not np.any(twist):
+                    self._fresh_at = self._clock()
+                self._report_t = report_t
                 self._twist = twist
                 self._buttons_held = buttons
                 self._buttons_pressed = np.maximum(self._buttons_pressed, buttons)
@@ -148,9 +167,10 @@ class SpaceMouseReader:
 class SpaceMouseSource(OperatorSource):
     """A SpaceMouse as an operator source (HID_Z_UP axes, dead band, clipping, sensitivity).
 
-    Output ports: ``twist`` (6), ``buttons`` (4) — the shared operator contract.
-    State: the base's (the latest sample). The reader is the device, outside the simulator: each
-        update drains it, so every context of a diagram drains the same device; simulate one.
+    Output ports: ``twist`` (6), ``buttons`` (4), ``input_lost`` (1) — the operator contract.
+    State: the base's (the latest sample and its time). The reader is the device, outside the
+        simulator: each update drains it, so every context of a diagram drains the same device;
+        simulate one.
     """
 
     def __init__(
@@ -170,5 +190,11 @@ class SpaceMouseSource(OperatorSource):
         return self._reader
 
     def read(self, context, state):
-        twist, buttons = self._reader.drain()
-        return self._gain * twist, buttons
+        twist, buttons, age = self._reader.drain()
+        return self._gain * twist, buttons, age
+
+    def help_rows(self):
+        return (("push, pull, tilt, twist the cap", "move and turn the gripper"),
+                ("left button (or key 2)", "gripper: open / close"),
+                ("right button (or key 1), hold", "assist: drive to the ghost"),
+                ("key 3 / key 4 (SpaceMouse Pro)", "swap view / home"))
