@@ -44,6 +44,10 @@ class GraspConfig:
     snap_distance: float = field(default=0.05, metadata={"range": "[0, 1] m"})
     # Across the table from the last hit on a block: keep its grasp.
     table_hysteresis: float = field(default=0.03, metadata={"range": "[0, 0.2] m"})
+    # A kept grasp goes when its block has moved: the face it was offered on has turned by more
+    # than this, or the point it was offered at lies farther than `kept_offset` off that face.
+    kept_tilt_deg: float = field(default=2.0, metadata={"range": "[0, 45] deg"})
+    kept_offset: float = field(default=0.002, metadata={"range": "[0, 0.05] m"})
     beta: float = field(default=BETA, metadata={"range": "(0, 1] m"})
     max_ray_distance: float = field(default=1.5, metadata={"range": "(0, 10] m"})
     pattern: PatternConfig = field(default_factory=PatternConfig)
@@ -149,10 +153,11 @@ class GraspPlanner:
             # Measured across the table: the block's top is higher than the table by its height.
             last_hit = previous.diagnostics.hit
             moved = np.linalg.norm((hit.p_WT - last_hit.p_WT)[:2]) if last_hit else np.inf
-            if previous.kind != SuggestionKind.GRASP or moved >= c.table_hysteresis:
+            if (previous.kind != SuggestionKind.GRASP or moved >= c.table_hysteresis
+                    or not self._still_sound(previous, scene, ignore_ids)):
                 return Suggestion(diagnostics=SuggestionDiagnostics(hit=hit))
-            # The same offer, its hit still the block's; but this update checked nothing (a kept
-            # offer's reach checks would otherwise be counted again).
+            # The same offer, its hit still the block's; this update made no reach checks (a kept
+            # offer's would otherwise be counted again), only the collision check of `_still_sound`.
             kept = replace(previous.diagnostics, reach_checks=0, ik_calls=0,
                            compute_ms=(time.perf_counter() - start) * 1000)
             return replace(previous, diagnostics=kept)
@@ -181,6 +186,30 @@ class GraspPlanner:
         return Suggestion(kind=SuggestionKind.GRASP, R_WG=R_WG_best, p_WG=p_WG_best,
                           snapped=snapped is not None and best == 0, target_id=hit.box_id,
                           standoff=c.standoff, q=q, diagnostics=diagnostics)
+
+    def _still_sound(self, previous: Suggestion, scene: Boxes, ignore_ids) -> bool:
+        """Whether a grasp offered in an earlier update still holds in `scene`: its block has not
+        moved (the point it was offered at still lies on the same face, within `kept_offset`, that
+        face turned by under `kept_tilt_deg`) and its hand and approach corridor are still free.
+        The Assistance keeps driving to the suggestion on offer, so a stale one must not stay."""
+        c = self.config
+        hit = previous.diagnostics.hit
+        index = np.flatnonzero(scene.ids == previous.target_id)
+        if len(index) == 0:
+            return False
+        R_WB, p_WB, h = scene.rotations[index[0]], scene.centers[index[0]], scene.half_extents[index[0]]
+        n_B = R_WB.T @ hit.n_W
+        axis = int(np.argmax(np.abs(n_B)))
+        p_B = R_WB.T @ (hit.p_WT - p_WB)
+        in_plane = np.arange(3) != axis
+        on_face = (abs(n_B[axis]) >= np.cos(np.deg2rad(c.kept_tilt_deg))
+                   and abs(np.sign(n_B[axis]) * p_B[axis] - h[axis]) <= c.kept_offset
+                   and np.all(np.abs(p_B[in_plane]) <= h[in_plane] + c.kept_offset))
+        if not on_face:
+            return False
+        self.filter.set_scene(scene)
+        pose = CandidatePoses(previous.R_WG[None], previous.p_WG[None])
+        return not self.filter.collides(pose, self.hand_with_corridor, ignore_ids)[0]
 
     def _snap(self, box: int, scene: Boxes, ignore_ids, reference):
         """The feasible axis-aligned grasp of the hit block nearest `reference`, if within reach."""

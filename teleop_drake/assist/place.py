@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from teleop_drake.assist.candidates import PatternConfig, make_pattern
-from teleop_drake.assist.collision.hand import panda_hand_boxes
+from teleop_drake.assist.collision.hand import SweptBoxes, panda_hand_boxes
 from teleop_drake.assist.collision.types import Boxes, CandidatePoses
 from teleop_drake.assist.grasp import first_reachable, pattern_distances, pose_distances
 from teleop_drake.assist.pointing import cast_ray
@@ -42,10 +42,11 @@ class PlaceConfig:
     clearance: float = field(default=0.002, metadata={"range": "[0, 0.05] m"})
     # Above the placement, along the support normal, where assist starts.
     standoff: float = field(default=0.10, metadata={"range": "(0, 0.5] m"})
-    # Copies of hand + object along the approach, up to the standoff.
-    corridor_samples: int = field(default=4, metadata={"range": "[1, 100]"})
     # How far the object's centre must lie inside the support face.
     support_margin: float = field(default=0.006, metadata={"range": "[0, 0.05] m"})
+    # A face supports placements only when its outward normal lies this near straight up (as the
+    # implicit planner's `support_tilt_deg`): a block placed against a side face falls.
+    support_tilt_deg: float = field(default=10.0, metadata={"range": "[0, 90) deg"})
     snap_distance: float = field(default=0.05, metadata={"range": "[0, 1] m"})
     hand_margin: float = field(default=0.002, metadata={"range": "[0, 0.02] m"})
     beta: float = field(default=BETA, metadata={"range": "(0, 1] m"})
@@ -68,8 +69,10 @@ def facet_frame(held: Held, half_extents: np.ndarray) -> tuple[np.ndarray, np.nd
 
 
 class PlacementPlanner:
-    """`suggest` runs one placement update for a held block. With a `reach` checker, the offered
-    placement's gripper pose and standoff are reachable (see GraspPlanner)."""
+    """`suggest` runs one placement update for a held block: placements on level faces only (the
+    hit face within `support_tilt_deg` of level), their object centred over that face, the hand and
+    the object free along the whole approach. With a `reach` checker, the offered placement's
+    gripper pose and standoff are reachable (see GraspPlanner)."""
 
     def __init__(self, collision_filter, config: PlaceConfig | None = None, reach=None,
                  max_reach_checks: int = 6):
@@ -81,9 +84,11 @@ class PlacementPlanner:
         d = pattern_distances(self.pattern, self.config.beta)
         self.order = np.argsort(d, kind="stable")
 
-    def assembly(self, held: Held, half_extents) -> tuple[Boxes, np.ndarray, np.ndarray]:
-        """The hand and the object as boxes in F, swept back along -z_F (the approach) by sampled
-        copies; and X_FG, the gripper in the facet frame."""
+    def assembly(self, held: Held, half_extents) -> tuple[SweptBoxes, np.ndarray, np.ndarray]:
+        """The hand and the object as boxes in F, swept back along -z_F (the approach) to the
+        standoff, exactly (the hand's boxes lie along G, which is tilted in F as the object sits
+        in the fingers, so stretching them along their own axes would not be the approach); and
+        X_FG, the gripper in the facet frame."""
         # The hand closed on the object: each finger at the object's half width along y_G.
         opening = float((np.abs(held.R_GO) @ half_extents)[1])
         hand = panda_hand_boxes(opening, self.config.hand_margin)
@@ -95,12 +100,7 @@ class PlacementPlanner:
         rotations = np.concatenate([np.einsum("ij,kjl->kil", R_FG, hand.rotations), R_OF.T[None]])
         half = np.vstack([hand.half_extents, half_extents])
         ids = np.append(hand.ids, 3)  # 0-2: palm and fingers, 3: the held object
-        c = self.config
-        step = c.standoff / c.corridor_samples
-        offsets = [np.array([0.0, 0.0, -k * step]) for k in range(c.corridor_samples + 1)]
-        boxes = Boxes(np.concatenate([centers + o for o in offsets]),
-                      np.concatenate([rotations] * len(offsets)),
-                      np.concatenate([half] * len(offsets)), np.concatenate([ids] * len(offsets)))
+        boxes = SweptBoxes(centers, rotations, half, ids, sweep=np.array([0.0, 0.0, -self.config.standoff]))
         return boxes, R_FG, p_FG
 
     def suggest(self, held: Held, R_WG, p_WG, scene: Boxes, q_seed=None) -> Suggestion:
@@ -112,6 +112,9 @@ class PlacementPlanner:
         hit = cast_ray(p_WG, R_WG[:, 2], scene, ignore, c.max_ray_distance)
         if hit is None:
             return NO_SUGGESTION
+        if hit.n_W[2] < np.cos(np.deg2rad(c.support_tilt_deg)):
+            # A side face (or an underside) holds nothing up: no placement against it.
+            return Suggestion(diagnostics=SuggestionDiagnostics(hit=hit))
         boxes, R_FG, p_FG = self.assembly(held, half)
         # The anchor: facet on the target point, facet normal against the surface normal, the yaw
         # about it nearest the object's current orientation, `clearance` above the surface.
@@ -153,7 +156,9 @@ class PlacementPlanner:
 
     def _supported(self, R_WF, p_WF, R_OF, p_OF, support: int, scene: Boxes) -> np.ndarray:
         """Whether each candidate's object centre lies over the support face (by the margin), so a
-        block placed on the edge of a tower is not offered. The table supports everywhere on it."""
+        block placed on the edge of a tower is not offered. The table supports everywhere on it.
+        The support face is the hit one, which `suggest` has found level: the box axis along its
+        normal is the one nearest z_F."""
         R_FC = self.pattern.rotations[self.pattern.rotation_index]  # (n, 3, 3)
         p_FO = -R_OF.T @ p_OF  # the object's centre in F
         centres = p_WF + (self.pattern.positions + R_FC @ p_FO) @ R_WF.T

@@ -3,6 +3,8 @@ same collision-mesh fits that the simulation uses (`teleop_drake.robot.geometry`
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from teleop_drake.assist.collision.types import Boxes
@@ -32,3 +34,24 @@ def swept_back(hand: Boxes, standoff: float) -> Boxes:
     centers = hand.centers - [0.0, 0.0, standoff / 2]
     half = hand.half_extents + [0.0, 0.0, standoff / 2]
     return Boxes(centers, hand.rotations, half, hand.ids)
+
+
+@dataclass(frozen=True)
+class SweptBoxes(Boxes):
+    """Boxes swept along `sweep` (3,), a translation in their parent frame: they stand for every
+    translation of themselves by s sweep, s in [0, 1], the volume a straight move passes through.
+    Unlike `swept_back`, exact along any direction, not only along the boxes' axes (the filters test
+    the swept polytope itself; see collision/reference.py)."""
+
+    sweep: np.ndarray = None
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.sweep is None or np.shape(self.sweep) != (3,):
+            raise ValueError(f"SweptBoxes needs a sweep of shape (3,), got {self.sweep!r}: pass the "
+                             "translation the boxes move along, in their parent frame")
+
+
+def sweep_of(boxes: Boxes) -> np.ndarray | None:
+    """The sweep of `boxes` if they are SweptBoxes, else None (boxes that stay put)."""
+    return boxes.sweep if isinstance(boxes, SweptBoxes) else None

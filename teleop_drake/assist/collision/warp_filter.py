@@ -7,6 +7,10 @@ so a candidate reported free is free for the exact boxes, and a candidate report
 colliding or less than sqrt(3) x tolerance (a grown corner) from touching. Near-parallel edge pairs
 (sin < 1e-6) skip their cross-product axis: that can only add collisions, within ~1e-6 x box size.
 
+A `SweptBoxes` hand is swept (hand.py): each hand box then stands for the volume it passes through
+on the straight move, the exact swept box of `reference.py` (6 more axes, each box's projection
+widened by the move's); with no sweep those axes vanish (zero cross products) and are skipped.
+
 Warp's CPU backend runs a launch on one thread, so the design keeps per-candidate work minimal:
 - broad phase on the host (CPU backend only): only scene boxes whose bounding sphere meets a
   sphere holding the hand at every candidate (one per hand box around the anchor for a pattern,
@@ -43,11 +47,12 @@ import numpy as np
 import warp as wp
 
 from teleop_drake.assist.candidates import CandidatePattern
+from teleop_drake.assist.collision.hand import sweep_of
 from teleop_drake.assist.collision.types import Boxes, CandidatePoses
 
 TOLERANCE = 1e-5
 PARALLEL_SIN2 = wp.constant(1e-12)  # |a x b|^2 below this: parallel edges (float32 noise is ~1e-14)
-NUM_AXES = wp.constant(15)
+NUM_AXES = wp.constant(21)  # 15 box-box axes, 6 more for a swept hand box (zero when not swept)
 CAST_CHUNK = 1 << 17  # poses per chunk of the threaded float64 -> float32 cast
 GRAPH_MAX_N = 1 << 14  # `collides` on CUDA replays a graph up to this many poses (see above)
 
@@ -76,33 +81,46 @@ def pack_boxes(centers, rotations, half_extents) -> np.ndarray:
 
 
 @wp.func
-def sat_axis(j: int, At: wp.mat33, Bt: wp.mat33) -> wp.vec3:
-    """Axis j of the 15 SAT axes; At and Bt hold the two boxes' axes as rows."""
+def sat_axis(j: int, At: wp.mat33, Bt: wp.mat33, w: wp.vec3) -> wp.vec3:
+    """Axis j of the 21 SAT axes; At and Bt hold the two boxes' axes as rows, w is box A's half
+    sweep (zero: not swept, and axes 15-20 vanish)."""
     if j < 3:
         return At[j]
     if j < 6:
         return Bt[j - 3]
-    return wp.cross(At[(j - 6) // 3], Bt[(j - 6) % 3])
+    if j < 15:
+        return wp.cross(At[(j - 6) // 3], Bt[(j - 6) % 3])
+    if j < 18:
+        return wp.cross(At[j - 15], w)
+    return wp.cross(w, Bt[j - 18])
 
 
 @wp.func
-def axis_is_valid(j: int, L: wp.vec3) -> bool:
-    return j < 6 or wp.dot(L, L) >= PARALLEL_SIN2
+def axis_is_valid(j: int, L: wp.vec3, w: wp.vec3) -> bool:
+    """Face axes always; an edge pair's cross product unless the edges are parallel (for the
+    sweep's, relative to |w|)."""
+    if j < 6:
+        return True
+    if j < 15:
+        return wp.dot(L, L) >= PARALLEL_SIN2
+    return wp.dot(L, L) >= PARALLEL_SIN2 * wp.dot(w, w) and wp.dot(w, w) > 0.0
 
 
 @wp.func
-def projected_radius(L: wp.vec3, At: wp.mat33, ea: wp.vec3, Bt: wp.mat33, eb: wp.vec3) -> float:
-    """Sum of both boxes' projected half lengths on L (any length: the test is homogeneous in L)."""
-    return wp.dot(ea, wp.abs(At * L)) + wp.dot(eb, wp.abs(Bt * L))
+def projected_radius(L: wp.vec3, At: wp.mat33, ea: wp.vec3, w: wp.vec3, Bt: wp.mat33, eb: wp.vec3) -> float:
+    """Sum of both boxes' projected half lengths on L (any length: the test is homogeneous in L),
+    box A's widened by its half sweep w."""
+    return wp.dot(ea, wp.abs(At * L)) + wp.abs(wp.dot(w, L)) + wp.dot(eb, wp.abs(Bt * L))
 
 
 @wp.func
-def boxes_overlap(At: wp.mat33, ea: wp.vec3, Bt: wp.mat33, eb: wp.vec3, t: wp.vec3) -> bool:
-    """Closed-box SAT; t = centre of B minus centre of A."""
+def boxes_overlap(At: wp.mat33, ea: wp.vec3, w: wp.vec3, Bt: wp.mat33, eb: wp.vec3, t: wp.vec3) -> bool:
+    """Closed-box SAT of box A swept by +-w (zero: not swept) and box B; t = centre of B minus the
+    centre of A's move."""
     for j in range(NUM_AXES):
-        L = sat_axis(j, At, Bt)
-        if axis_is_valid(j, L):
-            if wp.abs(wp.dot(L, t)) > projected_radius(L, At, ea, Bt, eb):
+        L = sat_axis(j, At, Bt, w)
+        if axis_is_valid(j, L, w):
+            if wp.abs(wp.dot(L, t)) > projected_radius(L, At, ea, w, Bt, eb):
                 return False
     return True
 
@@ -114,6 +132,7 @@ def _collide_candidates(
     hand: wp.array(dtype=Box),
     n_hand: int,
     hand_sphere: wp.array(dtype=wp.vec4),  # [(centre in G, radius)] holding every hand box
+    hand_sweep: wp.array(dtype=wp.vec3),  # [half the hand's sweep, in G]
     scene: wp.array(dtype=Box),
     n_near: int,
     out: wp.array(dtype=wp.uint8),
@@ -121,6 +140,7 @@ def _collide_candidates(
     i = wp.tid()
     R = R_WC[i]
     p = p_WC[i]
+    w = R * hand_sweep[0]
     sphere = hand_sphere[0]
     c0 = p + R * wp.vec3(sphere[0], sphere[1], sphere[2])
     for q in range(n_near):
@@ -131,7 +151,7 @@ def _collide_candidates(
                 hb = hand[h]
                 t = sb.c - (p + R * hb.c)
                 if wp.dot(t, t) <= (hb.r + sb.r) * (hb.r + sb.r):  # spheres touch: exact test
-                    if boxes_overlap(hb.Rt * wp.transpose(R), hb.e, sb.Rt, sb.e, t):
+                    if boxes_overlap(hb.Rt * wp.transpose(R), hb.e, w, sb.Rt, sb.e, t):
                         out[i] = wp.uint8(1)
                         return
     out[i] = wp.uint8(0)
@@ -146,6 +166,7 @@ def _prepare_pattern(
     group_half: wp.array(dtype=wp.vec3),
     hand: wp.array(dtype=Box),
     n_hand: int,
+    hand_sweep: wp.array(dtype=wp.vec3),
     scene: wp.array(dtype=Box),
     n_near: int,
     counts: wp.array(dtype=wp.int32),
@@ -174,12 +195,13 @@ def _prepare_pattern(
     if wp.dot(tc, tc) > reach * reach:
         return
     At = hb.Rt * wp.transpose(R_WC)
+    w = R_WC * hand_sweep[0]
     R_AW = wp.transpose(R_WA)
     count = wp.int32(0)  # a dynamic loop variable (wp.int32: not a literal that ruff folds)
     for j in range(NUM_AXES):
-        L = sat_axis(j, At, sb.Rt)
-        if axis_is_valid(j, L):
-            r = projected_radius(L, At, hb.e, sb.Rt, sb.e)
+        L = sat_axis(j, At, sb.Rt, w)
+        if axis_is_valid(j, L, w):
+            r = projected_radius(L, At, hb.e, w, sb.Rt, sb.e)
             u = R_AW * L
             o = wp.dot(L, t0)
             # Over the group's box, o - u.p spans [vc - ve, vc + ve].
@@ -232,7 +254,8 @@ class _Inputs:
     shrink; growing replaces the buffers, so callers take `arrays` after `reserve`."""
 
     LAYOUT = (
-        ("anchor_R", wp.mat33), ("anchor_p", wp.vec3), ("hand_sphere", wp.vec4), ("hand", Box),
+        ("anchor_R", wp.mat33), ("anchor_p", wp.vec3), ("hand_sphere", wp.vec4), ("hand_sweep", wp.vec3),
+        ("hand", Box),
         ("live_count", wp.int32), ("scene", Box), ("p", wp.vec3), ("R", wp.mat33),
     )  # fmt: skip
     ALIGN = 256
@@ -308,15 +331,18 @@ class _Staged:
 
 class _Hand:
     """A hand's boxes prepared once (they rarely change between calls): packed rows with the
-    grown half extents, the reach of `collides`' union sphere, and the sphere around all boxes."""
+    grown half extents, centred on the middle of the sweep, their spheres holding the swept boxes,
+    the reach of `collides`' union sphere, and the sphere around all boxes."""
 
-    def __init__(self, hand: Boxes, tolerance: float):
-        self.key = _hand_key(hand)
+    def __init__(self, hand: Boxes, tolerance: float, sweep_C: np.ndarray):
+        self.key = _hand_key(hand, sweep_C)
         half = np.asarray(hand.half_extents, dtype=float) + tolerance
-        centers = np.asarray(hand.centers, dtype=float)
+        self.sweep_half = 0.5 * sweep_C
+        centers = np.asarray(hand.centers, dtype=float) + self.sweep_half
         self.packed = pack_boxes(centers, hand.rotations, half)
-        self.half = half
-        radius = np.linalg.norm(half, axis=1)
+        radius = np.linalg.norm(half, axis=1) + np.linalg.norm(self.sweep_half)
+        self.packed[:, 15] = radius
+        self.centers, self.radius = centers, radius
         self.reach = float(np.max(np.linalg.norm(centers, axis=1) + radius))
         c0 = 0.5 * (centers.min(axis=0) + centers.max(axis=0))
         r0 = np.max(np.linalg.norm(centers - c0, axis=1) + radius) * (1 + 1e-6)  # float32 slack
@@ -329,8 +355,8 @@ def _values_key(*arrays) -> tuple:
     return tuple(np.asarray(a).tobytes() for a in arrays)
 
 
-def _hand_key(hand: Boxes) -> tuple:
-    return _values_key(hand.centers, hand.rotations, hand.half_extents)
+def _hand_key(hand: Boxes, sweep_C: np.ndarray) -> tuple:
+    return _values_key(hand.centers, hand.rotations, hand.half_extents, sweep_C)
 
 
 class WarpCollisionFilter:
@@ -396,8 +422,10 @@ class WarpCollisionFilter:
         return np.flatnonzero(keep)
 
     def _prepared(self, hand: Boxes) -> _Hand:
-        if self._hand is None or _hand_key(hand) != self._hand.key:
-            self._hand = _Hand(hand, self.tolerance)
+        sweep = sweep_of(hand)
+        sweep_C = np.zeros(3) if sweep is None else np.asarray(sweep, dtype=float)
+        if self._hand is None or _hand_key(hand, sweep_C) != self._hand.key:
+            self._hand = _Hand(hand, self.tolerance, sweep_C)
         return self._hand
 
     def _fill_common(self, hand: _Hand, near: np.ndarray) -> None:
@@ -405,6 +433,7 @@ class WarpCollisionFilter:
         views = self._inputs.views
         views["hand"][: len(hand.packed)] = hand.packed
         views["hand_sphere"][0] = hand.sphere
+        views["hand_sweep"][0] = hand.sweep_half
         views["scene"][: len(near)] = self._scene_packed[near]
 
     def _launch(self, kernel, dim: int, inputs: list) -> None:
@@ -459,8 +488,9 @@ class WarpCollisionFilter:
     def collides(self, candidates: CandidatePoses, hand: Boxes, ignore_ids=(),
                  return_near_count: bool = False):
         """(n,) bool, True where the hand (boxes in the gripper frame G) at X_WC hits a scene box
-        whose id is not in `ignore_ids`. Works for any candidate poses. With `return_near_count`:
-        (that, the number of scene boxes the broad phase kept)."""
+        whose id is not in `ignore_ids`. Works for any candidate poses. A `SweptBoxes` hand is
+        checked over its whole sweep. With `return_near_count`: (that, the number of scene boxes
+        the broad phase kept)."""
         colliding, near_count = self._collides(candidates, hand, ignore_ids)
         return (colliding, near_count) if return_near_count else colliding
 
@@ -498,7 +528,7 @@ class WarpCollisionFilter:
             self._launch(
                 _collide_candidates, padded,
                 [arrays["R"], arrays["p"], arrays["hand"], len(hand), arrays["hand_sphere"],
-                 arrays["scene"], len(near), out],
+                 arrays["hand_sweep"], arrays["scene"], len(near), out],
             )  # fmt: skip
             self._out.enqueue_download(padded)
 
@@ -564,14 +594,14 @@ class WarpCollisionFilter:
         self._pattern = pattern
         self._pattern_version += 1
 
-    def _pattern_spheres(self, hand: _Hand, pattern: CandidatePattern, hand_boxes: Boxes):
-        """A sphere per hand box holding that box for all candidates: its centres R_AC c_h over the
-        pattern's rotations, moved by at most the largest |p_AC|. Cached with the hand."""
+    def _pattern_spheres(self, hand: _Hand, pattern: CandidatePattern):
+        """A sphere per hand box holding that (swept) box for all candidates: its centres R_AC c_h
+        over the pattern's rotations, moved by at most the largest |p_AC|. Cached with the hand."""
         if hand.pattern is None or hand.pattern[0] is not pattern:
-            c_A = np.einsum("kij,hj->hki", pattern.rotations, hand_boxes.centers)  # (H, K, 3)
+            c_A = np.einsum("kij,hj->hki", pattern.rotations, hand.centers)  # (H, K, 3)
             mid = 0.5 * (c_A.min(axis=1) + c_A.max(axis=1))
             spread = np.linalg.norm(c_A - mid[:, None], axis=-1).max(axis=1)
-            reach = np.linalg.norm(hand.half, axis=1) + spread + self._pattern_reach
+            reach = hand.radius + spread + self._pattern_reach
             hand.pattern = (pattern, mid, reach)
         return hand.pattern[1:]
 
@@ -595,7 +625,7 @@ class WarpCollisionFilter:
         prepared = self._prepared(hand)
         R_WA, p_WA = np.asarray(R_WA, dtype=float), np.asarray(p_WA, dtype=float)
         if self._host_broad_phase:
-            mid, reach = self._pattern_spheres(prepared, pattern, hand)
+            mid, reach = self._pattern_spheres(prepared, pattern)
             near = self._near(p_WA + mid @ R_WA.T, reach, ignore_ids)
         else:
             near = self._near(None, None, ignore_ids)
@@ -612,7 +642,7 @@ class WarpCollisionFilter:
         slots_per_rotation = len(hand) * len(near)
         slots = k * slots_per_rotation
         counts = self._scratch_array("counts", wp.int32, slots)
-        axes = self._scratch_array("axes", wp.vec4, slots * 15)
+        axes = self._scratch_array("axes", wp.vec4, slots * NUM_AXES)
         live_slots = self._scratch_array("live_slots", wp.int32, slots)
         out = self._out.reserve(n)
         arrays = inputs.arrays
@@ -622,7 +652,8 @@ class WarpCollisionFilter:
             self._launch(
                 _prepare_pattern, slots,
                 [arrays["anchor_R"], arrays["anchor_p"], R_AC, group_center, group_half, arrays["hand"],
-                 len(hand), arrays["scene"], len(near), counts, axes, arrays["live_count"], live_slots],
+                 len(hand), arrays["hand_sweep"], arrays["scene"], len(near), counts, axes,
+                 arrays["live_count"], live_slots],
             )  # fmt: skip
             self._launch(
                 _collide_pattern, n,
