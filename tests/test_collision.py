@@ -1,6 +1,7 @@
 """Collision filter of grasp candidates: the numpy reference against Drake's geometry queries, and the
 Warp filter (cpu; cuda when present) against the reference on random and adversarial poses."""
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +11,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from teleop_drake.assist.candidates import CandidatePattern, PatternConfig, apply_pattern, make_pattern
-from teleop_drake.assist.collision.hand import panda_hand_boxes, swept_back
+from teleop_drake.assist.collision.hand import SweptBoxes, panda_hand_boxes, swept_back
 from teleop_drake.assist.collision.reference import (
     candidates_collide_reference,
     obb_overlap,
@@ -46,7 +47,7 @@ def rot_axis(axis, angle):
 
 
 def grown(boxes: Boxes, d: float) -> Boxes:
-    return Boxes(boxes.centers, boxes.rotations, boxes.half_extents + d, boxes.ids)
+    return replace(boxes, half_extents=boxes.half_extents + d)  # a SweptBoxes keeps its sweep
 
 
 def boxes(centers, rots, halves, ids=None) -> Boxes:
@@ -219,6 +220,49 @@ def test_reference_touching_counts():
         assert obb_overlap(np.zeros(3), R, h, c, R, h) == expected
 
 
+def swept_gap_lp(c1, R1, h1, w, c2, R2, h2) -> float:
+    """The least L-infinity distance between box 2 and box 1 swept by s w, s in [-1, 1], from a
+    linear program in Drake's MathematicalProgram (an independent route: no separating axes): 0
+    where they meet."""
+    from pydrake.solvers import MathematicalProgram, Solve
+
+    prog = MathematicalProgram()
+    a, b = prog.NewContinuousVariables(3, "a"), prog.NewContinuousVariables(3, "b")
+    s, e = prog.NewContinuousVariables(1, "s"), prog.NewContinuousVariables(1, "e")
+    prog.AddBoundingBoxConstraint(-h1, h1, a)
+    prog.AddBoundingBoxConstraint(-h2, h2, b)
+    prog.AddBoundingBoxConstraint(-1.0, 1.0, s)
+    prog.AddBoundingBoxConstraint(0.0, np.inf, e)
+    # The points c1 + R1 a + s w and c2 + R2 b, each coordinate within e of the other.
+    A = np.hstack([R1, -R2, np.asarray(w)[:, None]])
+    x = np.concatenate([a, b, s])
+    ones = np.ones((3, 1))
+    prog.AddLinearConstraint(np.hstack([A, -ones]), np.full(3, -np.inf), c2 - c1, np.concatenate([x, e]))
+    prog.AddLinearConstraint(np.hstack([A, ones]), c2 - c1, np.full(3, np.inf), np.concatenate([x, e]))
+    prog.AddLinearCost([1.0], 0.0, e)
+    result = Solve(prog)
+    assert result.is_success()
+    return float(result.GetSolution(e)[0])
+
+
+@settings(max_examples=200, deadline=None)
+@given(quaternion, half_extents, quaternion, half_extents, quaternion, st.floats(0.0, 0.15),
+       quaternion, st.floats(0.2, 1.2))
+def test_swept_reference_agrees_with_a_linear_program(q1, h1, q2, h2, q_sweep, sweep, direction, fraction):
+    """A box swept along any direction against a box: the reference's 21 axes against the linear
+    program's answer, wherever that is clearly overlapping or clearly apart."""
+    pytest.importorskip("pydrake")
+    from teleop_drake.assist.collision.reference import _obb_overlap
+
+    h1, h2 = np.array(h1), np.array(h2)
+    w = to_rotation(q_sweep)[:, 0] * sweep
+    c2 = to_rotation(direction)[:, 0] * fraction * (np.linalg.norm(h1) + np.linalg.norm(h2) + sweep)
+    R1, R2 = to_rotation(q1), to_rotation(q2)
+    gap = swept_gap_lp(np.zeros(3), R1, h1, w, c2, R2, h2)
+    assume(gap < 1e-9 or gap > 1e-6)  # the LP is good to ~1e-9
+    assert bool(_obb_overlap(np.zeros(3), R1, h1, c2, R2, h2, w1=w)) == (gap < 1e-9)
+
+
 # --- (b) the Warp filter against the reference ----------------------------------------------------
 
 
@@ -232,6 +276,37 @@ def test_random_poses(cpu_filter):
     for hand in (HAND, panda_hand_boxes(0.01, margin=0.002), CORRIDOR):
         lo, _ = check_filter(cpu_filter.collides(candidates, hand), candidates, hand, scene)
         assert 0.1 < lo.mean() < 0.9  # both outcomes well represented
+
+
+def test_swept_hand_random_poses(cpu_filter):
+    """A hand swept along random directions (and along -z, where stretching the boxes, CORRIDOR,
+    is the same volume): `collides` and `collides_pattern` against the reference, and the swept
+    hand collides wherever the hand does at either end of its move."""
+    rng = np.random.default_rng(11)
+    m = 12
+    scene = boxes(rng.uniform(-0.15, 0.15, (m, 3)), rotations(rng, m), rng.uniform(0.005, 0.05, (m, 3)))
+    n = 3000
+    candidates = CandidatePoses(rotations(rng, n), rng.uniform(-0.25, 0.25, (n, 3)))
+    pattern = make_pattern(PatternConfig(yaw_count=5, depths=[0.0, 0.01]))
+    anchors = list(zip(rotations(rng, 3), [[0.2, 0.0, 0.0], [0.0, -0.2, 0.05], [-0.15, 0.15, -0.17]]))
+    cpu_filter.set_scene(scene)
+    pattern_results = []
+    for sweep in [*(rng.normal(size=(3, 3)) * 0.06), [0.0, 0.0, -0.15]]:
+        hand = SweptBoxes(HAND.centers, HAND.rotations, HAND.half_extents, HAND.ids, sweep=np.array(sweep))
+        colliding = cpu_filter.collides(candidates, hand)
+        lo, hi = check_filter(colliding, candidates, hand, scene)
+        assert 0.1 < lo.mean() < 0.9
+        moved = candidates.positions + candidates.rotations @ hand.sweep
+        far_end = CandidatePoses(candidates.rotations, moved)
+        for ends in (candidates, far_end):
+            assert not np.any(candidates_collide_reference(ends, HAND, scene) & ~colliding)
+        for R_WA, p_WA in anchors:
+            on_pattern = CandidatePoses(*apply_pattern(R_WA, np.array(p_WA), pattern))
+            fast = cpu_filter.collides_pattern(R_WA, np.array(p_WA), pattern, hand)
+            pattern_results.append(check_filter(fast, on_pattern, hand, scene)[0])
+    assert 0.1 < np.concatenate(pattern_results).mean() < 0.9
+    along_z = candidates_collide_reference(candidates, hand, scene)
+    np.testing.assert_array_equal(along_z, candidates_collide_reference(candidates, CORRIDOR, scene))
 
 
 def crossing_edges(a, k, sj, sl, s, length, phi, gap):
