@@ -183,6 +183,7 @@ def build_teleop(
         builder.Connect(upstream, port)
     builder.Connect(integrator.GetOutputPort("X_WG_goal"), pose_filter.GetInputPort("X_in"))
     builder.Connect(pose_filter.GetOutputPort("X_out"), diff_ik.GetInputPort("X_AE_desired"))
+    builder.Connect(S.GetOutputPort("arm_position_measured"), diff_ik.GetInputPort("q_measured"))
     builder.Connect(diff_ik.GetOutputPort("joint_positions"), S.GetInputPort("arm_position"))
     builder.Connect(gripper.GetOutputPort("finger_desired_state"),
                     S.GetInputPort("finger_desired_state"))

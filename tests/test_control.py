@@ -143,6 +143,11 @@ def test_filter_step_response_is_monotone_and_settles():
         np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-9)
 
 
+def measure_the_command(builder, ik):
+    """With no arm to measure, the IK's joints are measured as commanded (a perfect controller)."""
+    builder.Connect(ik.GetOutputPort("joint_positions"), ik.GetInputPort("q_measured"))
+
+
 def test_diff_ik_tracks_a_pose_goal():
     arm = make_arm_plant()
     q0 = np.array([0.0, -0.35, 0.0, -2.3, 0.0, 1.95, 0.785])
@@ -159,6 +164,7 @@ def test_diff_ik_tracks_a_pose_goal():
     builder.Connect(source.get_output_port(), ik.GetInputPort("X_AE_desired"))
     nominal = builder.AddSystem(ConstantVectorSource(q0))
     builder.Connect(nominal.get_output_port(), ik.GetInputPort("q_nominal"))
+    measure_the_command(builder, ik)
     simulator = Simulator(builder.Build())
     ik.SetPositions(ik.GetMyMutableContextFromRoot(simulator.get_context()), q0)
     simulator.AdvanceTo(3.0)
@@ -188,6 +194,7 @@ def test_diff_ik_null_space_follows_the_nominal_posture_port():
         nominal = builder.AddSystem(ConstantVectorSource(q_nominal))
         builder.Connect(goal.get_output_port(), ik.GetInputPort("X_AE_desired"))
         builder.Connect(nominal.get_output_port(), ik.GetInputPort("q_nominal"))
+        measure_the_command(builder, ik)
         simulator = Simulator(builder.Build())
         simulator.AdvanceTo(4.0)
         q = ik.GetOutputPort("joint_positions").Eval(ik.GetMyContextFromRoot(simulator.get_context()))
@@ -374,6 +381,7 @@ def _diff_ik_case():
     ik = builder.AddSystem(PostureDiffIK(arm, PERIOD, Q_HOME))
     builder.ExportInput(ik.GetInputPort("X_AE_desired"), "X_AE_desired")
     builder.ExportInput(ik.GetInputPort("q_nominal"), "q_nominal")
+    measure_the_command(builder, ik)
     diagram = builder.Build()
 
     def prepare(diagram, root):

@@ -1,5 +1,11 @@
-"""Differential IK for the Panda arm: a kinematic model of the 7 arm joints, and Drake's
-differential IK integrated open loop with the arm's limits and a nominal posture from a port."""
+"""Differential IK for the Panda arm, as a teleoperation servo (MoveIt Servo is the model): Drake's
+differential IK integrated open loop, with a nominal posture from a port, joint-velocity bounds that
+keep a margin from the joint limits, slowing near singularities, and a damped least-squares step
+when Drake's solver cannot follow the commanded motion, so the arm is never trapped.
+
+The algorithms are plain functions, tested alone: `joint_velocity_bounds`, `singularity_scale`,
+`bounded_damped_least_squares` and `next_episode` (the rate-limited
+status report)."""
 
 from __future__ import annotations
 
@@ -14,50 +20,182 @@ from pydrake.multibody.inverse_kinematics import (
     DoDifferentialInverseKinematics,
 )
 from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from teleop_drake.robot.model import GRIPPER_FRAME
+from teleop_drake.se3 import rotation_log
 
-SOLUTION_FOUND = int(DifferentialInverseKinematicsStatus.kSolutionFound)
+SOLUTION_FOUND = DifferentialInverseKinematicsStatus.kSolutionFound
+
+# Joint limits (MoveIt Servo's "joint_limit_margins"): the command and the measured joints keep this
+# far (rad) from every limit. The bound on a joint's velocity toward a limit falls linearly to zero
+# over the last JOINT_LIMIT_RAMP before the margin, so the command decelerates (with a time constant
+# of ramp / v_max, about 0.15 s) instead of stopping dead, and the PD controller's overshoot stays
+# inside the 0.1 rad (measured on the plant: < 0.005 rad).
+JOINT_LIMIT_MARGIN = 0.1
+JOINT_LIMIT_RAMP = 0.25
+
+# Singularities, by the smallest singular value of the gripper's 6 x 7 spatial Jacobian J(q) (rad/s
+# and m/s per rad/s; 0.22 at the home posture, 0.14 with the arm half stretched, 0 at full
+# extension, where the elbow of the Panda is straight at q4 = -0.47 rad). Below SINGULAR_SLOW a
+# step that leads toward the singularity is slowed, linearly down to none at SINGULAR_STOP, which is
+# far enough from 0 that J still moves the gripper back at a usable speed (as Servo's
+# lower/hard_stop_singularity_threshold, on sigma_min rather than the condition number, whose
+# largest singular value says nothing about the nearness of a singularity).
+SINGULAR_SLOW = 0.08
+SINGULAR_STOP = 0.04
+
+# Damping (rad/s per m/s) of the least-squares fallback: motion along a direction whose singular value is
+# below it is damped rather than amplified.
+DLS_DAMPING = 0.02
+
+# Status report episodes: an episode (the IK slowed or held back the commanded motion) ends after it
+# has been quiet this long, so a status that flickers at a boundary makes one episode, and no
+# two lines are logged within this time.
+REPORT_INTERVAL = 1.0
+
+# Episode flags: what held the commanded motion back.
+FALLBACK, SINGULAR, AT_LIMIT = 1, 2, 4
+_FLAG_NAMES = ((FALLBACK, "Drake's IK could not follow, damped least squares used"),
+               (SINGULAR, "slowed near a singularity"), (AT_LIMIT, "a joint at its limit margin"))
 
 
-def diff_ik_parameters(arm_plant: MultibodyPlant, period: float, q_nominal,
-                       joint_centering_gain: float = 1.0,
-                       velocity_scale: float = 0.8) -> DifferentialInverseKinematicsParameters:
-    """Differential IK parameters for the Panda arm.
+def joint_velocity_bounds(q_commanded, q_measured, lower, upper, v_max, period,
+                          margin=JOINT_LIMIT_MARGIN, ramp=JOINT_LIMIT_RAMP):
+    """(v_lower, v_upper): bounds on each joint's velocity that shrink to zero at `margin` inside
+    its limits [lower, upper].
 
-    Joint positions are kept inside the model's limits (shrunk by 2 degrees so the PD controllers
-    never press on a hard stop), velocities within `velocity_scale` of the Panda's, and the null space
-    is pulled toward `q_nominal` with `joint_centering_gain`.
-    """
+    The room left toward each limit is measured from whichever of the command and the measured
+    joint is nearer that limit (the PD controller lags a command going toward a limit and overshoots
+    one that stopped). Toward a limit the speed is at most v_max, at most room / ramp * v_max (a
+    linear ramp to zero over the last `ramp` before the margin) and at most room / period (one step
+    never crosses the margin); with no room left it is zero. Away from a limit the bound is always
+    at least zero, so motion away from a limit is always allowed."""
+    q_c, q_m = np.asarray(q_commanded, float), np.asarray(q_measured, float)
+    room_up = (np.asarray(upper) - margin) - np.maximum(q_c, q_m)
+    room_down = np.minimum(q_c, q_m) - (np.asarray(lower) + margin)
+
+    def toward(room):
+        return np.clip(np.minimum(v_max * room / ramp, room / period), 0.0, v_max)
+
+    return -toward(room_down), toward(room_up)
+
+
+def singularity_scale(sigma: float, sigma_ahead: float, slow: float = SINGULAR_SLOW,
+                      stop: float = SINGULAR_STOP) -> float:
+    """The factor on a joint step near a singularity, from the smallest singular value of J now
+    (`sigma`) and one step ahead along the unscaled step (`sigma_ahead`), as MoveIt Servo scales.
+
+    A step that does not lower sigma_min (away from the singularity, or along it) is never scaled:
+    1. One that lowers it is scaled by 1 above `slow`, falling linearly to 0 at `stop` and below,
+    and at most so far that sigma_min, linearly extrapolated, does not pass below `stop` in this
+    step."""
+    if sigma_ahead >= sigma:
+        return 1.0
+    scale = float(np.clip((sigma - stop) / (slow - stop), 0.0, 1.0))
+    return min(scale, max(sigma - stop, 0.0) / (sigma - sigma_ahead))
+
+
+def bounded_damped_least_squares(J, V, v_lower, v_upper, v_max, damping: float = DLS_DAMPING):
+    """Joint velocities that realise as much of the twist `V` as `J` and the bounds allow.
+
+    The damped least-squares solution dq = J^T (J J^T + damping^2 I)^-1 V, first scaled (direction
+    kept) so that no joint exceeds `v_max`; then each joint outside [v_lower, v_upper] is held at its
+    bound and the rest of the twist is solved again with the other joints, until none is outside
+    (the achievable part of the twist: a joint at a limit margin does what it may, the others make up
+    what they can)."""
+    J, V = np.asarray(J, float), np.asarray(V, float)
+
+    def dls(J_free, V_free):
+        return J_free.T @ np.linalg.solve(J_free @ J_free.T + damping**2 * np.eye(len(V_free)), V_free)
+
+    dq = dls(J, V)
+    peak = np.max(np.abs(dq) / v_max)
+    if peak > 1.0:
+        V, dq = V / peak, dq / peak
+    free = np.ones(len(dq), dtype=bool)
+    while True:
+        outside = free & ((dq < v_lower) | (dq > v_upper))
+        if not outside.any():
+            return dq
+        dq[outside] = np.clip(dq[outside], v_lower[outside], v_upper[outside])
+        free &= ~outside
+        if not free.any():
+            return dq
+        dq[free] = dls(J[:, free], V - J[:, ~free] @ dq[~free])
+
+
+def next_episode(episode, t: float, flags: int, interval: float = REPORT_INTERVAL):
+    """One step of the rate-limited status report: (the next episode state, a message or None).
+
+    `episode` is [in_episode (0/1), t_start, t_last_flagged, t_last_logged, start_logged (0/1),
+    flags seen]; `flags` (FALLBACK | SINGULAR | AT_LIMIT) says what held the motion back now (0:
+    nothing). An episode starts at the first flagged step and ends once `interval` has passed with
+    none; its start and its end (with its duration and what held it back) are logged, never two
+    lines within `interval` (a start that comes too soon after the last line is logged late, with
+    its start time)."""
+    active, t_start, t_flagged, t_logged, start_logged, seen = episode
+    message = None
+    if flags:
+        if not active:
+            active, t_start, start_logged, seen = 1.0, t, 0.0, 0.0
+        t_flagged, seen = t, float(int(seen) | flags)
+        if not start_logged and t - t_logged >= interval:
+            message = f"differential IK held the commanded motion back from t={t_start:.2f} s: " \
+                      f"{describe(int(seen))}"
+            t_logged, start_logged = t, 1.0
+    elif active and t - t_flagged >= interval and t - t_logged >= interval:
+        message = (f"differential IK follows the command again at t={t:.2f} s, after "
+                   f"{t_flagged - t_start:.2f} s held back (t={t_start:.2f} to {t_flagged:.2f} s): "
+                   f"{describe(int(seen))}")
+        active, t_logged = 0.0, t
+    return [active, t_start, t_flagged, t_logged, start_logged, seen], message
+
+
+def describe(flags: int) -> str:
+    return "; ".join(name for flag, name in _FLAG_NAMES if flags & flag)
+
+
+def diff_ik_parameters(arm_plant: MultibodyPlant, period: float, q_nominal, v_lower, v_upper,
+                       joint_centering_gain: float = 1.0) -> DifferentialInverseKinematicsParameters:
+    """Differential IK parameters for the Panda arm: joint velocities within [v_lower, v_upper]
+    (from `joint_velocity_bounds`, which also keep the positions a margin inside the limits, so no
+    position limits are set), the null space pulled toward `q_nominal` with
+    `joint_centering_gain`."""
     params = DifferentialInverseKinematicsParameters(7, 7)
     params.set_time_step(period)
-    margin = np.deg2rad(2.0)
-    lower = arm_plant.GetPositionLowerLimits() + margin
-    upper = arm_plant.GetPositionUpperLimits() - margin
-    params.set_joint_position_limits((lower, upper))
-    v_max = velocity_scale * arm_plant.GetVelocityUpperLimits()
-    params.set_joint_velocity_limits((-v_max, v_max))
+    params.set_joint_velocity_limits((v_lower, v_upper))
     params.set_nominal_joint_position(np.asarray(q_nominal, dtype=float))
     params.set_joint_centering_gain(joint_centering_gain * np.eye(7))
     return params
 
 
 class PostureDiffIK(LeafSystem):
-    """Drake's DifferentialInverseKinematicsIntegrator with a nominal-posture input port.
+    """A teleoperation servo on Drake's differential IK, with a nominal-posture input port.
 
-    Each period it solves Drake's `DoDifferentialInverseKinematics` at the commanded positions and
-    integrates the velocity open loop, exactly as DifferentialInverseKinematicsIntegrator does; the
-    difference is that the null-space target comes from the `q_nominal` port, so assistance can pull
-    the arm toward the configuration its reachability check found. (The Integrator keeps its nominal
-    posture in the system's parameters, not in the context; Drake's newer
-    DifferentialInverseKinematicsController has the port, but its OSQP prints a line per solve.)
+    Each period, at the commanded positions q:
+    1. joint-velocity bounds from `joint_velocity_bounds(q, q_measured, ...)`: a 0.1 rad margin from
+       every limit, measured on the simulated joints as well as on the command;
+    2. Drake's `DoDifferentialInverseKinematics` toward X_AE_desired within those bounds, the null
+       space pulled toward `q_nominal` (as DifferentialInverseKinematicsIntegrator does, but with the
+       nominal posture from a port, so assistance can pull the arm toward the configuration its
+       reachability check found);
+    3. where it reports kStuck or kNoSolutionFound (it keeps the twist's direction, so one infeasible
+       component, at a singularity or a joint margin, stops it all), the achievable part by
+       `bounded_damped_least_squares`, so a command that leads away from a boundary always moves;
+    4. below sigma_min = SINGULAR_SLOW, a step that leads toward the singularity (sigma_min one step
+       ahead along it is smaller than now) is slowed (`singularity_scale`), to none at
+       SINGULAR_STOP; a step away is never slowed;
+    and integrates the velocity open loop.
 
     Input ports: X_AE_desired (AbstractValue[RigidTransform]): the gripper goal in the world;
-        q_nominal (7): the posture the null space is pulled toward.
+        q_nominal (7): the posture the null space is pulled toward;
+        q_measured (7): the simulated (or real) arm joints.
     Output ports: joint_positions (7).
-    State (discrete): the commanded positions (7); the last solver status (1); a warning is logged
-        when it starts or stops being "solution found".
+    State (discrete): the commanded positions (7); the status report's episode (6, see
+        `next_episode`): a warning is logged when the IK starts holding the commanded motion back
+        and when it stops, at most once per REPORT_INTERVAL.
     Cache: an arm-plant context, scratch space for the kinematics at the commanded positions (as
         the Integrator's "robot context"); each context of the diagram has its own.
     """
@@ -68,7 +206,9 @@ class PostureDiffIK(LeafSystem):
         self._plant = arm_plant
         self._frame_E = arm_plant.GetFrameByName(GRIPPER_FRAME)
         self._period = period
-        self._gains = (joint_centering_gain, velocity_scale)
+        self._joint_centering_gain = joint_centering_gain
+        self._limits = (arm_plant.GetPositionLowerLimits(), arm_plant.GetPositionUpperLimits())
+        self._v_max = velocity_scale * arm_plant.GetVelocityUpperLimits()
         # Scratch space, not a function of the context: its positions are set inside the update
         # before each use, so it depends on nothing and is never recomputed.
         arm_context = AbstractValue.Make(arm_plant.CreateDefaultContext())
@@ -78,8 +218,9 @@ class PostureDiffIK(LeafSystem):
         q_nominal = np.asarray(q_nominal, dtype=float)
         self.DeclareAbstractInputPort("X_AE_desired", AbstractValue.Make(RigidTransform()))
         self.DeclareVectorInputPort("q_nominal", 7)
+        self.DeclareVectorInputPort("q_measured", 7)
         self._q = self.DeclareDiscreteState(q_nominal)
-        self._status = self.DeclareDiscreteState([float(SOLUTION_FOUND)])
+        self._episode = self.DeclareDiscreteState([0.0, 0.0, 0.0, -np.inf, 0.0, 0.0])
         self.DeclareStateOutputPort("joint_positions", self._q)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._integrate)
 
@@ -87,22 +228,54 @@ class PostureDiffIK(LeafSystem):
         """Sets the commanded positions (call before simulating, like the Integrator's)."""
         context.SetDiscreteState(self._q, np.asarray(q, dtype=float))
 
+    def _jacobian(self, arm_context, q):
+        self._plant.SetPositions(arm_context, q)
+        return self._plant.CalcJacobianSpatialVelocity(
+            arm_context, JacobianWrtVariable.kV, self._frame_E, np.zeros(3),
+            self._plant.world_frame(), self._plant.world_frame())
+
+    def _sigma_min(self, arm_context, q) -> float:
+        return float(np.linalg.svd(self._jacobian(arm_context, q), compute_uv=False)[-1])
+
     def _integrate(self, context, discrete_state):
-        q = context.get_discrete_state(self._q).get_value()
+        q = context.get_discrete_state(self._q).get_value().copy()
         X_WE_desired = self.GetInputPort("X_AE_desired").Eval(context)
         q_nominal = self.GetInputPort("q_nominal").Eval(context)
+        q_measured = self.GetInputPort("q_measured").Eval(context)
         arm_context = self._arm_context.get_mutable_cache_entry_value(context).GetMutableValueOrThrow()
+        period = self._period
+        v_lower, v_upper = joint_velocity_bounds(q, q_measured, *self._limits, self._v_max, period)
+
         self._plant.SetPositions(arm_context, q)
-        params = diff_ik_parameters(self._plant, self._period, q_nominal, *self._gains)
+        params = diff_ik_parameters(self._plant, period, q_nominal, v_lower, v_upper,
+                                    self._joint_centering_gain)
         result = DoDifferentialInverseKinematics(
             self._plant, arm_context, X_WE_desired, self._frame_E, params)
-        if result.status != DifferentialInverseKinematicsStatus.kNoSolutionFound:
-            discrete_state.set_value(self._q, q + self._period * result.joint_velocities)
-        # Logged when solving starts or stops succeeding, not on every flip between "stuck" and
-        # "no solution" (near a joint limit the two alternate every few steps).
-        ok = result.status == DifferentialInverseKinematicsStatus.kSolutionFound
-        was_ok = context.get_discrete_state(self._status)[0] == SOLUTION_FOUND
-        if ok != was_ok:
-            logging.getLogger(__name__).warning(
-                "differential IK status became %s at t=%.3f s", result.status.name, context.get_time())
-        discrete_state.set_value(self._status, [SOLUTION_FOUND if ok else float(int(result.status))])
+        J = self._jacobian(arm_context, q)
+        flags = 0
+        if result.status == SOLUTION_FOUND:
+            dq = np.asarray(result.joint_velocities)
+        else:
+            X_WE = self._plant.CalcRelativeTransform(arm_context, self._plant.world_frame(),
+                                                     self._frame_E)
+            V_WE = np.concatenate([
+                rotation_log(X_WE_desired.rotation() @ X_WE.rotation().inverse()),
+                X_WE_desired.translation() - X_WE.translation()]) / period
+            dq = bounded_damped_least_squares(J, V_WE, v_lower, v_upper, self._v_max)
+            flags |= FALLBACK
+
+        sigma = float(np.linalg.svd(J, compute_uv=False)[-1])
+        if sigma < SINGULAR_SLOW:  # one more Jacobian, only near a singularity
+            scale = singularity_scale(sigma, self._sigma_min(arm_context, q + period * dq))
+            if scale < 1.0:
+                flags |= SINGULAR
+                dq = scale * dq
+        if np.any(v_upper <= 0.0) or np.any(v_lower >= 0.0):  # a joint's margin is used up
+            flags |= AT_LIMIT
+        discrete_state.set_value(self._q, q + period * dq)
+
+        episode, message = next_episode(
+            context.get_discrete_state(self._episode).get_value(), context.get_time(), flags)
+        if message is not None:
+            logging.getLogger(__name__).warning(message)
+        discrete_state.set_value(self._episode, episode)

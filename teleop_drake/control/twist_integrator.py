@@ -9,7 +9,38 @@ from pydrake.systems.framework import LeafSystem
 
 from teleop_drake import se3
 from teleop_drake.messages import NUM_BUTTONS, WORKSPACE_VIEW, WRIST_VIEW, Button
+from teleop_drake.robot.geometry import FINGER_BOX_SIZE, Z_HF, Z_HG
 from teleop_drake.se3 import R_GD_WRIST, R_WD_WORKSPACE, pose_to_vector, vector_to_pose
+
+# The goal's workspace, from the Panda's geometry (base at the world origin, on the table top z = 0).
+# The shoulder, joint 2's axis, is 0.333 m above the base. From it the wrist (joint 6) is at most
+# sqrt(0.316^2 + 0.0825^2) + sqrt(0.384^2 + 0.0825^2) = 0.719 m away (elbow straight), and the
+# gripper frame G is at most sqrt(0.088^2 + (0.107 + 0.1034)^2) = 0.228 m beyond the wrist (the
+# flange offset, the flange and the hand): no point farther than 0.947 m from the shoulder can be
+# reached in any orientation, so a goal there only winds the arm up against its singularity.
+P_W_SHOULDER = np.array([0.0, 0.0, 0.333])
+REACH_RADIUS = 0.947
+# The fingertips reach Z_HF + FINGER_BOX_SIZE[2] - Z_HG = 9 mm beyond G along the approach axis: with
+# G this high, a gripper pointing straight down keeps them 3 mm above the table top.
+MIN_GOAL_HEIGHT = Z_HF + FINGER_BOX_SIZE[2] - Z_HG + 0.003
+
+
+def clamp_to_workspace(p_new, p_old, center=P_W_SHOULDER, radius: float = REACH_RADIUS,
+                       z_min: float = MIN_GOAL_HEIGHT) -> np.ndarray:
+    """The goal position `p_new` kept at least `z_min` high and within `radius` of `center`.
+
+    Only motion that leads farther out is stopped: a goal that was already outside (`p_old`, e.g.
+    set there) may stay as far out as it was and takes any step back in, so no command that leads
+    back inside is refused and nothing jumps. The height is clamped first: pulling a point toward
+    the shoulder never lowers it below the shoulder's height, which is above z_min."""
+    p = np.array(p_new, dtype=float)
+    p[2] = max(p[2], min(z_min, p_old[2]))
+    limit = max(radius, float(np.linalg.norm(np.asarray(p_old) - center)))
+    r = p - center
+    distance = float(np.linalg.norm(r))
+    if distance > limit:
+        p = center + r * (limit / distance)
+    return p
 
 
 def rising(buttons, previous, button: Button) -> bool:
@@ -25,7 +56,9 @@ class TwistIntegrator(LeafSystem):
     toggles which, and the `view` output tells the camera. The goal may run ahead of the measured
     gripper pose by at most `max_lead_distance` / `max_lead_angle`, so it never winds up while the
     arm is blocked. "Home" glides the goal back to `X_WG_home` at `home_speed` until it arrives or
-    the operator moves. While `assist_engaged` is 1 the goal glides toward `assist_target` instead
+    the operator moves. The goal is kept above the table and inside the reach sphere about the
+    shoulder (`clamp_to_workspace`), whatever drives it; a command that leads back inside is always
+    followed. While `assist_engaged` is 1 the goal glides toward `assist_target` instead
     (at the assist speeds) and the twist is ignored; when it drops, the operator's twist moves the
     goal on from wherever it is, so nothing jumps. Rotations are applied about the gripper origin.
 
@@ -127,6 +160,8 @@ class TwistIntegrator(LeafSystem):
                 se3.rotation_exp(dtheta_W) @ X_WG_goal.rotation(),
                 X_WG_goal.translation() + dp_W,
             )
+        p_WG_previous = context.get_discrete_state(self._goal).get_value()[:3]
+        X_WG_goal.set_translation(clamp_to_workspace(X_WG_goal.translation(), p_WG_previous))
         X_WG_goal = se3.step_toward(X_WG_measured, X_WG_goal, *self._max_lead)
 
         discrete_state.set_value(self._goal, pose_to_vector(X_WG_goal))

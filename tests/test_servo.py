@@ -1,0 +1,295 @@
+"""The servo keeps Servo's limits and is never trapped (issue 12): the pure functions against
+hand-computed values, the TwistIntegrator's workspace in a small diagram, and the whole teleop
+diagram driven into each boundary (a joint limit, full extension, the table) and out again."""
+
+import logging
+
+import numpy as np
+import pytest
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantValueSource
+
+from teleop_drake.control.diff_ik import (
+    AT_LIMIT,
+    FALLBACK,
+    JOINT_LIMIT_MARGIN,
+    SINGULAR,
+    SINGULAR_STOP,
+    bounded_damped_least_squares,
+    joint_velocity_bounds,
+    next_episode,
+    singularity_scale,
+)
+from teleop_drake.control.twist_integrator import (
+    MIN_GOAL_HEIGHT,
+    P_W_SHOULDER,
+    REACH_RADIUS,
+    TwistIntegrator,
+    clamp_to_workspace,
+)
+from teleop_drake.messages import Button
+from teleop_drake.operators.scripted import ScriptedSource, Segment, segment_script
+
+PERIOD = 0.01
+
+
+# Joint-velocity bounds ----------------------------------------------------------------------------
+
+def test_joint_velocity_bounds_shrink_to_zero_at_the_margin():
+    lower, upper, v_max = np.array([-1.0] * 4), np.array([1.0] * 4), np.array([2.0] * 4)
+    q_commanded = np.array([0.5, 0.8, 0.8, -0.7])
+    q_measured = np.array([0.4, 0.85, 0.95, -0.7])
+    v_lower, v_upper = joint_velocity_bounds(q_commanded, q_measured, lower, upper, v_max, 0.01,
+                                             margin=0.1, ramp=0.25)
+    # Joint 0: 0.4 rad of room up (from the command, 0.9 - 0.5): 2 * 0.4 / 0.25 = 3.2, capped at 2.
+    # Joint 1: the measured joint is nearer: 0.9 - 0.85 = 0.05 of room, 2 * 0.05 / 0.25 = 0.4.
+    # Joint 2: measured past the margin (the PD overshot): nothing up, all of v_max down.
+    # Joint 3: 0.7 - 0.9 + 1 = 0.2 of room down: 2 * 0.2 / 0.25 = 1.6.
+    np.testing.assert_allclose(v_upper, [2.0, 0.4, 0.0, 2.0])
+    np.testing.assert_allclose(v_lower, [-2.0, -2.0, -2.0, -1.6])
+
+
+def test_joint_velocity_bounds_never_step_past_the_margin():
+    # 0.5 mm of room with a short ramp: the ramp allows 2 * 0.0005 / 0.001 = 1 rad/s, which would
+    # cross the margin in one 10 ms step; the step cap allows 0.0005 / 0.01 = 0.05 rad/s.
+    v_lower, v_upper = joint_velocity_bounds([0.8995], [0.8995], [-1.0], [1.0], np.array([2.0]), 0.01,
+                                             margin=0.1, ramp=0.001)
+    np.testing.assert_allclose(v_upper, [0.05])
+    np.testing.assert_allclose(v_lower, [-2.0])
+
+
+# Singularity scaling ------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("sigma, sigma_ahead, expected", [
+    (0.10, 0.09, 1.0),       # above the slow threshold (0.08): not scaled
+    (0.06, 0.059, 0.5),      # halfway between stop (0.04) and slow: (0.06 - 0.04) / 0.04
+    (0.041, 0.039, 0.025),   # nearly at the stop: 0.001 / 0.04
+    (0.07, 0.0, 0.03 / 0.07),  # a big step: capped so sigma stays above the stop, 0.03 / 0.07
+    (0.03, 0.02, 0.0),       # below the stop, going further: nothing
+    (0.03, 0.031, 1.0),      # below the stop, going away: all of it
+    (0.06, 0.06, 1.0),       # along the singularity: not scaled
+])
+def test_singularity_scale_against_hand_computed_values(sigma, sigma_ahead, expected):
+    assert singularity_scale(sigma, sigma_ahead, slow=0.08, stop=0.04) == pytest.approx(expected)
+
+
+# The damped least-squares fallback -------------------------------------------------------------
+
+def test_damped_least_squares_solves_the_rest_with_the_free_joints():
+    J, V = np.array([[1.0, 1.0]]), np.array([1.0])
+    big = np.array([10.0, 10.0])
+    np.testing.assert_allclose(bounded_damped_least_squares(J, V, -big, big, big, damping=0.0),
+                               [0.5, 0.5])
+    # Joint 0 may do 0.2 at most: it does that, and joint 1 makes up the remaining 0.8.
+    dq = bounded_damped_least_squares(J, V, -big, np.array([0.2, 10.0]), big, damping=0.0)
+    np.testing.assert_allclose(dq, [0.2, 0.8])
+    # A joint at its margin (bound 0) leaves the whole twist to the other.
+    dq = bounded_damped_least_squares(J, V, -big, np.array([0.0, 10.0]), big, damping=0.0)
+    np.testing.assert_allclose(dq, [0.0, 1.0])
+
+
+def test_damped_least_squares_scales_to_the_speed_limit_and_damps():
+    J, V = np.array([[1.0, 1.0]]), np.array([1.0])
+    big = np.array([10.0, 10.0])
+    # [0.5, 0.5] is twice v_max = 0.25: scaled, direction kept.
+    np.testing.assert_allclose(bounded_damped_least_squares(J, V, -big, big, np.array([0.25, 0.25]),
+                                                            damping=0.0), [0.25, 0.25])
+    # 1 / (1 + damping^2) of the undamped solution, with J = [1] and damping 1.
+    np.testing.assert_allclose(bounded_damped_least_squares(np.array([[1.0]]), V, -big[:1], big[:1],
+                                                            big[:1], damping=1.0), [0.5])
+
+
+# The rate-limited status report ----------------------------------------------------------------
+
+def report(flagged_at, until=5.0):
+    """The messages of `next_episode` over t = 0, 0.01, ... < until, flagged at the given steps."""
+    episode = [0.0, 0.0, 0.0, -np.inf, 0.0, 0.0]
+    messages = []
+    for k in range(int(round(until / PERIOD))):
+        t = k * PERIOD
+        episode, message = next_episode(episode, t, flagged_at(t))
+        if message is not None:
+            messages.append((round(t, 2), message))
+    return messages
+
+
+def test_one_episode_logs_its_start_and_its_end_with_the_duration():
+    messages = report(lambda t: SINGULAR if t < 0.5 - 1e-9 else 0)
+    assert [t for t, _ in messages] == [0.0, 1.49]  # 1 s after the last flagged step, 0.49
+    assert "from t=0.00 s" in messages[0][1] and "singularity" in messages[0][1]
+    assert "after 0.49 s held back" in messages[1][1]
+
+
+def test_a_status_that_flickers_at_a_boundary_makes_one_episode_and_few_lines():
+    # Stuck on every other step for 3 s (as the old IK flipped between two statuses), with a
+    # joint at its margin on some: one episode, two lines, the kinds merged.
+    messages = report(lambda t: (FALLBACK | (AT_LIMIT if t > 2 else 0)) if round(t / PERIOD) % 2 == 0
+                      and t < 3 else 0)
+    assert len(messages) == 2
+    assert "least squares" in messages[1][1] and "limit margin" in messages[1][1]
+
+
+def test_no_two_lines_within_a_second():
+    # Episodes of 0.3 s, 1.1 s apart: the start of each comes 1.1 s after the last end, but its
+    # end is logged only after a quiet second, so the next start is logged late, with its time.
+    messages = report(lambda t: SINGULAR if (t % 1.5) < 0.3 else 0, until=12.0)
+    times = [t for t, _ in messages]
+    assert len(times) >= 4 and all(b - a >= 1.0 - 1e-9 for a, b in zip(times, times[1:]))
+
+
+# The goal's workspace --------------------------------------------------------------------------
+
+def test_clamp_to_workspace_against_hand_computed_values():
+    inside = np.array([0.5, 0.0, 0.3])
+    np.testing.assert_allclose(clamp_to_workspace([0.5, 0.0, -0.1], inside), [0.5, 0.0, MIN_GOAL_HEIGHT])
+    far = P_W_SHOULDER + [2.0, 0.0, 0.0]
+    np.testing.assert_allclose(clamp_to_workspace(far, inside), P_W_SHOULDER + [REACH_RADIUS, 0, 0])
+    # Already outside (set there): it may stay as far out, and any step back in is taken.
+    outside = P_W_SHOULDER + [1.2, 0.0, 0.0]
+    np.testing.assert_allclose(clamp_to_workspace(outside + [0.1, 0, 0], outside), outside)
+    np.testing.assert_allclose(clamp_to_workspace(outside - [0.1, 0, 0], outside), outside - [0.1, 0, 0])
+    low = np.array([0.5, 0.0, -0.05])
+    np.testing.assert_allclose(clamp_to_workspace(low + [0, 0, 0.01], low), low + [0, 0, 0.01])
+    np.testing.assert_allclose(clamp_to_workspace(low - [0, 0, 0.01], low), low)
+
+
+def test_the_goal_stops_at_the_reach_sphere_and_comes_back_in():
+    X_start = RigidTransform(RotationMatrix(np.diag([1.0, -1.0, -1.0])), [0.45, 0.0, 0.35])
+    # Device forward (+y) is world +x in the workspace view: 3 s out at 0.5 m/s, then 1 s back.
+    script = segment_script([Segment(0.0, 3.0, twist=(0, 0, 0, 0, 1, 0)),
+                             Segment(3.0, 4.0, twist=(0, 0, 0, 0, -1, 0))])
+    builder = DiagramBuilder()
+    source = builder.AddSystem(ScriptedSource(script, PERIOD))
+    integrator = builder.AddSystem(TwistIntegrator(PERIOD, X_start, max_linear_speed=0.5,
+                                                   max_lead_distance=10.0))
+    measured = builder.AddSystem(ConstantValueSource(AbstractValue.Make(X_start)))
+    builder.Connect(source.GetOutputPort("twist"), integrator.GetInputPort("twist"))
+    builder.Connect(source.GetOutputPort("buttons"), integrator.GetInputPort("buttons"))
+    builder.Connect(measured.get_output_port(), integrator.GetInputPort("X_WG_measured"))
+    simulator = Simulator(builder.Build())
+    context = integrator.GetMyContextFromRoot(simulator.get_context())
+
+    def distance():
+        p = integrator.GetOutputPort("X_WG_goal").Eval(context).translation()
+        return float(np.linalg.norm(p - P_W_SHOULDER))
+
+    simulator.AdvanceTo(3.0)
+    assert distance() == pytest.approx(REACH_RADIUS)
+    simulator.AdvanceTo(4.0)  # 1 s back at 0.5 m/s: all of it taken, none lost at the sphere
+    assert distance() == pytest.approx(REACH_RADIUS - 0.5, abs=0.02)
+
+
+# The whole diagram, driven into each boundary and out again ------------------------------------
+
+def drive(scenario, segments, times):
+    """Runs the teleop diagram on an empty table with the scripted `segments`; at each of `times`
+    returns (t, the plant's arm joints, the gripper position, the goal position)."""
+    from teleop_drake.diagram import build_teleop
+
+    teleop = build_teleop(scenario, [], lambda s, m: ScriptedSource(segment_script(segments),
+                                                                     s.control.period))
+    simulator = teleop.create_simulator()
+    root = simulator.get_context()
+    plant_context = teleop.plant.GetMyContextFromRoot(root)
+    goal_context = teleop.integrator.GetMyContextFromRoot(root)
+    samples = []
+    for t in times:
+        simulator.AdvanceTo(t)
+        q = teleop.plant.GetPositions(plant_context, teleop.scene.panda)[:7].copy()
+        X_goal = teleop.integrator.GetOutputPort("X_WG_goal").Eval(goal_context)
+        samples.append((t, q, teleop.X_WG(root).translation().copy(), X_goal.translation().copy()))
+    return samples
+
+
+def at(samples, t):
+    return next(s for s in samples if abs(s[0] - t) < 1e-9)
+
+
+@pytest.fixture(scope="module")
+def arm():
+    from teleop_drake.robot.model import GRIPPER_FRAME
+    from teleop_drake.robot.panda import make_arm_plant
+
+    plant = make_arm_plant()
+    return plant, plant.CreateDefaultContext(), plant.GetFrameByName(GRIPPER_FRAME)
+
+
+def sigma_min(arm, q) -> float:
+    plant, context, frame = arm
+    plant.SetPositions(context, q)
+    J = plant.CalcJacobianSpatialVelocity(context, JacobianWrtVariable.kV, frame, np.zeros(3),
+                                          plant.world_frame(), plant.world_frame())
+    return float(np.linalg.svd(J, compute_uv=False)[-1])
+
+
+@pytest.mark.slow
+@pytest.mark.integration
+@pytest.mark.parametrize("joint, twist", [
+    (3, (0, 0, 0, 0, -1, -1)),  # joint 4 (the elbow), by back and down
+    (6, (0, 0, 1, 0, 0, 0)),    # joint 7, by yaw
+    (1, (1, 0, 0, 0, 0, 0)),    # joint 2, by roll
+], ids=["joint4-back-down", "joint7-yaw", "joint2-roll"])
+def test_driving_into_a_joint_limit_keeps_every_joint_inside_and_drives_out(scenario, arm, joint,
+                                                                            twist):
+    # Measured on main before the margin: joint 4 came within 0.031 rad, joint 7 0.030, joint 2
+    # 0.021 of their limits with these motions.
+    twist = np.array(twist, float)
+    samples = drive(scenario, [Segment(0.0, 4.0, twist=tuple(twist)),
+                               Segment(4.0, 5.5, twist=tuple(-twist))], np.arange(0.05, 5.501, 0.05))
+    lower, upper = arm[0].GetPositionLowerLimits(), arm[0].GetPositionUpperLimits()
+    room = np.array([np.minimum(q - lower, upper - q) for _, q, _, _ in samples])
+    assert room.min() >= JOINT_LIMIT_MARGIN - 0.01, np.round(room.min(axis=0), 4)
+    pushed = room[[s[0] <= 4.0 for s in samples], joint].min()
+    assert pushed < JOINT_LIMIT_MARGIN + 0.02  # this motion does drive that joint to its margin
+    # And back out: the opposite motion moves that joint well away from its limit.
+    assert room[-1, joint] > pushed + 0.2
+
+
+@pytest.mark.slow
+@pytest.mark.integration
+def test_full_extension_stops_short_of_the_singularity_and_down_back_home_drive_out(scenario, arm):
+    forward_up = (0, 0, 0, 0, 1, 1)  # device forward and up, at full speed
+    segments = [Segment(0.0, 3.0, twist=forward_up), Segment(3.0, 4.5, twist=(0, 0, 0, 0, 0, -1)),
+                Segment(4.5, 7.0, twist=forward_up), Segment(7.0, 8.5, twist=(0, 0, 0, 0, -1, 0)),
+                Segment(8.5, 11.0, twist=forward_up), Segment(11.0, 11.1, buttons=(Button.HOME,))]
+    samples = drive(scenario, segments, np.round(np.arange(0.05, 13.001, 0.05), 2))
+    sigmas = [sigma_min(arm, q) for _, q, _, _ in samples]
+    # On main the arm ran on into the singularity (sigma_min 0.0000); here it stops short of it.
+    assert min(sigmas) > SINGULAR_STOP - 0.002, min(sigmas)
+    p = {t: at(samples, t)[2] for t in (2.5, 3.0, 4.5, 7.0, 8.5, 11.0, 13.0)}
+    assert np.linalg.norm(p[3.0] - p[2.5]) < 0.005  # stopped, though still commanded on
+    down = p[4.5] - p[3.0]
+    assert down[2] < -0.1 and np.linalg.norm(down[:2]) < 0.05
+    # Device back is world -x in the workspace view (the camera looks along +x).
+    back = p[8.5] - p[7.0]
+    assert back[0] < -0.1 and abs(back[2]) < 0.05
+    X_home = at(samples, 0.05)[2]
+    assert np.linalg.norm(p[13.0] - X_home) < np.linalg.norm(p[11.0] - X_home) - 0.2
+    for _, _, _, p_goal in samples:
+        assert np.linalg.norm(p_goal - P_W_SHOULDER) <= REACH_RADIUS + 1e-9
+
+
+@pytest.mark.slow
+@pytest.mark.integration
+def test_the_goal_stays_above_the_table_and_up_drives_off_it(scenario):
+    samples = drive(scenario, [Segment(0.0, 3.5, twist=(0, 0, 0, 0, 0, -1)),
+                               Segment(3.5, 4.5, twist=(0, 0, 0, 0, 0, 1))],
+                    np.round(np.arange(0.05, 4.501, 0.05), 2))
+    assert min(p_goal[2] for _, _, _, p_goal in samples) >= MIN_GOAL_HEIGHT - 1e-9
+    p_low = at(samples, 3.5)[2]
+    assert p_low[2] < MIN_GOAL_HEIGHT + 0.01  # it did get down to the table
+    assert at(samples, 4.5)[2][2] > p_low[2] + 0.1  # and up takes it off at once
+
+
+@pytest.mark.slow
+@pytest.mark.integration
+def test_the_status_at_a_boundary_is_a_few_lines_not_one_per_step(scenario, caplog):
+    with caplog.at_level(logging.WARNING, logger="teleop_drake.control.diff_ik"):
+        drive(scenario, [Segment(0.0, 4.0, twist=(0, 0, 0, 0, 1, 1))], [4.0])
+    lines = [r for r in caplog.records if r.name == "teleop_drake.control.diff_ik"]
+    assert 1 <= len(lines) <= 2, [r.getMessage() for r in lines]
+    assert "singularity" in lines[0].getMessage()
