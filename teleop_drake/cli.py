@@ -84,6 +84,24 @@ def make_parser() -> argparse.ArgumentParser:
     replay.add_argument("--port", type=int, default=None, help="Meshcat port")
     replay.set_defaults(func=replay_command)
 
+    labels = commands.add_parser("labels", help="hand coding: ELAN export and agreement")
+    labels_commands = labels.add_subparsers(title="labels commands")
+    export = labels_commands.add_parser("export", help="the automatic labels of a trial as ELAN")
+    export.add_argument("log", help="a trial log (.arrows)")
+    export.add_argument("out", help="the ELAN file to write (.eaf)")
+    export.set_defaults(func=labels_export_command)
+    agree = labels_commands.add_parser(
+        "agree", help="precision, recall and F1 per code and Cohen's kappa per code family, of the "
+                      "automatic labels against each coder and between coders")
+    agree.add_argument("logs", nargs="+", help="trial logs (.arrows)")
+    agree.add_argument("--coder", action="append", required=True,
+                       help="a coder's name (their LOG_STEM.coder-NAME.json or .eaf beside each log) "
+                            "or, with one log, a coder file; repeat for more coders")
+    agree.add_argument("--tolerance", type=float, default=1.0,
+                       help="seconds within which two labels of one code are the same event "
+                            "(default 1), also kappa's time bin")
+    agree.set_defaults(func=labels_agree_command)
+
     study = commands.add_parser("study", help="a participant's session: three conditions, "
                                               "counterbalanced, each a warm-up then the trial")
     study.add_argument("--participant", type=int, required=True, help="participant number (>= 0)")
@@ -169,6 +187,20 @@ def replay_command(args) -> int:
     from teleop_drake.study.data.review import replay_log
 
     replay_log(args.log, args.html, args.stride, args.port)
+    return 0
+
+
+def labels_export_command(args) -> int:
+    from teleop_drake.study.data.review import export_labels
+
+    export_labels(args.log, args.out)
+    return 0
+
+
+def labels_agree_command(args) -> int:
+    from teleop_drake.study.data.review import print_agreement
+
+    print_agreement(args.logs, args.coder, args.tolerance)
     return 0
 
 

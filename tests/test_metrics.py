@@ -9,6 +9,8 @@ import pytest
 
 from teleop_drake.study.data.metrics import (
     COLUMNS,
+    PAPER_FAILURES,
+    FailureCodes,
     format_metrics_table,
     metrics_for_logs,
     trial_metrics,
@@ -58,6 +60,32 @@ def test_hand_checked_metrics():
     assert "other" not in m and m["duration"] == 20.0
     # The events' list order does not matter, only their t.
     assert trial_metrics(EVENTS[::-1], METADATA, 20.0)["assist_time"] == pytest.approx(6.0)
+
+
+def test_failures_per_attempt_and_per_minute_with_their_codes_named():
+    m = trial_metrics(EVENTS, METADATA, duration=30.0)
+    assert (m["pick_failure_codes"], m["place_failure_codes"]) == ("erair+erpop", "erfal+erpmi")
+    assert m["attempts"] == 3 + 2 and m["placements"] == 1 + 2
+    assert m["pick_failures_per_attempt"] == pytest.approx(2 / 5)
+    assert m["place_failures_per_placement"] == pytest.approx(2 / 3)
+    assert m["pick_failures_per_minute"] == pytest.approx(2 / 0.5)  # 30 s
+    assert m["place_failures_per_minute"] == pytest.approx(2 / 0.5)
+    assert trial_metrics(EVENTS, METADATA, 30.0, PAPER_FAILURES) == m  # the default
+    empty = trial_metrics([], {}, duration=0.0)
+    assert empty["pick_failures_per_attempt"] is None and empty["place_failures_per_minute"] is None
+
+
+def test_the_failure_formula_is_a_parameter():
+    # ercon counted as a pick failure, erkno as a place failure (a choice, not the paper's).
+    wider = FailureCodes(pick=("erair", "erpop", "ercon"), place=("erfal", "erpmi", "erkno"))
+    m = trial_metrics(EVENTS, METADATA, duration=20.0, failures=wider)
+    assert m["pick_failures"] == 3 and m["place_failures"] == 3
+    assert m["pick_failure_codes"] == "erair+erpop+ercon" and m["attempts"] == 6
+    # A drop flagged erbut counts as an erbut too, so a formula may name it.
+    events = [{"t": 1.0, "code": "drop", "erbut": True}, {"t": 2.0, "code": "drop"}]
+    m = trial_metrics(events, {}, 10.0, FailureCodes(pick=("erbut",), place=()))
+    assert m["count_drop"] == 2 and m["count_erbut"] == 1 and m["pick_failures"] == 1
+    assert m["place_failure_codes"] == "" and m["place_failures"] == 0
 
 
 def test_failed_trial_without_assistance():
@@ -125,3 +153,5 @@ def test_metrics_for_logs(tmp_path):
     assert partial["truncated"] is True and partial["duration"] < 21.0
     assert metrics_for_logs([path]) == [full]
     assert metrics_for_logs(path) == [full]
+    only_air = metrics_for_logs(path, FailureCodes(pick=("erair",), place=("erpmi",)))[0]
+    assert (only_air["pick_failures"], only_air["place_failures"]) == (1, 1)

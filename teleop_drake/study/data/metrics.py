@@ -11,6 +11,12 @@ place attempt", and those are what the counts sum here:
 The other error codes are counted (``count_<code>``) but belong to neither failure count: erkno
 (knocked over an existing tower), erbut (accidental button press), ercon (object lost through
 contact with the scene). The paper says only a subset of the coded events were analysed.
+
+That choice is a parameter (`FailureCodes`; `PAPER_FAILURES` is the default above), and every row
+names the codes it summed (pick_failure_codes, place_failure_codes). Because a faster condition has
+less time to fail, failures are also reported per attempt (attempts = picks + pick failures,
+placements = places + place failures) and per minute of the trial.
+A drop flagged ``"erbut": true`` counts as a drop and as an erbut (`labels.label_codes`).
 """
 
 from __future__ import annotations
@@ -20,13 +26,23 @@ import json
 import os
 from collections import Counter
 from collections.abc import Iterable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from teleop_drake.study.data.labels.codes import label_codes
 from teleop_drake.study.data.trial_log import read_trial_log
 
-PICK_FAILURE_CODES = ("erair", "erpop")
-PLACE_FAILURE_CODES = ("erfal", "erpmi")
+
+@dataclass(frozen=True)
+class FailureCodes:
+    """Which event codes count as pick failures and as place failures."""
+
+    pick: tuple[str, ...]
+    place: tuple[str, ...]
+
+
+PAPER_FAILURES = FailureCodes(pick=("erair", "erpop"), place=("erfal", "erpmi"))
 # Paper codes (Appendix B; erbut is the paper's, too), then the ones this system logs itself.
 CODES = (
     "pickt", "picko", "release", "drop", "place",
@@ -38,6 +54,9 @@ METADATA_FIELDS = ("participant", "condition", "config", "seed", "trial")
 COLUMNS = (
     "file", "truncated", *METADATA_FIELDS, "duration", "completion", "completion_time",
     "picks", "places", "pick_failures", "place_failures",
+    "pick_failure_codes", "place_failure_codes", "attempts", "placements",
+    "pick_failures_per_attempt", "place_failures_per_placement",
+    "pick_failures_per_minute", "place_failures_per_minute",
     "assist_engagements", "assist_time", "mean_assist_duration",
     *(f"count_{code}" for code in CODES),
 )  # fmt: skip
@@ -60,21 +79,34 @@ def _assist_intervals(events: list[dict[str, Any]], duration: float) -> list[tup
     return intervals
 
 
-def trial_metrics(events: list[dict[str, Any]], metadata: dict[str, Any], duration: float) -> dict[str, Any]:
+def _ratio(count: int, total: float) -> float | None:
+    return count / total if total else None
+
+
+def trial_metrics(events: list[dict[str, Any]], metadata: dict[str, Any], duration: float,
+                  failures: FailureCodes = PAPER_FAILURES) -> dict[str, Any]:
     """Metrics of one trial from its events (dicts with "t", seconds since the trial start, and "code").
 
     completion: a "success" event occurred; completion_time: the t of the first one (else None).
-    picks = pickt + picko; places = place; pick_failures = erair + erpop; place_failures = erfal +
-    erpmi (see the module docstring). assist_engagements = number of assist_on; assist_time = total
+    picks = pickt + picko; places = place; pick_failures and place_failures sum the codes of
+    `failures` (by default erair + erpop and erfal + erpmi, see the module docstring), which
+    pick_failure_codes and place_failure_codes name ("erair+erpop"). attempts = picks +
+    pick_failures, placements = places + place_failures; pick_failures_per_attempt =
+    pick_failures / attempts, place_failures_per_placement = place_failures / placements (None
+    without any); pick_failures_per_minute and place_failures_per_minute over ``duration`` (None for
+    a trial of no time). assist_engagements = number of assist_on; assist_time = total
     engaged seconds (an assist_on without assist_off lasts to ``duration``); mean_assist_duration =
     assist_time / assist_engagements (None without engagements). count_<code> for every code in
     CODES, and for any other code that occurs. Metadata fields participant, condition, config, seed,
     trial are copied when present (non-scalar values as JSON).
     """
-    counts = Counter(event["code"] for event in events)
+    counts = Counter(code for event in events for code in label_codes(event))
     successes = [event["t"] for event in events if event["code"] == "success"]
     intervals = _assist_intervals(events, duration)
     assist_time = sum((end - start for start, end in intervals), 0.0)
+    picks = counts["pickt"] + counts["picko"]
+    pick_failures = sum(counts[c] for c in failures.pick)
+    place_failures = sum(counts[c] for c in failures.place)
     row: dict[str, Any] = {}
     for key in METADATA_FIELDS:
         if key in metadata:
@@ -84,10 +116,18 @@ def trial_metrics(events: list[dict[str, Any]], metadata: dict[str, Any], durati
         "duration": float(duration),
         "completion": bool(successes),
         "completion_time": min(successes) if successes else None,
-        "picks": counts["pickt"] + counts["picko"],
+        "picks": picks,
         "places": counts["place"],
-        "pick_failures": sum(counts[c] for c in PICK_FAILURE_CODES),
-        "place_failures": sum(counts[c] for c in PLACE_FAILURE_CODES),
+        "pick_failures": pick_failures,
+        "place_failures": place_failures,
+        "pick_failure_codes": "+".join(failures.pick),
+        "place_failure_codes": "+".join(failures.place),
+        "attempts": picks + pick_failures,
+        "placements": counts["place"] + place_failures,
+        "pick_failures_per_attempt": _ratio(pick_failures, picks + pick_failures),
+        "place_failures_per_placement": _ratio(place_failures, counts["place"] + place_failures),
+        "pick_failures_per_minute": _ratio(pick_failures, duration / 60.0),
+        "place_failures_per_minute": _ratio(place_failures, duration / 60.0),
         "assist_engagements": counts["assist_on"],
         "assist_time": assist_time,
         "mean_assist_duration": assist_time / counts["assist_on"] if counts["assist_on"] else None,
@@ -107,10 +147,10 @@ def _log_paths(paths: PathsLike) -> list[Path]:
     return found
 
 
-def metrics_for_logs(paths: PathsLike) -> list[dict[str, Any]]:
+def metrics_for_logs(paths: PathsLike, failures: FailureCodes = PAPER_FAILURES) -> list[dict[str, Any]]:
     """trial_metrics of each trial log (a directory stands for every ``*.arrows`` file under it,
-    sorted, questionnaire answer files left out), with "file" and "truncated" added. The duration
-    is the t of the log's last row."""
+    sorted, questionnaire answer files left out) with `failures`, with "file" and "truncated"
+    added. The duration is the t of the log's last row."""
     rows = []
     for path in _log_paths(paths):
         log = read_trial_log(path)
@@ -119,7 +159,7 @@ def metrics_for_logs(paths: PathsLike) -> list[dict[str, Any]]:
         times = log.column("t") if "t" in log.table.column_names else []
         duration = float(times[-1]) if len(times) else 0.0
         rows.append({"file": str(path), "truncated": log.truncated,
-                     **trial_metrics(log.events, log.metadata, duration)})
+                     **trial_metrics(log.events, log.metadata, duration, failures)})
     return rows
 
 

@@ -1,4 +1,5 @@
-"""`teleop-drake metrics` and `teleop-drake replay`: looking back at trial logs."""
+"""`teleop-drake metrics`, `teleop-drake replay` and `teleop-drake labels`: looking back at trial
+logs, and coding their events by hand."""
 
 from __future__ import annotations
 
@@ -62,3 +63,37 @@ def replay_log(log_path: str, html: str | None = None, stride: int | None = None
           "Ctrl-C ends.", file=sys.stderr)
     while True:
         time.sleep(1.0)
+
+
+def export_labels(log_path: str, out: str) -> Path:
+    """Writes the automatic labels of the trial log `log_path` as the ELAN file `out` (one tier per
+    code family, see `labels.files`); returns its path. UsageError for an unreadable log or a
+    destination that is not an .eaf."""
+    from teleop_drake.study.data.labels.codes import automatic_labels
+    from teleop_drake.study.data.labels.files import write_eaf
+    from teleop_drake.study.data.trial_log import TrialLogError, read_trial_log
+
+    if Path(out).suffix.lower() != ".eaf":
+        raise UsageError(f"{out}: ELAN files end in .eaf; name the output e.g. {Path(out).stem}.eaf.")
+    try:
+        log = read_trial_log(log_path)
+    except TrialLogError as e:
+        raise UsageError(str(e)) from None
+    labels = automatic_labels(log)
+    path = write_eaf(out, labels, Path(log_path).name)
+    print(f"wrote {path}: {len(labels)} labels of {log_path}", file=sys.stderr)
+    return path
+
+
+def print_agreement(logs: list[str], coders: list[str], tolerance: float) -> None:
+    """Prints the agreement of the automatic labels of `logs` with each coder and between coders
+    (`labels.agreement`). UsageError for a missing log or coder file, or a bad tolerance."""
+    from teleop_drake.study.data.labels.agreement import agreement, format_agreement
+    from teleop_drake.study.data.labels.files import LabelsError
+    from teleop_drake.study.data.trial_log import TrialLogError
+
+    try:
+        comparisons = agreement(logs, coders, tolerance)
+    except (LabelsError, TrialLogError) as e:
+        raise UsageError(str(e)) from None
+    print(format_agreement(comparisons))
