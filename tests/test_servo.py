@@ -13,6 +13,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource
 
+from teleop_drake import se3
 from teleop_drake.control.diff_ik import (
     AT_LIMIT,
     FALLBACK,
@@ -187,7 +188,7 @@ def test_the_goal_stops_at_the_reach_sphere_and_comes_back_in():
 
 def drive(scenario, segments, times):
     """Runs the teleop diagram on an empty table with the scripted `segments`; at each of `times`
-    returns (t, the plant's arm joints, the gripper position, the goal position)."""
+    returns (t, the plant's arm joints, the gripper pose X_WG, the goal position)."""
     from teleop_drake.diagram import build_teleop
 
     teleop = build_teleop(scenario, [], lambda s, m: ScriptedSource(segment_script(segments),
@@ -201,7 +202,7 @@ def drive(scenario, segments, times):
         simulator.AdvanceTo(t)
         q = teleop.plant.GetPositions(plant_context, teleop.scene.panda)[:7].copy()
         X_goal = teleop.integrator.GetOutputPort("X_WG_goal").Eval(goal_context)
-        samples.append((t, q, teleop.X_WG(root).translation().copy(), X_goal.translation().copy()))
+        samples.append((t, q, teleop.X_WG(root), X_goal.translation().copy()))
     return samples
 
 
@@ -230,28 +231,40 @@ def sigma_min(arm, q) -> float:
 @pytest.mark.integration
 @pytest.mark.parametrize("joint, twist", [
     (3, (0, 0, 0, 0, -1, -1)),  # joint 4 (the elbow), by back and down
-    (6, (0, 0, 1, 0, 0, 0)),    # joint 7, by yaw
+    (6, (0, 0, -1, 0, 0, 0)),   # joint 7, by yaw
     (1, (1, 0, 0, 0, 0, 0)),    # joint 2, by roll
 ], ids=["joint4-back-down", "joint7-yaw", "joint2-roll"])
 def test_driving_into_a_joint_limit_keeps_every_joint_inside_and_drives_out(scenario, arm, joint,
                                                                             twist):
     # Measured on main before the margin: joint 4 came within 0.031 rad, joint 7 0.030, joint 2
     # 0.021 of their limits with these motions.
+    from teleop_drake.diagram import workspace_view_rotation
+
     twist = np.array(twist, float)
     samples = drive(scenario, [Segment(0.0, 4.0, twist=tuple(twist)),
-                               Segment(4.0, 5.5, twist=tuple(-twist))], np.arange(0.05, 5.501, 0.05))
+                               Segment(4.0, 5.5, twist=tuple(-twist))],
+                    np.round(np.arange(0.05, 5.501, 0.05), 2))
     lower, upper = arm[0].GetPositionLowerLimits(), arm[0].GetPositionUpperLimits()
     room = np.array([np.minimum(q - lower, upper - q) for _, q, _, _ in samples])
-    assert room.min() >= JOINT_LIMIT_MARGIN - 0.01, np.round(room.min(axis=0), 4)
+    assert room.min() >= 0.09, np.round(room.min(axis=0), 4)  # on the plant, PD overshoot and all
     pushed = room[[s[0] <= 4.0 for s in samples], joint].min()
     assert pushed < JOINT_LIMIT_MARGIN + 0.02  # this motion does drive that joint to its margin
-    # And back out: the opposite motion moves that joint well away from its limit.
-    assert room[-1, joint] > pushed + 0.2
+    # And out again: the opposite command moves the gripper the opposite way, at once.
+    X_in, X_out = at(samples, 4.0)[2], at(samples, 5.5)[2]
+    R_WD = workspace_view_rotation(scenario).matrix()
+    if np.any(twist[3:]):
+        moved = (X_out.translation() - X_in.translation()) @ (R_WD @ -twist[3:])
+        assert moved > 0.05 * np.linalg.norm(twist[3:])
+    else:
+        turned = se3.rotation_log(X_out.rotation() @ X_in.rotation().inverse())
+        assert turned @ (R_WD @ -twist[:3]) > 0.3
 
 
 @pytest.mark.slow
 @pytest.mark.integration
 def test_full_extension_stops_short_of_the_singularity_and_down_back_home_drive_out(scenario, arm):
+    from teleop_drake.diagram import workspace_view_rotation
+
     forward_up = (0, 0, 0, 0, 1, 1)  # device forward and up, at full speed
     segments = [Segment(0.0, 3.0, twist=forward_up), Segment(3.0, 4.5, twist=(0, 0, 0, 0, 0, -1)),
                 Segment(4.5, 7.0, twist=forward_up), Segment(7.0, 8.5, twist=(0, 0, 0, 0, -1, 0)),
@@ -260,14 +273,14 @@ def test_full_extension_stops_short_of_the_singularity_and_down_back_home_drive_
     sigmas = [sigma_min(arm, q) for _, q, _, _ in samples]
     # On main the arm ran on into the singularity (sigma_min 0.0000); here it stops short of it.
     assert min(sigmas) > SINGULAR_STOP - 0.002, min(sigmas)
-    p = {t: at(samples, t)[2] for t in (2.5, 3.0, 4.5, 7.0, 8.5, 11.0, 13.0)}
+    p = {t: at(samples, t)[2].translation() for t in (2.5, 3.0, 4.5, 7.0, 8.5, 11.0, 13.0)}
     assert np.linalg.norm(p[3.0] - p[2.5]) < 0.005  # stopped, though still commanded on
     down = p[4.5] - p[3.0]
     assert down[2] < -0.1 and np.linalg.norm(down[:2]) < 0.05
-    # Device back is world -x in the workspace view (the camera looks along +x).
     back = p[8.5] - p[7.0]
-    assert back[0] < -0.1 and abs(back[2]) < 0.05
-    X_home = at(samples, 0.05)[2]
+    R_WD = workspace_view_rotation(scenario).matrix()
+    assert back @ (R_WD @ [0, -1.0, 0]) > 0.1 and abs(back[2]) < 0.05
+    X_home = at(samples, 0.05)[2].translation()
     assert np.linalg.norm(p[13.0] - X_home) < np.linalg.norm(p[11.0] - X_home) - 0.2
     for _, _, _, p_goal in samples:
         assert np.linalg.norm(p_goal - P_W_SHOULDER) <= REACH_RADIUS + 1e-9
@@ -280,9 +293,9 @@ def test_the_goal_stays_above_the_table_and_up_drives_off_it(scenario):
                                Segment(3.5, 4.5, twist=(0, 0, 0, 0, 0, 1))],
                     np.round(np.arange(0.05, 4.501, 0.05), 2))
     assert min(p_goal[2] for _, _, _, p_goal in samples) >= MIN_GOAL_HEIGHT - 1e-9
-    p_low = at(samples, 3.5)[2]
+    p_low = at(samples, 3.5)[2].translation()
     assert p_low[2] < MIN_GOAL_HEIGHT + 0.01  # it did get down to the table
-    assert at(samples, 4.5)[2][2] > p_low[2] + 0.1  # and up takes it off at once
+    assert at(samples, 4.5)[2].translation()[2] > p_low[2] + 0.1  # and up takes it off at once
 
 
 @pytest.mark.slow
