@@ -176,6 +176,11 @@ _KEY_CODES = {
 }  # fmt: skip
 
 
+def _key_fields(code: str, key: str) -> dict:
+    vk = _KEY_CODES.get(code) or ord(code[-1].upper())  # KeyW -> 87, Digit1 -> 49
+    return {"code": code, "key": key, "windowsVirtualKeyCode": vk, "nativeVirtualKeyCode": vk}
+
+
 class Page:
     """A page loaded in headless Chromium (see `open_page`). Each method's CDP calls get
     ``timeout_s`` afresh."""
@@ -208,15 +213,26 @@ class Page:
         """Press and release a key: ``code`` as in KeyboardEvent.code ("KeyW", "Space"), ``key``
         as in KeyboardEvent.key ("w", " "). ``repeat`` > 1 holds it with that many keydowns
         (the later ones flagged as auto-repeat), ``interval_s`` apart, like a held key."""
-        vk = _KEY_CODES.get(code) or ord(code[-1].upper())  # KeyW -> 87, Digit1 -> 49
-        text = key if len(key) == 1 else ""
-        common = {"code": code, "key": key, "windowsVirtualKeyCode": vk, "nativeVirtualKeyCode": vk}
         for i in range(repeat):
             if i:
                 time.sleep(interval_s)
-            self._call("Input.dispatchKeyEvent", type="keyDown" if text else "rawKeyDown",
-                       text=text, autoRepeat=i > 0, **common)  # fmt: skip
-        self._call("Input.dispatchKeyEvent", type="keyUp", **common)
+            self.key_down(code, key, auto_repeat=i > 0)
+        self.key_up(code, key)
+
+    def key_down(self, code: str, key: str, auto_repeat: bool = False) -> None:
+        """One keydown (see `press_key`), flagged as the OS's auto-repeat with `auto_repeat`."""
+        text = key if len(key) == 1 else ""
+        self._call("Input.dispatchKeyEvent", type="keyDown" if text else "rawKeyDown",
+                   text=text, autoRepeat=auto_repeat, **_key_fields(code, key))  # fmt: skip
+
+    def key_up(self, code: str, key: str) -> None:
+        """The keyup of a key held with `key_down`."""
+        self._call("Input.dispatchKeyEvent", type="keyUp", **_key_fields(code, key))
+
+    def close_tab(self) -> None:
+        """Close the page's tab, as the user would (unload events run); the browser stays up
+        until `open_page` ends, and this Page can do nothing more."""
+        self._call("Page.close")
 
     def screenshot(self, png_path) -> pathlib.Path:
         """Save the viewport as a PNG at ``png_path`` (returned as a Path)."""
@@ -235,10 +251,13 @@ def open_page(
     height: int = 800,
     timeout_s: float = 60.0,
     chromium: str | None = None,
+    init_script: str | None = None,
 ) -> Iterator[Page]:
     """``with open_page(url) as page:`` - ``url`` loaded (load event fired) in a fresh headless
     Chromium with a ``width`` x ``height`` viewport; the browser is closed on exit.
 
+    ``init_script`` (JavaScript) runs in the page before any of its own scripts, e.g. to stand
+    in for a browser API (``navigator.getGamepads``) with a test's.
     ``timeout_s`` bounds start-up plus navigation, then each `Page` call.
     Raises RuntimeError, with Chromium's last stderr lines, on timeout, crash or load error.
     """
@@ -258,6 +277,8 @@ def open_page(
         # make the page behave as focused (document.hasFocus()), as if the user clicked in it.
         browser.call("Emulation.setFocusEmulationEnabled", enabled=True)
         browser.call("Page.enable")
+        if init_script is not None:
+            browser.call("Page.addScriptToEvaluateOnNewDocument", source=init_script)
         nav = browser.call("Page.navigate", url=url)
         if nav.get("errorText"):
             raise browser.fail(f"could not load {url}: {nav['errorText']}")

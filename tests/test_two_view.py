@@ -68,10 +68,12 @@ def test_page_state_and_html_without_browser():
         page.url  # noqa: B018 (not started yet)
     with page:
         assert page.url.startswith("http://localhost:") and page.port > 0
-        assert get_state(page) == {"foreground": "workspace", "status": ""}
+        assert get_state(page) == {"foreground": "workspace", "status": "", "input_lost": False,
+                                   "condition": ""}
         page.set_foreground("wrist")
         page.set_status("7:00 left — build a blue and a pink tower")
-        assert get_state(page) == {"foreground": "wrist",
+        page.set_input_lost(True)
+        assert get_state(page) == {"foreground": "wrist", "input_lost": True, "condition": "",
                                    "status": "7:00 left — build a blue and a pink tower"}
         with urllib.request.urlopen(page.url, timeout=5) as reply:
             text = reply.read().decode()

@@ -2,8 +2,8 @@
 
 Every command (run, study), the synthetic study and the tests choose operators here, so a spec
 means the same everywhere: ``auto`` (the SpaceMouse if present, else the keyboard, or the scripted
-demo when headless), ``spacemouse``, ``keyboard``, ``scripted``, ``scripted:stack``,
-``synthetic[:SKILL]`` and ``replay:FILE``.
+demo when headless), ``spacemouse``, ``keyboard``, ``gamepad`` (read by the operator's page),
+``scripted``, ``scripted:stack``, ``synthetic[:SKILL]`` and ``replay:FILE``.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ class InputChoice:
     """A chosen operator. `device` is an opened SpaceMouse (kind "spacemouse"), or None for a
     reader that opens it itself."""
 
-    kind: str  # "spacemouse", "keyboard", "scripted", "scripted:stack", "synthetic", "replay"
+    kind: str  # "spacemouse", "keyboard", "gamepad", "scripted", "scripted:stack", "synthetic", "replay"
     replay_path: str | None = None
     skill: str = "intermediate"  # the synthetic operator's
     device: object = None
@@ -45,9 +45,9 @@ def choose_input(spec: str, headless: bool) -> InputChoice:
         if skill not in SKILLS:
             raise UsageError(f"unknown synthetic skill '{skill}'; use one of {', '.join(SKILLS)}.")
         return InputChoice("synthetic", skill=skill)
-    if spec in ("scripted", "scripted:stack", "keyboard"):
-        if spec == "keyboard" and headless:
-            raise UsageError("--input keyboard needs the browser; drop --headless, or use "
+    if spec in ("scripted", "scripted:stack", "keyboard", "gamepad"):
+        if spec in ("keyboard", "gamepad") and headless:
+            raise UsageError(f"--input {spec} needs the browser; drop --headless, or use "
                              "--input scripted or --input replay:FILE.")
         return InputChoice(spec)
     if spec == "spacemouse":
@@ -66,7 +66,7 @@ def choose_input(spec: str, headless: bool) -> InputChoice:
                   file=sys.stderr)
             return InputChoice(fallback)
     raise UsageError(
-        f"unknown --input '{spec}'; use auto, spacemouse, keyboard, scripted, scripted:stack, "
+        f"unknown --input '{spec}'; use auto, spacemouse, keyboard, gamepad, scripted, scripted:stack, "
         "synthetic[:novice|intermediate|expert] or replay:FILE."
     )
 
@@ -76,6 +76,8 @@ def make_source_factory(choice: InputChoice, blocks=None, seed: int = 0):
     `synthetic` work from `blocks` (the settled clutter) and the scenario's condition; `seed` is
     the synthetic operator's. A replay file is read now, so a bad one fails before anything is
     built (UsageError)."""
+    from teleop_drake.operators.browser_input import BrowserInput
+    from teleop_drake.operators.gamepad import DEAD_BAND, GamepadSource
     from teleop_drake.operators.keyboard import KeyboardSource
     from teleop_drake.operators.replay import OperatorLogError, ReplaySource
     from teleop_drake.operators.scripted import ScriptedSource, demo_script
@@ -106,6 +108,9 @@ def make_source_factory(choice: InputChoice, blocks=None, seed: int = 0):
             return ReplaySource(choice.replay_path, period)
         if choice.kind == "keyboard":
             return KeyboardSource(meshcat, period, hold_time=i.keyboard_hold_time)
+        if choice.kind == "gamepad":  # sticks rarely rest at 0: never a smaller dead band
+            return GamepadSource(BrowserInput(), period, max(i.dead_band, DEAD_BAND),
+                                 i.linear_sensitivity, i.angular_sensitivity)
         reader = SpaceMouseReader(poll_period=i.spacemouse_poll_period).start(choice.device)
         return SpaceMouseSource(
             reader, period, i.dead_band, i.linear_sensitivity, i.angular_sensitivity
