@@ -41,7 +41,8 @@ from teleop_drake.se3 import workspace_device_rotation
 from teleop_drake.station import Scene, Station, add_station
 from teleop_drake.viz.cameras import ViewCamera
 from teleop_drake.viz.ghosts import AssistanceVisualizer
-from teleop_drake.viz.two_view import TwoViewPage, add_two_views
+from teleop_drake.viz.operator_page import OperatorPage, add_operator_page
+from teleop_drake.viz.two_view import add_two_views
 
 SourceFactory = Callable[[Scenario, Meshcat | None], OperatorSource]
 # Called with the builder, the Scene and the diagram's named output ports: "twist", "buttons"
@@ -65,7 +66,7 @@ class Teleop:
     meshcat: Meshcat | None
     q0: np.ndarray
     assistance: Assistance | None = None
-    page: TwoViewPage | None = None  # the two-view page, when there are two Meshcats
+    page: OperatorPage | None = None  # the operator's page (one or two views), with a Meshcat
 
     @property
     def scene(self) -> Scene:
@@ -225,7 +226,8 @@ def build_teleop(
         page = add_two_views(builder, S.GetOutputPort("query_object"), meshcat, wrist_meshcat,
                              integrator.GetOutputPort("view"), S.GetOutputPort("X_WG"),
                              m.publish_period, m.workspace_camera_position, m.workspace_camera_target,
-                             host=m.host, port=wrist_meshcat.port() + 1)  # stays put across trials
+                             host=m.host, port=wrist_meshcat.port() + 1,  # stays put across trials
+                             operator=source, condition=scenario.assist.condition)
     elif meshcat is not None:
         camera = builder.AddNamedSystem(
             "view_camera",
@@ -238,6 +240,9 @@ def build_teleop(
         )
         builder.Connect(integrator.GetOutputPort("view"), camera.GetInputPort("view"))
         builder.Connect(S.GetOutputPort("X_WG"), camera.GetInputPort("X_WG"))
+        page = add_operator_page(builder, meshcat, source, scenario.assist.condition,  # the keys
+                                 scenario.meshcat.publish_period, host=scenario.meshcat.host,
+                                 port=meshcat.port() + 2)  # where the two-view page would be
 
     if record_path is not None:
         from teleop_drake.operators.replay import OperatorRecorder
