@@ -275,16 +275,18 @@ def clear_views(meshcats) -> None:
 
 
 def announce(teleop, input_kind: str) -> None:
-    """Where to point the browser (the two-view page, or the one Meshcat), and the keys."""
+    """Where to point the browser (the operator's page, of one view or two), and the controls."""
     if teleop.meshcat is None:
         return
-    if teleop.page is not None:
-        print(f"teleop-drake: two views at {teleop.page.url} — open it in a browser.",
-              file=sys.stderr)
-    else:
-        print(f"teleop-drake: Meshcat at {teleop.meshcat.web_url()} — open it in a browser.",
-              file=sys.stderr)
+    views = "two views" if teleop.page.wrist_url else "the view"
+    print(f"teleop-drake: {views} at {teleop.page.url} — open it in a browser (keys, gamepad, "
+          f"help); Meshcat at {teleop.meshcat.web_url()} takes its own key presses only.",
+          file=sys.stderr)
     if input_kind == "keyboard":
-        print("teleop-drake: keyboard: click the Meshcat page, then W/S A/D R/F move, "
-              "I/K U/O J/L rotate, G gripper, Space assist, V view, H home, Esc stop.",
+        print("teleop-drake: keyboard, on that page: W/S A/D R/F move, I/K U/O J/L rotate, "
+              "G gripper, Space assist (hold), V view, H home; a key drives while held.",
+              file=sys.stderr)
+    if input_kind == "gamepad":
+        print("teleop-drake: gamepad, on that page (press one of its buttons first): sticks, "
+              "triggers and bumpers move, A gripper, B assist (hold), X/Y view, Start/Back home.",
               file=sys.stderr)
