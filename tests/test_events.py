@@ -1,77 +1,17 @@
 """The event detector on kinematic scripts: each event on a sequence that must produce it, and a
-near miss that must not. (tests/test_study_sim.py runs some of them in the real simulation.)"""
+near miss that must not; the defects issue 13 found, each a script that gave the wrong labels
+before. (tests/test_corpus.py runs the labelled episodes of tests/corpus/, some physical.)"""
 
 import copy
 
 import numpy as np
 import pytest
+from kinematic import DT, R_DOWN, World
+from kinematic import table as on_table
 
-from teleop_drake.study.runtime.events import (
-    STACKING,
-    BlockInfo,
-    DetectorMemory,
-    EventDetector,
-    Observation,
-    TaskSpec,
-)
+from teleop_drake.study.runtime.events import Observation, TaskSpec
 
-H = 0.016  # half of a 3.2 cm cube
-R_DOWN = np.diag([1.0, -1.0, -1.0])  # gripper pointing down
-DT = 1.0 / 30.0
-
-
-class World:
-    """Blocks as cubes at positions we move by hand, and a gripper; `step` makes an Observation
-    (speeds from the motion since the last step) and feeds it to the detector with the memory it
-    returned last time."""
-
-    def __init__(self, colors, positions, task=STACKING):
-        self.blocks = [BlockInfo(f"{c}_{k}", c, np.full(3, H)) for k, c in enumerate(colors)]
-        self.p = np.array(positions, dtype=float)
-        self.detector = EventDetector(self.blocks, task)
-        self.memory = DetectorMemory()
-        self.t, self.last = 0.0, self.p.copy()
-        self.p_WG = np.array([0.5, 0.3, 0.3])
-        self.opening, self.closed, self.assist = 0.04, False, False
-        self.events = []
-
-    def step(self, n=1, **suggestion):
-        for _ in range(n):
-            self.t += DT
-            speed = np.linalg.norm(self.p - self.last, axis=1) / DT
-            self.last = self.p.copy()
-            obs = Observation(self.t, self.p.copy(), np.repeat(np.eye(3)[None], len(self.p), 0),
-                              speed, R_DOWN, self.p_WG.copy(), self.opening, self.closed,
-                              self.assist, **suggestion)
-            self.memory, events = self.detector.update(self.memory, obs)
-            self.events += events
-
-    def codes(self):
-        return [e["code"] for e in self.events]
-
-    def hover_over(self, k):
-        self.p_WG = self.p[k] + [0.0, 0.0, 0.005]
-
-    def grasp(self, k):
-        self.hover_over(k)
-        self.closed = True
-        for opening in np.linspace(0.04, H, 6):  # the fingers close and stop on the block
-            self.opening = opening
-            self.step()
-
-    def carry(self, k, delta, steps=15):
-        for _ in range(steps):
-            self.p[k] += np.asarray(delta) / steps
-            self.p_WG += np.asarray(delta) / steps
-            self.step()
-
-    def release(self):
-        self.closed, self.opening = False, 0.04
-        self.step()
-
-
-def on_table(x, y):
-    return [x, y, H]
+H = 0.016
 
 
 def test_air_grasp_fires_once_and_not_when_closing_on_a_block():
@@ -134,8 +74,9 @@ def test_stack_is_release_then_place_with_no_error():
     w.release()
     w.step(40)
     codes = w.codes()
-    assert codes == ["pickt", "release", "place"], codes
-    assert w.events[-1]["support"] == "blue_1" and w.events[-1]["tower_height"] == 2
+    assert codes == ["pickt", "release", "place", "blue2"], codes
+    place = w.events[2]
+    assert place["support"] == "blue_1" and place["tower_height"] == 2
 
 
 def test_missed_place_is_erpmi_and_a_fall_after_touching_is_erfal():
@@ -162,18 +103,19 @@ def test_missed_place_is_erpmi_and_a_fall_after_touching_is_erfal():
 def test_knocked_tower_is_erkno_and_unstacking_by_hand_is_not():
     tower = [on_table(0.5, 0.0), [0.5, 0.0, 3 * H + 0.0005]]
     w = World(["blue", "blue"], tower)
-    w.step(5)
+    w.step(35)  # stands: a second at rest
     for _ in range(5):  # pushed off by the arm
         w.p[1] += [0.02, 0.0, 0.0]
         w.step()
-    assert w.codes() == ["erkno"] and w.events[0]["was_on"] == "blue_0"
+    assert w.codes() == ["blue2", "erkno", "blue1"]
+    assert w.events[1]["block"] == "blue_1" and w.events[1]["tower"] == "blue_0"
 
     w = World(["blue", "blue"], tower)
-    w.step(5)
+    w.step(35)
     w.grasp(1)
     w.carry(1, [0, 0, 0.05])
     w.carry(1, [0.1, 0, 0])
-    assert "erkno" not in w.codes()
+    assert w.codes() == ["blue2", "blue1", "pickt"]
 
 
 def test_towers_and_success_need_one_colour_and_a_second_of_stillness():
@@ -185,13 +127,13 @@ def test_towers_and_success_need_one_colour_and_a_second_of_stillness():
     w.step(20)
     assert w.codes() == []  # not a second yet
     w.step(15)
-    assert w.codes() == ["tower", "tower", "success"]
+    assert w.codes() == ["blue3", "tower", "pink3", "tower", "success"]
     assert w.memory.success
 
     mixed = ["blue", "grey", "blue", "pink", "pink", "pink"]
     w = World(mixed, stack(0.5, mixed[:3]) + stack(0.7, mixed[3:]))
     w.step(60)
-    assert w.codes() == ["tower"] and w.events[0]["color"] == "pink"
+    assert w.codes() == ["pink3", "tower"] and w.events[1]["color"] == "pink"
     assert not w.memory.success
 
 
@@ -214,7 +156,7 @@ def test_task_height_is_a_parameter(height):
     w = World(colors, [[0.5, 0.0, H + k * (2 * H + 0.0005)] for k in range(height)],
               TaskSpec(colors=("blue",), height=height))
     w.step(40)
-    assert w.codes() == ["tower", "success"]
+    assert w.codes() == [f"blue{height}", "tower", "success"]
 
 
 def test_update_leaves_the_memory_it_is_given_unchanged():
@@ -233,3 +175,193 @@ def test_update_leaves_the_memory_it_is_given_unchanged():
     assert [e["code"] for e in first] == ["release"] and first == second
     assert w.memory == before and first_memory == second_memory != before
     assert first_memory.pending is not second_memory.pending
+
+
+# The defects of issue 13, each a script that gave the wrong labels before it was fixed. ----------
+
+def test_a_slip_is_one_pick_failure_not_also_an_air_grasp():
+    """The fingers shut on nothing after the block slipped out: that is the same attempt's erpop,
+    not an erair besides; and an ercon is not followed by an erair either."""
+    w = World(["blue"], [on_table(0.5, 0.0)])
+    w.grasp(0)
+    w.carry(0, [0, 0, 0.1])
+    w.slip(0, [0, 0, -0.1], steps=10)
+    w.step(10)
+    assert w.codes() == ["pickt", "erpop"], w.codes()
+
+    w = World(["blue", "grey"], [on_table(0.5, 0.0), on_table(0.5 + 2 * H + 0.05, 0.0)])
+    w.grasp(0)
+    w.carry(0, [0, 0, 0.012])
+    w.carry(0, [0.05 - 0.001, 0, 0])  # now 1 mm from the grey block
+    w.slip(0, [0.0, 0.03, 0.0], steps=1)  # swept out of the fingers by the contact
+    w.step(10)
+    assert w.codes() == ["pickt", "ercon"], w.codes()
+
+
+def test_a_lost_block_is_never_a_place():
+    w = World(["blue"], [on_table(0.5, 0.0)])
+    w.grasp(0)
+    w.carry(0, [0, 0, 0.05])
+    w.slip(0, [0, 0, -0.05], steps=5)  # falls back onto the table and lies still
+    w.wait(6.0)
+    w.release()
+    w.wait(6.0)
+    assert w.codes() == ["pickt", "erpop"], w.codes()
+
+
+@pytest.mark.parametrize("lift, expected", [(0.005, ["erpop"]), (0.015, ["pickt", "erpop"])])
+def test_a_slip_before_the_lift_is_erpop(lift, expected):
+    w = World(["blue"], [on_table(0.5, 0.0)])
+    w.grasp(0)
+    w.carry(0, [0, 0, lift], steps=5)
+    w.slip(0, [0, 0.03, -lift], steps=3)
+    w.step(10)
+    assert w.codes() == expected, w.codes()
+    assert w.events[-1]["lifted"] == (lift > 0.01)
+
+
+def test_fingers_sweeping_past_a_block_high_between_the_pads_are_an_air_grasp():
+    w = World(["blue"], [on_table(0.5, 0.0)])
+    w.p_WG = w.p[0] + [0.0, 0.0, 0.045]  # the block's centre within PAD_REGION, below the pads
+    w.close_on_air()
+    w.step(10)
+    assert w.codes() == ["erair"], w.codes()
+
+
+def _carry_beside(w, gap, above=0.01):
+    """Block 0 carried to `gap` beside block 1 (face to face, horizontally), its bottom `above`
+    over block 1's top."""
+    w.grasp(0)
+    w.carry(0, [0, 0, 2 * H + above])
+    x = w.p[1, 0] - 2 * H - gap
+    w.carry(0, [x - w.p[0, 0], 0, 0])
+
+
+@pytest.mark.parametrize("gap, expected", [
+    (0.01, ["pickt", "drop", "erpmi"]),
+    (0.02, ["pickt", "drop", "erpmi"]),
+    (0.04, ["pickt", "drop", "erbut", "unresolved"]),  # meant for no tower, 4.2 cm up
+])
+def test_a_release_beside_a_tower_that_lands_on_the_table_is_erpmi(gap, expected):
+    w = World(["blue", "blue"], [on_table(0.4, 0.0), on_table(0.6, 0.0)])
+    _carry_beside(w, gap)
+    w.release()
+    w.fall(0, on_table(*w.p[0, :2]), steps=3)
+    w.wait(2.0)
+    assert w.codes() == expected, w.codes()
+    assert w.events[1]["meant_for"] == ("blue_1" if gap < 0.03 else None)
+
+
+def test_a_release_near_the_placement_on_offer_is_meant_for_its_target():
+    """A grey block (no tower of its colour) released 2 cm off the place the suggestion offered on
+    another grey block is meant for it: missing it is erpmi."""
+    w = World(["grey", "grey"], [on_table(0.4, 0.0), on_table(0.6, 0.0)])
+    w.set_offer(valid=True, kind="place", target=1, p_WO=[0.6, 0.0, 5 * H])
+    _carry_beside(w, 0.02)
+    w.release()
+    w.set_offer()
+    w.fall(0, on_table(*w.p[0, :2]), steps=3)
+    w.wait(2.0)
+    assert [c for c in w.codes() if c != "suggestion"] == ["picko", "drop", "erpmi"], w.codes()
+
+
+def test_a_knock_is_counted_once_per_collapse_and_bounces_are_none():
+    colors = ["pink"] * 3
+    w = World(colors, [[0.5, 0.0, H + k * 2 * H] for k in range(3)])
+    w.wait(1.2)
+    for _ in range(4):  # the top block bounces 7 mm, several times, on its tower
+        w.push(2, [0, 0, 0.007], steps=2)
+        w.push(2, [0, 0, -0.007], steps=2)
+    w.wait(1.5)
+    assert w.codes() == ["pink3", "tower"], w.codes()
+    w.push(1, [0.03, 0, 0], steps=3)  # the middle block is struck; the top one goes with it
+    w.fall(1, on_table(0.56, 0.0), steps=4)
+    w.fall(2, on_table(0.60, 0.0), steps=6)
+    for _ in range(6):  # and they roll on the table for a while
+        w.push(2, [0.01, 0, 0], steps=3)
+        w.push(1, [0.01, 0, 0], steps=3)
+    w.wait(2.0)
+    assert w.codes() == ["pink3", "tower", "erkno", "pink1"], w.codes()
+    assert w.events[2]["block"] == "pink_1" and w.events[2]["blocks"][0] == "pink_1"
+
+
+def test_pushing_clutter_apart_is_no_knock():
+    w = World(["grey", "grey", "blue"], [on_table(0.5, 0.0), [0.5, 0.0, 3 * H], on_table(0.7, 0)])
+    w.wait(1.5)
+    w.push(1, [0.06, 0, -2 * H], steps=4)
+    w.wait(1.5)
+    assert w.codes() == [], w.codes()
+
+
+def test_success_needs_both_towers_standing_at_once():
+    colors = ["blue"] * 3 + ["pink"] * 3
+    blue = [[0.5, 0.0, H + k * 2 * H] for k in range(3)]
+    pink = [on_table(0.7, 0.0), on_table(0.7, 0.1), on_table(0.7, 0.2)]
+    w = World(colors, blue + pink)
+    w.wait(1.5)
+    w.fall(2, on_table(0.5, 0.1))  # the blue tower loses its top
+    w.wait(1.5)
+    for k, z in ((4, 3 * H), (5, 5 * H)):  # the pink one is built
+        w.fall(k, [0.7, 0.0, z])
+        w.wait(1.5)
+    assert w.codes() == ["blue3", "tower", "erkno", "blue2", "pink2", "pink3", "tower"], w.codes()
+    assert not w.memory.success
+
+
+def test_every_release_gets_an_outcome():
+    w = World(["blue", "blue"], [on_table(0.4, 0.0), on_table(0.6, 0.0)])
+    w.grasp(0)
+    w.carry(0, [0, 0, 0.012])
+    w.release()
+    w.fall(0, on_table(0.4, 0.0), steps=2)  # onto the table, where it keeps creeping
+    w.push(0, [0.05, 0, 0], steps=int(5 / DT))
+    w.step(5)
+    assert w.codes() == ["pickt", "drop", "unresolved"], w.codes()
+    assert w.events[-1]["reason"] == "not at rest"
+    assert w.events[-1]["t"] <= w.events[1]["t"] + 4.0 + 1e-6
+
+    w = World(["blue", "blue"], [on_table(0.4, 0.0), on_table(0.6, 0.0)])
+    w.grasp(0)
+    w.carry(0, [0, 0, 0.015])
+    w.carry(0, [0, 0, -0.013], steps=3)
+    w.release()
+    w.step(3)
+    w.grasp(0)  # grasped again before it settled
+    assert w.codes() == ["pickt", "release", "unresolved"], w.codes()
+    assert w.events[-1]["reason"] == "grasped again"
+
+
+def test_an_opening_high_in_free_space_is_a_drop_flagged_erbut():
+    w = World(["blue", "blue"], [on_table(0.4, 0.0), on_table(0.6, 0.0)])
+    w.grasp(0)
+    w.carry(0, [0, 0.1, 0.1])
+    w.release()
+    w.fall(0, on_table(0.4, 0.1), steps=4)
+    w.wait(2.0)
+    assert w.codes() == ["pickt", "drop", "erbut", "unresolved"], w.codes()
+    assert w.events[1]["erbut"] and w.events[2]["t"] == w.events[1]["t"]
+
+    w = World(["blue", "blue"], [on_table(0.4, 0.0), on_table(0.6, 0.0)])
+    w.grasp(0)
+    w.carry(0, [0, 0, 0.018])  # 1.8 cm over the table: something is below within 2 cm
+    w.release()
+    w.fall(0, on_table(0.4, 0.0), steps=2)
+    w.wait(2.0)
+    assert w.codes() == ["pickt", "drop", "unresolved"], w.codes()
+
+
+def test_milestones_follow_a_towers_height():
+    w = World(["blue"] * 3, [on_table(0.4, 0.0), on_table(0.5, 0.0), on_table(0.6, 0.0)])
+    w.wait(0.5)
+    for k, z in ((1, 3 * H), (2, 5 * H)):
+        w.grasp(k)
+        w.carry(k, [0, 0, 0.1])
+        w.carry(k, [0.4 - w.p[k, 0], 0, 0])
+        w.carry(k, [0, 0, z + 0.001 - w.p[k, 2]])
+        w.release()
+        w.move([0, 0, 0.1])
+        w.wait(1.2)
+    w.fall(2, on_table(0.4, 0.1))
+    w.wait(1.5)
+    codes = [c for c in w.codes() if c not in ("pickt", "release")]
+    assert codes == ["place", "blue2", "place", "blue3", "tower", "erkno", "blue2"], w.codes()

@@ -142,7 +142,7 @@ class TrialRecorder(LeafSystem):
         return Observation(
             context.get_time(), p_WB, R_WB, speed, X_WG.rotation().matrix(), X_WG.translation(),
             opening, closed, assist, suggestion.target_id, suggestion.valid, suggestion.snapped,
-            suggestion.kind)
+            suggestion.kind, suggestion.p_WO)
 
     def _calc_sample(self, context, value) -> None:
         obs = self._observe(context)
