@@ -52,7 +52,10 @@ from teleop_drake.assist.collision.types import Boxes, CandidatePoses
 
 TOLERANCE = 1e-5
 PARALLEL_SIN2 = wp.constant(1e-12)  # |a x b|^2 below this: parallel edges (float32 noise is ~1e-14)
-NUM_AXES = wp.constant(21)  # 15 box-box axes, 6 more for a swept hand box (zero when not swept)
+# 15 box-box axes, 6 more for a swept hand box. Two loops of constant length, the second run only
+# for a swept hand: Warp unrolls constant loops of up to 16 iterations, one of 21 it would not.
+NUM_BOX_AXES = wp.constant(15)
+NUM_AXES = wp.constant(21)
 CAST_CHUNK = 1 << 17  # poses per chunk of the threaded float64 -> float32 cast
 GRAPH_MAX_N = 1 << 14  # `collides` on CUDA replays a graph up to this many poses (see above)
 
@@ -114,10 +117,28 @@ def projected_radius(L: wp.vec3, At: wp.mat33, ea: wp.vec3, w: wp.vec3, Bt: wp.m
 
 
 @wp.func
-def boxes_overlap(At: wp.mat33, ea: wp.vec3, w: wp.vec3, Bt: wp.mat33, eb: wp.vec3, t: wp.vec3) -> bool:
-    """Closed-box SAT of box A swept by +-w (zero: not swept) and box B; t = centre of B minus the
-    centre of A's move."""
-    for j in range(NUM_AXES):
+def boxes_overlap(At: wp.mat33, ea: wp.vec3, Bt: wp.mat33, eb: wp.vec3, t: wp.vec3) -> bool:
+    """Closed-box SAT; t = centre of B minus centre of A. (The hand at rest: the swept test's
+    extra terms cost `collides` about a third more, so this one stays without them.)"""
+    zero = wp.vec3(0.0)
+    for j in range(NUM_BOX_AXES):
+        L = sat_axis(j, At, Bt, zero)
+        if axis_is_valid(j, L, zero):
+            if wp.abs(wp.dot(L, t)) > wp.dot(ea, wp.abs(At * L)) + wp.dot(eb, wp.abs(Bt * L)):
+                return False
+    return True
+
+
+@wp.func
+def swept_box_overlaps(At: wp.mat33, ea: wp.vec3, w: wp.vec3, Bt: wp.mat33, eb: wp.vec3, t: wp.vec3) -> bool:
+    """Closed-box SAT of box A swept by +-w and box B; t = centre of B minus the centre of A's
+    move."""
+    for j in range(NUM_BOX_AXES):  # two constant loops: see NUM_BOX_AXES
+        L = sat_axis(j, At, Bt, w)
+        if axis_is_valid(j, L, w):
+            if wp.abs(wp.dot(L, t)) > projected_radius(L, At, ea, w, Bt, eb):
+                return False
+    for j in range(NUM_BOX_AXES, NUM_AXES):
         L = sat_axis(j, At, Bt, w)
         if axis_is_valid(j, L, w):
             if wp.abs(wp.dot(L, t)) > projected_radius(L, At, ea, w, Bt, eb):
@@ -141,6 +162,7 @@ def _collide_candidates(
     R = R_WC[i]
     p = p_WC[i]
     w = R * hand_sweep[0]
+    swept = wp.dot(w, w) > 0.0
     sphere = hand_sphere[0]
     c0 = p + R * wp.vec3(sphere[0], sphere[1], sphere[2])
     for q in range(n_near):
@@ -151,10 +173,37 @@ def _collide_candidates(
                 hb = hand[h]
                 t = sb.c - (p + R * hb.c)
                 if wp.dot(t, t) <= (hb.r + sb.r) * (hb.r + sb.r):  # spheres touch: exact test
-                    if boxes_overlap(hb.Rt * wp.transpose(R), hb.e, w, sb.Rt, sb.e, t):
+                    At = hb.Rt * wp.transpose(R)
+                    if swept:
+                        hit = swept_box_overlaps(At, hb.e, w, sb.Rt, sb.e, t)
+                    else:
+                        hit = boxes_overlap(At, hb.e, sb.Rt, sb.e, t)
+                    if hit:
                         out[i] = wp.uint8(1)
                         return
     out[i] = wp.uint8(0)
+
+
+@wp.func
+def pattern_axis(j: int, At: wp.mat33, ea: wp.vec3, w: wp.vec3, Bt: wp.mat33, eb: wp.vec3, t0: wp.vec3,
+                 R_AW: wp.mat33, pc: wp.vec3, pe: wp.vec3, axes: wp.array(dtype=wp.vec4), at: int) -> int:
+    """SAT axis j over a group of candidates (see `_prepare_pattern`): -1 where it separates every
+    one, 1 where it separates some (written to axes[at] for the per-candidate test), else 0."""
+    L = sat_axis(j, At, Bt, w)
+    if not axis_is_valid(j, L, w):
+        return 0
+    r = projected_radius(L, At, ea, w, Bt, eb)
+    u = R_AW * L
+    o = wp.dot(L, t0)
+    # Over the group's box, o - u.p spans [vc - ve, vc + ve].
+    vc = o - wp.dot(u, pc)
+    ve = wp.dot(wp.abs(u), pe)
+    if wp.abs(vc) - ve > r:
+        return -1
+    if wp.abs(vc) + ve > r:
+        axes[at] = wp.vec4(u[0] / r, u[1] / r, u[2] / r, o / r)
+        return 1
+    return 0
 
 
 @wp.kernel
@@ -198,20 +247,17 @@ def _prepare_pattern(
     w = R_WC * hand_sweep[0]
     R_AW = wp.transpose(R_WA)
     count = wp.int32(0)  # a dynamic loop variable (wp.int32: not a literal that ruff folds)
-    for j in range(NUM_AXES):
-        L = sat_axis(j, At, sb.Rt, w)
-        if axis_is_valid(j, L, w):
-            r = projected_radius(L, At, hb.e, w, sb.Rt, sb.e)
-            u = R_AW * L
-            o = wp.dot(L, t0)
-            # Over the group's box, o - u.p spans [vc - ve, vc + ve].
-            vc = o - wp.dot(u, pc)
-            ve = wp.dot(wp.abs(u), pe)
-            if wp.abs(vc) - ve > r:  # separates every candidate of the group
+    for j in range(NUM_BOX_AXES):
+        kept = pattern_axis(j, At, hb.e, w, sb.Rt, sb.e, t0, R_AW, pc, pe, axes, slot * NUM_AXES + count)
+        if kept < 0:
+            return
+        count += kept
+    if wp.dot(w, w) > 0.0:
+        for j in range(NUM_BOX_AXES, NUM_AXES):
+            kept = pattern_axis(j, At, hb.e, w, sb.Rt, sb.e, t0, R_AW, pc, pe, axes, slot * NUM_AXES + count)
+            if kept < 0:
                 return
-            if wp.abs(vc) + ve > r:  # separates some: keep it for the per-candidate test
-                axes[slot * NUM_AXES + count] = wp.vec4(u[0] / r, u[1] / r, u[2] / r, o / r)
-                count += 1
+            count += kept
     counts[slot] = count
     listed = wp.atomic_add(live_count, k, 1)  # the order may vary; the per-candidate OR does not
     live_slots[k * slots_per_rotation + listed] = slot
