@@ -1,4 +1,5 @@
-"""Replay of a trial log in Meshcat: the logged robot and block poses as a Meshcat animation
+"""Replay of a trial log in Meshcat, seen from the study's workspace camera: the logged robot and
+block poses posed row by row (`Replay.show`, as the coding page asks), or as a Meshcat animation
 (scrubbable with the animation controls), optionally saved as one self-contained HTML file."""
 
 from __future__ import annotations
@@ -29,14 +30,19 @@ def logged_scenario(log: TrialLog) -> Scenario:
 
 
 class Replay:
-    """A plant posed from a log's rows, drawn by a MeshcatVisualizer into `meshcat`."""
+    """A plant posed from a log's rows, drawn by a MeshcatVisualizer into `meshcat`, whose camera
+    is set to the trial scenario's workspace camera (as the operator saw the table, and as
+    `viz.cameras.ViewCamera` sets it)."""
 
     def __init__(self, log: TrialLog, meshcat):
         if log.table.num_rows == 0:
             raise TrialLogError(f"{log.path} has no rows to replay")
         self.log = log
+        scenario = logged_scenario(log)
+        meshcat.SetCameraPose(scenario.meshcat.workspace_camera_position,
+                              scenario.meshcat.workspace_camera_target)
         builder = DiagramBuilder()
-        self.scene = add_scene(builder, logged_scenario(log), logged_blocks(log))
+        self.scene = add_scene(builder, scenario, logged_blocks(log))
         params = MeshcatVisualizerParams(role=Role.kIllustration)
         self.visualizer = MeshcatVisualizer.AddToBuilder(builder, self.scene.scene_graph, meshcat,
                                                          params)
@@ -55,6 +61,15 @@ class Replay:
             plant.SetFreeBodyPose(plant_context, body, vector_to_pose(pose))
         self.context.SetTime(float(self.t[row]))
         return plant_context
+
+    def row_at(self, t: float) -> int:
+        """The last row logged at or before `t` (the first row before it)."""
+        return max(0, int(np.searchsorted(self.t, t, side="right")) - 1)
+
+    def show(self, row: int) -> None:
+        """Poses row `row` and draws it (call from the thread that made the Meshcat)."""
+        self.pose_at(row)
+        self.visualizer.ForcedPublish(self.visualizer.GetMyContextFromRoot(self.context))
 
     def record(self, stride: int = 1):
         """Publishes every `stride`-th row into a Meshcat recording and publishes it as the

@@ -4,7 +4,6 @@ logs, and coding their events by hand."""
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
 
 from teleop_drake.errors import UsageError
@@ -36,33 +35,50 @@ def write_metrics(logs: list[str], csv: str | None = None) -> Path:
 
 def replay_log(log_path: str, html: str | None = None, stride: int | None = None,
                port: int | None = None) -> None:
-    """Replays a trial log in Meshcat (on `port`, default 7000) as an animation of every
-    `stride`-th row (default: 10 frames per second): written to `html` as a self-contained page,
-    or served until Ctrl-C. UsageError for a bad stride, an unreadable log or a busy port."""
-    from teleop_drake.run import start_meshcat
+    """Replays a trial log in Meshcat (on `port`, default 7000) from the study's workspace camera:
+    with `html`, an animation of every `stride`-th row (default: 10 frames per second) written as
+    a self-contained page; else served until Ctrl-C inside the coding page (`labels.page`, on the
+    next port), where a coder scrubs, plays, and codes the events. UsageError for a bad stride,
+    an unreadable log or a busy port."""
+    from teleop_drake.run import busy_port_message, port_is_free, start_meshcat
+    from teleop_drake.study.data.labels.codes import automatic_labels
+    from teleop_drake.study.data.labels.page import CodingPage
     from teleop_drake.study.data.replay import Replay
     from teleop_drake.study.data.trial_log import TrialLogError, read_trial_log
 
     if stride is not None and stride < 1:
         raise UsageError("--stride must be at least 1.")
+    base = port or 7000
+    wanted = {base: "the replay's Meshcat", **({} if html else {base + 1: "the coding page"})}
+    for busy, what in wanted.items():  # all before the Meshcat takes its port
+        if not port_is_free("localhost", busy):
+            raise UsageError(busy_port_message("localhost", base, busy, what, wanted))
     try:
         log = read_trial_log(log_path)
         if log.truncated:
             print(f"teleop-drake: {log_path} ends early (the run was killed?); replaying "
                   f"{log.table.num_rows} rows.", file=sys.stderr)
-        meshcat = start_meshcat("localhost", port or 7000)
+        meshcat = start_meshcat("localhost", base, what=wanted[base], wanted=wanted)
         replay = Replay(log, meshcat)
     except TrialLogError as e:
         raise UsageError(str(e)) from None
-    replay.record(stride or max(1, round(0.1 / log.metadata.get("log_period", 0.05))))
     if html:
+        replay.record(stride or max(1, round(0.1 / log.metadata.get("log_period", 0.05))))
         Path(html).write_text(meshcat.StaticHtml())
         print(f"wrote {html}: open it in a browser, play or scrub under Animations.")
         return
-    print(f"teleop-drake: replay of {log_path} at {meshcat.web_url()} (Animations: play, scrub). "
-          "Ctrl-C ends.", file=sys.stderr)
-    while True:
-        time.sleep(1.0)
+    page = CodingPage(log_path, meshcat.web_url(), float(replay.t[-1]), automatic_labels(log),
+                      port=base + 1).start()
+    print(f"teleop-drake: coding page of {log_path} at {page.url} (the scene alone at "
+          f"{meshcat.web_url()}). Ctrl-C ends.", file=sys.stderr)
+    replay.show(0)
+    try:
+        while True:  # poses on this thread, the Meshcat's: the page only asks for a time
+            t = page.take_seek(timeout=1.0)
+            if t is not None:
+                replay.show(replay.row_at(t))
+    finally:
+        page.stop()
 
 
 def export_labels(log_path: str, out: str) -> Path:

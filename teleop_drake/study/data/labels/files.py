@@ -83,16 +83,25 @@ def write_eaf(path: str | os.PathLike[str], labels: list[Label], log_name: str =
     return path
 
 
-def _check_label(path: Path, where: str, t: Any, code: Any, known: set[str] | None) -> Label:
+def _check_label(source: Any, where: str, t: Any, code: Any, known: set[str] | None) -> Label:
     if isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(t) or t < 0:
-        raise LabelsError(f"{path}: {where} has time {t!r}: give seconds since the trial start, "
+        raise LabelsError(f"{source}: {where} has time {t!r}: give seconds since the trial start, "
                           "a number >= 0.")
     if not isinstance(code, str) or not code:
-        raise LabelsError(f"{path}: {where} has no code: give one of the event codes.")
+        raise LabelsError(f"{source}: {where} has no code: give one of the event codes.")
     if known is not None and code not in known:
-        raise LabelsError(f"{path}: {where} has the unknown code {code!r} (a typo?): use one of "
+        raise LabelsError(f"{source}: {where} has the unknown code {code!r} (a typo?): use one of "
                           f"{', '.join(sorted(known))}.")
     return {"t": float(t), "code": code}
+
+
+def checked_labels(items: Any, source: Any, known: set[str] | None = None) -> list[Label]:
+    """`items` (decoded JSON) as labels: a list of {"t": seconds >= 0, "code": a code in `known`};
+    LabelsError naming `source` and the first bad item otherwise."""
+    if not isinstance(items, list) or not all(isinstance(item, dict) for item in items):
+        raise LabelsError(f"{source}: 'labels' must be a list of {{\"t\", \"code\"}} objects.")
+    return [_check_label(source, f"label {i}", item.get("t"), item.get("code"), known)
+            for i, item in enumerate(items)]
 
 
 def _read_json(path: Path, known: set[str] | None) -> list[Label]:
@@ -103,11 +112,7 @@ def _read_json(path: Path, known: set[str] | None) -> list[Label]:
     if not isinstance(document, dict) or document.get("format") != FORMAT:
         raise LabelsError(f"{path} is not a coder file ('format' is not {FORMAT!r}): give a file "
                           "the replay page saved, or an ELAN .eaf.")
-    labels = document.get("labels")
-    if not isinstance(labels, list) or not all(isinstance(label, dict) for label in labels):
-        raise LabelsError(f"{path}: 'labels' must be a list of {{\"t\", \"code\"}} objects.")
-    return [_check_label(path, f"label {i}", label.get("t"), label.get("code"), known)
-            for i, label in enumerate(labels)]
+    return checked_labels(document.get("labels"), path, known)
 
 
 def _read_eaf(path: Path, known: set[str] | None) -> list[Label]:
