@@ -209,6 +209,20 @@ class Page:
         for kind in ("mousePressed", "mouseReleased"):
             self._call("Input.dispatchMouseEvent", type=kind, x=x, y=y, button="left", clickCount=1)
 
+    def drag(self, start: tuple[float, float], end: tuple[float, float], steps: int = 10) -> None:
+        """A left-button drag from viewport pixel `start` to `end` (the first press also gives
+        what is under it the focus, e.g. an iframe)."""
+        self._call("Input.dispatchMouseEvent", type="mousePressed", x=start[0], y=start[1],
+                   button="left", buttons=1, clickCount=1)
+        for k in range(1, steps + 1):
+            x = start[0] + (end[0] - start[0]) * k / steps
+            y = start[1] + (end[1] - start[1]) * k / steps
+            self._call("Input.dispatchMouseEvent", type="mouseMoved", x=x, y=y, button="left",
+                       buttons=1)
+            time.sleep(0.02)
+        self._call("Input.dispatchMouseEvent", type="mouseReleased", x=end[0], y=end[1],
+                   button="left", buttons=0, clickCount=1)
+
     def press_key(self, code: str, key: str, repeat: int = 1, interval_s: float = 0.03) -> None:
         """Press and release a key: ``code`` as in KeyboardEvent.code ("KeyW", "Space"), ``key``
         as in KeyboardEvent.key ("w", " "). ``repeat`` > 1 holds it with that many keydowns

@@ -146,3 +146,98 @@ def test_keyboard_session_in_browser(tmp_path, chromium):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+PERIOD = 0.01
+
+
+def keyboard_and_page(iframe_url="about:blank", condition="con"):
+    """A KeyboardSource and the operator's page taking its keys, showing its input_lost."""
+    from pydrake.geometry import Meshcat, MeshcatParams
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+
+    from teleop_drake.operators.keyboard import KeyboardSource
+    from teleop_drake.viz.operator_page import OperatorPage, show_input_status
+
+    meshcat = Meshcat(MeshcatParams(host="localhost"))  # for the fallback bindings only
+    source = KeyboardSource(meshcat, PERIOD, hold_time=0.3)
+    page = OperatorPage(iframe_url, browser_input=source.browser_input,
+                        controls=source.help_rows(), condition=condition)
+    builder = DiagramBuilder()
+    builder.AddSystem(source)
+    show_input_status(builder, page, source, PERIOD)
+    simulator = Simulator(builder.Build())
+    return source, page, simulator, source.GetMyContextFromRoot(simulator.get_mutable_context())
+
+
+def advance_until(simulator, condition, timeout=10.0) -> bool:
+    """Simulates on, a period at a time, while the browser (another process) catches up."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        simulator.AdvanceTo(simulator.get_context().get_time() + PERIOD)
+        if condition():
+            return True
+        time.sleep(0.005)
+    return False
+
+
+def twist_and_lost(source, context):
+    return (source.GetOutputPort("twist").Eval(context).copy(),
+            source.GetOutputPort("input_lost").Eval(context)[0])
+
+
+@pytest.mark.browser
+@pytest.mark.parametrize("how", ["closed", "frozen"])
+def test_a_page_that_closes_or_freezes_stops_the_keys_and_says_input_lost(chromium, how):
+    """A key held on the page drives; the tab closed (it says so as it goes) or frozen (its
+    heartbeat stops, nothing said): zero twist and "input lost" (on /state, which every page
+    polls); the help panel lists the keys."""
+    source, page, simulator, context = keyboard_and_page()
+    with page, browser.open_page(page.url, width=640, height=400, timeout_s=30) as tab:
+        assert "W / S" in tab.evaluate("document.getElementById('help').innerText")
+        assert advance_until(simulator, lambda: source.browser_input.drain().heard)
+        tab.key_down("KeyW", "w")
+        assert advance_until(simulator, lambda: twist_and_lost(source, context)[0][4] > 0)
+        assert not page.state()["input_lost"]
+        if how == "closed":
+            tab.close_tab()
+        else:
+            tab._call("Page.setWebLifecycleState", state="frozen")
+        assert advance_until(simulator, lambda: twist_and_lost(source, context)[1] == 1.0)
+        assert not twist_and_lost(source, context)[0].any()
+        assert advance_until(simulator, lambda: page.state()["input_lost"])
+        if how == "frozen":  # thawed, it reports again (W still held): the keys drive again
+            tab._call("Page.setWebLifecycleState", state="active")
+            assert advance_until(simulator, lambda: twist_and_lost(source, context)[0][4] > 0)
+
+
+@pytest.mark.slow
+@pytest.mark.browser
+def test_a_drag_in_the_view_orbits_its_camera_and_the_keys_stay_on_the_page(chromium):
+    """Meshcat (another origin) takes the keyboard focus when clicked; the page takes it back,
+    the drag still orbits Meshcat's camera, and the next key reaches the page, not Meshcat."""
+    source, page, simulator, context = keyboard_and_page()
+    meshcat = source._meshcats[0]
+    page.workspace_url = meshcat.web_url() + "/?tracked_camera=on"  # Meshcat reports its camera
+    with page, browser.open_page(page.url, width=640, height=400, timeout_s=30) as tab:
+        deadline = time.monotonic() + 30
+        while meshcat.GetNumActiveConnections() == 0:
+            assert time.monotonic() < deadline, "the Meshcat view never connected"
+            tab.wait(0.2)
+        tab.wait(1.0)  # the view's first frames
+        before = meshcat.GetTrackedCameraPose()
+        tab.drag((480, 100), (600, 130))  # clear of the help panel (bottom left)
+        deadline = time.monotonic() + 10
+        while True:
+            after = meshcat.GetTrackedCameraPose()
+            if after is not None and (before is None or not after.IsExactlyEqualTo(before)):
+                break
+            assert time.monotonic() < deadline, "the drag did not orbit Meshcat's camera"
+            tab.wait(0.1)
+        assert tab.evaluate("document.activeElement === document.body && document.hasFocus()")
+        tab.key_down("KeyA", "a")
+        assert advance_until(simulator, lambda: twist_and_lost(source, context)[0][3] < 0)
+        tab.key_up("KeyA", "a")
+        assert advance_until(simulator, lambda: not twist_and_lost(source, context)[0].any())
+        assert meshcat.GetButtonClicks("left (A)") == 0  # Meshcat never saw the key

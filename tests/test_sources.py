@@ -14,7 +14,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from teleop_drake.messages import NUM_BUTTONS, Button
-from teleop_drake.operators.base import sanitize_twist, scene_inputs
+from teleop_drake.operators.base import SILENCE_TIMEOUT, sanitize_twist, scene_inputs
 from teleop_drake.operators.replay import OperatorLogError, OperatorRecorder, ReplaySource
 from teleop_drake.operators.scripted import ScriptedSource, demo_script
 from teleop_drake.operators.spacemouse import (
@@ -313,3 +313,50 @@ def test_source_state_lives_in_the_context(case, tmp_path, meshcat):
         "spacemouse": lambda: _source_case(SpaceMouseSource(FixedReader(), PERIOD)),
     }[case]()
     assert_state_lives_in_the_context(diagram, probe, np.arange(0.05, 1.0, 0.05), prepare)
+
+
+def test_keyboard_page_keys_drive_while_held_and_stop_at_the_next_tick(meshcat):
+    """Keys held on the operator's page (its reports, as `BrowserInput` gets them): a key drives
+    exactly from the tick after its keydown to the tick after its keyup; a tap between two ticks
+    still counts once; the page going quiet is silence; Meshcat's bindings work beside it."""
+    from teleop_drake.operators.browser_input import BrowserInput
+    from teleop_drake.operators.keyboard import KeyboardSource
+
+    now = [0.0]
+    source = KeyboardSource(meshcat, PERIOD, hold_time=0.2, speed=0.7,
+                            browser_input=BrowserInput(clock=lambda: now[0]))
+    builder = DiagramBuilder()
+    builder.AddSystem(source)
+    simulator = Simulator(builder.Build())
+    context = source.GetMyContextFromRoot(simulator.get_context())
+    page = source.browser_input
+
+    def sample(t):
+        now[0] = t  # the page's clock runs with the simulation here
+        simulator.AdvanceTo(t)
+        return (source.GetOutputPort("twist").Eval(context).copy(),
+                source.GetOutputPort("buttons").Eval(context).copy(),
+                source.GetOutputPort("input_lost").Eval(context)[0])
+
+    assert sample(0.1)[2] == 0.0  # no page yet: Meshcat's bindings, always fresh
+    page.report({"keys": ["KeyW", "KeyJ"]})
+    twist, _, lost = sample(0.115)
+    np.testing.assert_array_equal(twist, [0, 0, 0.7, 0, 0.7, 0])
+    assert lost == 0.0
+    page.report({"keys": ["KeyJ"]})  # W released
+    np.testing.assert_array_equal(sample(0.125)[0], [0, 0, 0.7, 0, 0, 0])  # the next tick
+    page.report({"keys": ["KeyJ", "KeyG"]})
+    page.report({"keys": []})  # G tapped and J released between two ticks
+    twist, buttons, _ = sample(0.135)
+    assert not twist.any() and buttons[Button.GRIPPER] == 1.0  # the tap counts once...
+    assert sample(0.145)[1][Button.GRIPPER] == 0.0  # ...and no more
+    press(meshcat, keys("KeyR").label)  # Meshcat's binding (the view had the focus)
+    page.report({"keys": []})
+    assert sample(0.155)[0][5] == 0.7
+    page.report({"keys": ["KeyR"]})  # held in both: one key, one speed
+    assert sample(0.165)[0][5] == 0.7
+    twist, buttons, lost = sample(0.165 + SILENCE_TIMEOUT)  # the page went quiet (closed)
+    assert not twist.any() and lost == 1.0
+    page.report({"keys": []})
+    assert sample(0.3)[2] == 0.0  # heard again
+    source.remove_bindings()

@@ -88,7 +88,7 @@ class BrowserInput:
         self._clock = clock
         self._lock = threading.Lock()
         self._keys: frozenset[str] = frozenset()
-        self._pressed: set[str] = set()  # keys down in any report since the last drain
+        self._pressed: set[str] = set()  # keys that went down since the last drain
         self._gamepad: Gamepad | None = None
         self._pad_pressed = np.zeros(0)  # the highest button values since the last drain
         self._heard_at: float | None = None
@@ -101,8 +101,8 @@ class BrowserInput:
             keys, gamepad = frozenset(), None
         with self._lock:
             self._heard_at = self._clock() if visible else -math.inf
+            self._pressed |= keys - self._keys  # a key held on does not outlast its keyup
             self._keys = keys
-            self._pressed |= keys
             self._gamepad = gamepad
             if gamepad is not None:
                 values = np.asarray(gamepad.buttons)
@@ -112,7 +112,8 @@ class BrowserInput:
 
     def drain(self) -> BrowserSample:
         """The latest report, with every key and gamepad button pressed since the last drain (so
-        a tap between two control ticks is never lost)."""
+        a tap between two control ticks is never lost; a key released since then, pressed
+        before, is not held any more)."""
         with self._lock:
             keys = self._keys | self._pressed
             self._pressed = set()
