@@ -23,6 +23,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
+from teleop_drake.frames import BETA
 from teleop_drake.robot.model import GRIPPER_FRAME
 from teleop_drake.se3 import rotation_log
 
@@ -46,8 +47,8 @@ JOINT_LIMIT_RAMP = 0.25
 SINGULAR_SLOW = 0.08
 SINGULAR_STOP = 0.04
 
-# Damping (rad/s per m/s) of the least-squares fallback: motion along a direction whose singular value is
-# below it is damped rather than amplified.
+# Damping of the least-squares fallback, in the units of J's singular values (m/s per rad/s): motion
+# along a direction whose singular value is below it is damped rather than amplified.
 DLS_DAMPING = 0.02
 
 # Status report episodes: an episode (the IK slowed or held back the commanded motion) ends after it
@@ -261,7 +262,13 @@ class PostureDiffIK(LeafSystem):
             V_WE = np.concatenate([
                 rotation_log(X_WE_desired.rotation() @ X_WE.rotation().inverse()),
                 X_WE_desired.translation() - X_WE.translation()]) / period
-            dq = bounded_damped_least_squares(J, V_WE, v_lower, v_upper, self._v_max)
+            # Rotation weighed as BETA m/rad against translation (as in the pose distance): with
+            # 1 m/rad, the fallback would give up centimetres of position for a tenth of a radian
+            # that the arm cannot turn, and the gripper would wander off while the operator rolls
+            # it against a joint limit.
+            S = np.array([BETA] * 3 + [1.0] * 3)
+            dq = bounded_damped_least_squares(S[:, None] * J, S * V_WE, v_lower, v_upper,
+                                              self._v_max)
             flags |= FALLBACK
 
         sigma = float(np.linalg.svd(J, compute_uv=False)[-1])
