@@ -85,7 +85,7 @@ def make_parser() -> argparse.ArgumentParser:
     replay.set_defaults(func=replay_command)
 
     labels = commands.add_parser("labels", help="hand coding: ELAN export and agreement")
-    labels_commands = labels.add_subparsers(title="labels commands")
+    labels_commands = labels.add_subparsers(title="labels commands", required=True)
     export = labels_commands.add_parser("export", help="the automatic labels of a trial as ELAN")
     export.add_argument("log", help="a trial log (.arrows)")
     export.add_argument("out", help="the ELAN file to write (.eaf)")

@@ -102,6 +102,7 @@ def test_coding_page_routes(replay_log):
         assert post(page, "/seek", {"t": 99}) == (200, {"t": DURATION})  # the latest wins, clamped
         assert page.take_seek(timeout=0) == DURATION and page.take_seek(timeout=0) is None
         assert post(page, "/seek", {"t": "soon"})[0] == 400
+        assert "no coder name" in post(page, "/save", {"labels": []})[1]["error"]
         status, answer = post(page, "/load", {"coder": "anna"})
         assert status == 200 and answer["labels"] == labels and "automatic" in answer["source"]
         status, answer = post(page, "/save", {"coder": "an na", "labels": labels})

@@ -8,11 +8,11 @@ F1 their harmonic mean; counts are summed over the trials before dividing.
 
 Cohen's kappa per code family, for event streams: each trial's time, from 0 to its last row, is cut
 into bins of the tolerance's width; a rater's category for a bin is the set of the family's codes
-it labelled in it ("none" for no label). The other stream's matched labels are first moved onto
-their partner's time, so that a pair within the tolerance agrees whichever bin edges lie between
-them. Kappa (statsmodels' cohens_kappa) is taken over the contingency table of the two raters'
-categories over every bin of every trial; it is undefined (None) when both only ever give one
-category.
+it labelled in it ("none" for no label; a set, so two labels of one code in a bin are one). The
+other stream's matched labels are first moved onto their partner's time, so that a pair within the
+tolerance agrees whichever bin edges lie between them. Kappa (statsmodels' cohens_kappa) is taken
+over the contingency table of the two raters' categories over every bin of every trial; it is
+undefined (None) when both only ever give one category.
 
 Disagreements are the labels left unmatched, paired for reading within each family: a reference
 label and another of a different code within the tolerance are one relabelling, two of the same
@@ -114,7 +114,7 @@ def match(times_a, times_b, tolerance: float) -> list[tuple[int, int]]:
     """Pairs (i, j) matching times_a[i] to times_b[j] one to one, each within `tolerance`: the most
     pairs, then the least total time between them."""
     gap = np.abs(np.subtract.outer(np.asarray(times_a, float), np.asarray(times_b, float)))
-    # ELAN's millisecond times may round a label at exactly the tolerance a hair beyond it.
+    # The slack: labels typed exactly the tolerance apart (3.25 s, 4.25 s) may differ by a hair more.
     return _assign(gap, gap <= tolerance + 1e-9) if gap.size else []
 
 

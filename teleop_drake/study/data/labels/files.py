@@ -38,6 +38,8 @@ class LabelsError(ValueError):
 
 
 def check_coder_name(name: str) -> str:
+    if name == "":
+        raise LabelsError("no coder name: give yours (letters, digits, '-' and '_'), e.g. 'anna'.")
     if not isinstance(name, str) or not _NAME.fullmatch(name):
         raise LabelsError(f"coder name {name!r} is not usable in a file name: use letters, digits, "
                           "'-' and '_' only (e.g. 'anna' or 'coder_2').")

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import html
 import json
+import math
 import os
 import threading
 from pathlib import Path
@@ -319,9 +320,9 @@ class CodingPage(LocalPage):
             if path == "/seek":
                 return 200, {"t": self.request_seek(payload.get("t"))}
             if path == "/save":
+                coder = payload.get("coder", "")
                 labels = checked_labels(payload.get("labels"), "the page's labels", self.known)
-                written = write_coder_json(coder_path(self.log_path, payload.get("coder", "")),
-                                           self.log_path, payload["coder"], labels)
+                written = write_coder_json(coder_path(self.log_path, coder), self.log_path, coder, labels)
                 return 200, {"path": str(written)}
             if path == "/load":
                 return 200, self.load(payload.get("coder", ""))
@@ -337,7 +338,7 @@ class CodingPage(LocalPage):
         return {"labels": self.labels, "source": f"the automatic labels (no file of {coder} yet)"}
 
     def request_seek(self, t) -> float:
-        if isinstance(t, bool) or not isinstance(t, int | float):
+        if isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(t):
             raise LabelsError(f"/seek needs a time in seconds, not {t!r}.")
         with self._seek:
             self._wanted = min(max(float(t), 0.0), self.duration)
