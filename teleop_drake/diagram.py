@@ -5,6 +5,7 @@
  operator ──buttons──► GripperCommand ──finger [q, v]──┘
  MultibodyPlant ──body poses──► GripperPoseSensor ──X_WG──► TwistIntegrator (and the wrist camera)
  home posture (con) or AssistDriver (exp) ──q_nominal──► DiffIK
+ MultibodyPlant ──arm_position_measured──► DiffIK (its joint-limit margins count the PD's overshoot)
 """
 
 from __future__ import annotations
