@@ -4,8 +4,7 @@ keep a margin from the joint limits, slowing near singularities, and a damped le
 when Drake's solver cannot follow the commanded motion, so the arm is never trapped.
 
 The algorithms are plain functions, tested alone: `joint_velocity_bounds`, `singularity_scale`,
-`bounded_damped_least_squares` and `next_episode` (the rate-limited
-status report)."""
+`bounded_damped_least_squares` and `next_episode` (the rate-limited status report)."""
 
 from __future__ import annotations
 
@@ -33,7 +32,7 @@ SOLUTION_FOUND = DifferentialInverseKinematicsStatus.kSolutionFound
 # far (rad) from every limit. The bound on a joint's velocity toward a limit falls linearly to zero
 # over the last JOINT_LIMIT_RAMP before the margin, so the command decelerates (with a time constant
 # of ramp / v_max, about 0.15 s) instead of stopping dead, and the PD controller's overshoot stays
-# inside the 0.1 rad (measured on the plant: < 0.005 rad).
+# small (driven into the limits by ten motions, the plant's joints came no nearer than 0.098 rad).
 JOINT_LIMIT_MARGIN = 0.1
 JOINT_LIMIT_RAMP = 0.25
 
@@ -47,8 +46,8 @@ JOINT_LIMIT_RAMP = 0.25
 SINGULAR_SLOW = 0.08
 SINGULAR_STOP = 0.04
 
-# Damping of the least-squares fallback, in the units of J's singular values (m/s per rad/s): motion
-# along a direction whose singular value is below it is damped rather than amplified.
+# Damping of the least-squares fallback, in the units of its weighted Jacobian's singular values (m/s
+# per rad/s): motion along a direction whose singular value is below it is damped, not amplified.
 DLS_DAMPING = 0.02
 
 # Status report episodes: an episode (the IK slowed or held back the commanded motion) ends after it
@@ -184,11 +183,13 @@ class PostureDiffIK(LeafSystem):
        reachability check found);
     3. where it reports kStuck or kNoSolutionFound (it keeps the twist's direction, so one infeasible
        component, at a singularity or a joint margin, stops it all), the achievable part by
-       `bounded_damped_least_squares`, so a command that leads away from a boundary always moves;
+       `bounded_damped_least_squares` (rotation weighed as BETA m/rad against translation), so
+       a command that leads away from a boundary always moves;
     4. below sigma_min = SINGULAR_SLOW, a step that leads toward the singularity (sigma_min one step
        ahead along it is smaller than now) is slowed (`singularity_scale`), to none at
        SINGULAR_STOP; a step away is never slowed;
-    and integrates the velocity open loop.
+    and integrates the velocity open loop. Joint speeds stay within `velocity_scale` of the
+    Panda's.
 
     Input ports: X_AE_desired (AbstractValue[RigidTransform]): the gripper goal in the world;
         q_nominal (7): the posture the null space is pulled toward;
