@@ -199,7 +199,7 @@ def test_a_page_that_closes_or_freezes_stops_the_keys_and_says_input_lost(chromi
         assert advance_until(simulator, lambda: source.browser_input.drain().heard)
         tab.key_down("KeyW", "w")
         assert advance_until(simulator, lambda: twist_and_lost(source, context)[0][4] > 0)
-        assert not page.state()["input_lost"]
+        assert advance_until(simulator, lambda: not page.state()["input_lost"])
         if how == "closed":
             tab.close_tab()
         else:
@@ -241,3 +241,81 @@ def test_a_drag_in_the_view_orbits_its_camera_and_the_keys_stay_on_the_page(chro
         tab.key_up("KeyA", "a")
         assert advance_until(simulator, lambda: not twist_and_lost(source, context)[0].any())
         assert meshcat.GetButtonClicks("left (A)") == 0  # Meshcat never saw the key
+
+
+def gripper_speeds(rows):
+    """[(t, speed)] over each step of `rows` [(t, p_WG, twist, input_lost)]."""
+    return [(t1, float(np.linalg.norm(p1 - p0) / (t1 - t0)))
+            for (t0, p0, *_), (t1, p1, *_) in zip(rows, rows[1:])]
+
+
+@pytest.mark.slow
+@pytest.mark.browser
+@pytest.mark.integration  # the whole diagram, driven from the page
+def test_a_key_held_on_the_page_drives_steadily_and_stops_when_released(
+        chromium, scenario, settled_blocks_config1):
+    """W held on the operator's page (the one `run` prints) for 1 s, with the OS's auto-repeat
+    after 660 ms as X11 sends it, then released: the operator's twist holds through the repeat
+    delay (wherever the page was heard), is zero at the first tick after the keyup, and the
+    gripper comes to rest (below 5 mm/s) soon after: the control chain's settling, printed.
+    Simulated time throughout: this machine may run the diagram well below real time; the keys
+    are sent between simulation steps, at known simulated times."""
+    from pydrake.geometry import Meshcat, MeshcatParams
+
+    from teleop_drake.diagram import build_teleop
+    from teleop_drake.operators.registry import InputChoice, make_source_factory
+
+    blocks = settled_blocks_config1
+    meshcat = Meshcat(MeshcatParams(host="localhost"))
+    teleop = build_teleop(scenario, blocks, make_source_factory(InputChoice("keyboard"), blocks),
+                          meshcat)
+    source, page = teleop.source, teleop.page
+    try:
+        simulator = teleop.create_simulator()
+        simulator.set_target_realtime_rate(1.0)
+        context = simulator.get_context()
+        source_context = source.GetMyContextFromRoot(context)
+        rows = []
+
+        def run_until(t_end, each=lambda t: None):
+            while context.get_time() < t_end - 1e-9:
+                simulator.AdvanceTo(context.get_time() + PERIOD)
+                t = context.get_time()
+                rows.append((t, teleop.X_WG(context).translation().copy(),
+                             source.GetOutputPort("twist").Eval(source_context).copy(),
+                             source.GetOutputPort("input_lost").Eval(source_context)[0]))
+                each(t)
+
+        with browser.open_page(page.url, width=480, height=320, timeout_s=60) as tab:
+            deadline = time.monotonic() + 60
+            while not source.browser_input.drain().heard:
+                assert time.monotonic() < deadline, "the page never reported"
+                run_until(context.get_time() + 0.05)
+            run_until(context.get_time() + 0.3)
+            t_down = context.get_time()
+            tab.key_down("KeyW", "w")
+
+            def auto_repeat(t):
+                if t - t_down > 0.66:
+                    tab.key_down("KeyW", "w", auto_repeat=True)
+
+            run_until(t_down + 1.0, auto_repeat)
+            t_up = context.get_time()
+            tab.key_up("KeyW", "w")
+            run_until(t_up + 0.8)
+
+        held = [(t, twist, lost) for t, _, twist, lost in rows if t_down + 0.1 < t <= t_up]
+        heard = [twist[4] for _, twist, lost in held if not lost]
+        assert heard and min(heard) > 0, "the twist dropped while W was held and the page heard"
+        t_zero = next(t for t, _, twist, _ in rows if t > t_up and not twist.any())
+        assert t_zero - t_up <= 0.1, f"the twist went to zero {t_zero - t_up:.3f} s after the keyup"
+        speeds = gripper_speeds(rows)
+        t_moving = max(t for t, v in speeds if v >= 0.005)
+        lost_ticks = sum(1 for *_, lost in held if lost)
+        print(f"keyup -> twist zero: {t_zero - t_up:.3f} s; keyup -> gripper below 5 mm/s: "
+              f"{t_moving + PERIOD - t_up:.3f} s (simulated); ticks of the hold with the input lost "
+              f"(the page's heartbeat late): {lost_ticks} of {len(held)}; "
+              f"real-time rate {simulator.get_actual_realtime_rate():.2f}")
+        assert t_moving > t_up and t_moving - t_up <= 0.3
+    finally:
+        page.stop()

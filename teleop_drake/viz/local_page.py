@@ -12,7 +12,8 @@ class LocalPage:
     """Serves ``GET /`` (`html()`), ``GET /state`` (`state()` as JSON) and ``POST`` routes
     (`post(path, payload)`, a JSON object in and ``(status, dict)`` out, None for no such route)
     with a ThreadingHTTPServer on a daemon thread between `start` and `stop` (or ``with``).
-    Every reply is ``no-store``: pages poll ``/state`` and must never see a stale one."""
+    Every reply is ``no-store``: pages poll ``/state`` and must never see a stale one; and
+    origin-keyed (``Origin-Agent-Cluster``), so the page runs in a process of its own."""
 
     def __init__(self, host: str = "localhost", port: int = 0, thread_name: str = "local-page"):
         self.host = host
@@ -71,8 +72,15 @@ class LocalPage:
                 self.send_header("Content-Type", content_type)
                 self.send_header("Content-Length", str(len(body)))
                 self.send_header("Cache-Control", "no-store")
+                # Origin-keyed: Chromium then runs the page apart from the Meshcat iframes it
+                # frames (same site: localhost), whose mesh loading and drawing would otherwise
+                # hold up the page's key events and its input heartbeat for up to a second.
+                self.send_header("Origin-Agent-Cluster", "?1")
                 self.end_headers()
-                self.wfile.write(body)
+                try:
+                    self.wfile.write(body)
+                except (BrokenPipeError, ConnectionResetError):
+                    pass  # the page went (closed, reloaded) before its answer: nobody to tell
 
             def log_message(self, format, *args):  # pages poll several times a second
                 pass
