@@ -129,6 +129,30 @@ def set_field(tab, element_id, value):
                  f"{json.dumps(value)}; e.dispatchEvent(new Event('change')); }})()")
 
 
+def drag(tab, start, end_x):
+    """Presses the mouse at `start` (x, y), moves it to `end_x` in steps, and lets go there (the
+    harness's Page has clicks only, so this speaks the DevTools protocol through it)."""
+    x, y = start
+    tab._call("Input.dispatchMouseEvent", type="mousePressed", x=x, y=y, button="left", buttons=1,
+              clickCount=1)
+    for k in range(1, 6):
+        tab._call("Input.dispatchMouseEvent", type="mouseMoved", x=x + (end_x - x) * k / 5, y=y,
+                  button="left", buttons=1)
+    tab._call("Input.dispatchMouseEvent", type="mouseReleased", x=end_x, y=y, button="left",
+              buttons=0, clickCount=1)
+
+
+def next_seek_near(page, t, seconds=5.0) -> float:
+    """The time the page asks for once it is `t` (within 0.02 s): requests in flight from earlier
+    actions (a drag's) may come first."""
+    deadline = time.monotonic() + seconds
+    while True:
+        wanted = page.take_seek(timeout=max(0.0, deadline - time.monotonic()))
+        if wanted is not None and abs(wanted - t) < 0.02:
+            return wanted
+        assert time.monotonic() < deadline, (wanted, t)
+
+
 def wait_for(tab, js, expected, seconds=10):
     deadline = time.monotonic() + seconds
     while (value := tab.evaluate(js)) != expected:
@@ -147,14 +171,16 @@ def test_a_coder_edits_the_labels_and_saves_them(replay_log, chromium):
         lane = json.loads(tab.evaluate(
             "JSON.stringify(document.getElementById('lane-pick').getBoundingClientRect())"))
         tab.click(lane["x"] + 0.5 * lane["width"], lane["y"] + lane["height"] / 2)
-        wanted = page.take_seek(timeout=5)
-        assert wanted == pytest.approx(5.0, abs=0.02)
+        wanted = next_seek_near(page, 5.0)
         replay.show(replay.row_at(wanted))  # the scene follows (on this, the Meshcat's, thread)
         set_field(tab, "add-code", "erpop")
         tab.click(*centre(tab, "#add"))
-        # Move: select the erair, type its new time.
+        # Move: drag the pickt to 1 s; select the erair and type its new time.
+        x_pickt, y_pickt = centre(tab, ".marker[data-code='pickt']")
+        drag(tab, (x_pickt, y_pickt), x_pickt - 0.1 * lane["width"])
+        wait_for(tab, "Math.abs(document.getElementById('sel-time').value - 1.0) < 0.02", True)
         tab.click(*centre(tab, ".marker[data-code='erair']"))
-        assert page.take_seek(timeout=5) == pytest.approx(4.0)
+        next_seek_near(page, 4.0)
         set_field(tab, "sel-time", "3.25")
         # Relabel: the release was a drop.
         tab.click(*centre(tab, ".marker[data-code='release']"))
@@ -169,7 +195,7 @@ def test_a_coder_edits_the_labels_and_saves_them(replay_log, chromium):
         wait_for(tab, "document.getElementById('message').textContent.startsWith('saved')", True)
         saved = read_coder_file(coder_path(replay_log, "anna"))
         assert [label["code"] for label in saved] == ["pickt", "erair", "erpop", "drop", "drop", "erbut"]
-        assert [label["t"] for label in saved] == pytest.approx([2.0, 3.25, wanted, 6.0, 9.0, 9.0])
+        assert [label["t"] for label in saved] == pytest.approx([1.0, 3.25, wanted, 6.0, 9.0, 9.0], abs=0.02)
         # Load brings the saved file back after further edits.
         tab.click(*centre(tab, ".marker[data-code='pickt']"))
         tab.click(*centre(tab, "#delete"))

@@ -197,7 +197,7 @@ _PAGE = """<!DOCTYPE html>
     if (marker) {
       const l = labels.find(x => String(x.id) === marker.dataset.id);
       select(l);
-      drag = {label: l, x: ev.clientX, moved: false};
+      drag = {label: l, x: ev.clientX, t: l.t, moved: false};  // moves by the pointer's travel
       timeline.setPointerCapture(ev.pointerId);
     } else {
       seek(tOf(ev.clientX));
@@ -206,7 +206,8 @@ _PAGE = """<!DOCTYPE html>
   timeline.addEventListener("pointermove", ev => {
     if (!drag || (!drag.moved && Math.abs(ev.clientX - drag.x) < 3)) return;
     drag.moved = true;
-    drag.label.t = tOf(ev.clientX);
+    const travel = (ev.clientX - drag.x) / timeline.getBoundingClientRect().width * duration;
+    drag.label.t = Math.min(INIT.duration, Math.max(0, drag.t + travel));
     seek(drag.label.t);
   });
   timeline.addEventListener("pointerup", () => {
