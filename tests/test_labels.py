@@ -220,3 +220,12 @@ def test_labels_commands(log_path, tmp_path, capsys):
     assert main(["labels", "export", str(log_path), str(tmp_path / "trial.txt")]) == 2
     assert main(["labels", "agree", str(log_path), "--coder", "nobody"]) == 2
     assert "no file of coder nobody" in capsys.readouterr().err
+
+
+def test_codes_outside_the_families_go_to_an_other_tier(tmp_path):
+    labels = [{"t": 1.0, "code": "pickt"}, {"t": 2.0, "code": "wobble"}]  # a newer detector's code
+    eaf = pympi.Elan.Eaf(str(write_eaf(tmp_path / "x.eaf", labels)))
+    assert eaf.get_annotation_data_for_tier("other") == [(2000, 2100, "wobble")]
+    assert read_coder_file(tmp_path / "x.eaf", known={"pickt", "wobble"}) == labels
+    c = compare([Trial("x", 3.0, {"a": labels, "b": labels})], "a", "b")
+    assert list(c.kappa) == ["pick", "other"] and list(c.codes) == ["pickt", "wobble"]
