@@ -207,3 +207,19 @@ def test_gamepad_in_chromium(chromium):
         tab.evaluate("window.testPad = null; 0")  # unplugged
         assert advance_until(simulator, lambda: outputs(source, context)[2] == 1.0)
         assert not outputs(source, context)[0].any()
+
+
+def test_input_gamepad_is_chosen_and_built_with_its_dead_band(scenario):
+    from teleop_drake.errors import UsageError
+    from teleop_drake.operators.registry import choose_input, make_source_factory
+
+    with pytest.raises(UsageError, match="--input gamepad needs the browser"):
+        choose_input("gamepad", headless=True)
+    choice = choose_input("gamepad", headless=False)
+    source = make_source_factory(choice)(scenario, None)
+    assert isinstance(source, GamepadSource) and source.browser_input is not None
+    assert dict(source.help_rows())["B, hold"].startswith("assist")
+    simulator, context = source_diagram(source)
+    source.browser_input.report({"gamepad": pad({0: 0.14, 1: -0.5})})  # the scenario's 0.08 < 0.14
+    simulator.AdvanceTo(PERIOD / 2)
+    np.testing.assert_allclose(outputs(source, context)[0], [0, 0, 0, 0, scaled(0.5), 0])
