@@ -15,7 +15,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from teleop_drake.messages import Button
 from teleop_drake.operators.base import SILENCE_TIMEOUT
-from teleop_drake.operators.replay import ReplaySource
+from teleop_drake.operators.replay import OperatorRecorder, ReplaySource
 from teleop_drake.operators.scripted import ScriptedSource
 from teleop_drake.operators.spacemouse import SpaceMouseReader, SpaceMouseSource
 
@@ -55,9 +55,14 @@ def wait_for(condition, timeout=5.0):
         time.sleep(0.0005)
 
 
-def source_alone(source):
+def source_alone(source, log_path=None):
+    """A Simulator of `source` (and an OperatorRecorder writing `log_path`, when given)."""
     builder = DiagramBuilder()
     builder.AddSystem(source)
+    if log_path is not None:
+        recorder = builder.AddSystem(OperatorRecorder(log_path, PERIOD))
+        for name in ("twist", "buttons", "input_lost"):
+            builder.Connect(source.GetOutputPort(name), recorder.GetInputPort(name))
     simulator = Simulator(builder.Build())
     return simulator, source.GetMyContextFromRoot(simulator.get_mutable_context())
 
@@ -68,17 +73,19 @@ def sample(source, context):
             source.GetOutputPort("input_lost").Eval(context)[0])
 
 
-def drive_spacemouse(device, change_at: float, change, end: float = 0.5, back_at=None, back=None):
+def drive_spacemouse(device, change_at: float, change, end: float = 0.5, back_at=None, back=None,
+                     log_path=None):
     """Steps a SpaceMouseSource one control period at a time; the reader's clock is the test's,
     moved to each update's time (and the reader given time to poll) before the update runs, so
-    the ages are exact. At `change_at` calls `change(device)` (the freeze). Returns
-    [(t, twist, buttons, lost)] of each update."""
+    the ages are exact. At `change_at` calls `change(device)` (the freeze; the reader last saw
+    the clock one period before). Returns [(t, twist, buttons, lost)] of each update; an operator
+    log goes to `log_path` when given."""
     now = [0.0]
     reader = SpaceMouseReader(opener=lambda: device, poll_period=0.0005,
                               clock=lambda: now[0]).start(device)
     try:
         source = SpaceMouseSource(reader, PERIOD, dead_band=0.0)
-        simulator, context = source_alone(source)
+        simulator, context = source_alone(source, log_path)
         rows = []
         for k in range(int(round(end / PERIOD))):
             t = k * PERIOD
@@ -106,11 +113,20 @@ def check_stops_within_the_timeout(rows, freeze: float):
 
 
 @pytest.mark.parametrize("stall", ["frozen", "blocked"])
-def test_a_stalled_spacemouse_stops_within_the_timeout(stall):
+def test_a_stalled_spacemouse_stops_within_the_timeout(stall, tmp_path):
+    """The issue's check: the logged twist is zero within 0.1 s of the freeze (the log's row at
+    t shows the sample taken at the tick before t)."""
     freeze = 0.2
-    rows = drive_spacemouse(StallingSpaceMouse(), freeze, lambda d: setattr(d, "mode", stall))
+    log = tmp_path / "op.jsonl"
+    rows = drive_spacemouse(StallingSpaceMouse(), freeze, lambda d: setattr(d, "mode", stall),
+                            log_path=log)
     check_stops_within_the_timeout(rows, freeze)
     assert rows[-1][3] == 1.0
+    logged = [json.loads(line) for line in log.read_text().splitlines()[1:] if line.endswith("}")]
+    moving = [row["t"] for row in logged if row["twist"][4] != 0]
+    assert moving and freeze <= max(moving) < freeze + SILENCE_TIMEOUT  # moving until the freeze
+    after = [row for row in logged if row["t"] >= freeze + SILENCE_TIMEOUT - 1e-9]
+    assert after and all(row["twist"] == [0] * 6 and row["input_lost"] == 1 for row in after)
 
 
 def test_a_frozen_spacemouse_moves_again_on_fresh_reports():
@@ -184,7 +200,7 @@ def test_a_computed_source_is_always_fresh():
 
 
 def test_the_recorder_logs_where_the_input_was_lost(tmp_path):
-    from teleop_drake.operators.replay import OperatorRecorder, load_operator_log
+    from teleop_drake.operators.replay import load_operator_log
 
     source_log = tmp_path / "short.jsonl"
     source_log.write_text(json.dumps({"format": "teleop_drake.operator_log", "version": 1}) + "\n"

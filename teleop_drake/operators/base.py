@@ -104,7 +104,9 @@ class OperatorSource(LeafSystem):
         raw, buttons, *age = self.read(context, state)
         t = context.get_time()
         age = float(age[0]) if age else 0.0
-        lost = not age < SILENCE_TIMEOUT  # NaN counts as lost
+        # An age of exactly the timeout is silence; ages are differences of clock readings, so
+        # allow for their rounding. NaN counts as lost.
+        lost = not age < SILENCE_TIMEOUT - 1e-9
         was_lost = context.get_discrete_state(self._lost).GetAtIndex(0) > 0.5
         if lost and not was_lost:
             log.warning("%s: input lost (no fresh sample for %.1f s); holding still until it "
