@@ -15,8 +15,8 @@ Pick attempts. An attempt starts when the gripper is commanded closed and ends w
 block is "held" while the fingers are neither open nor shut (`HELD_OPENING`) and its centre lies
 between the pads (`PAD_REGION`); the attempt's block is the first block held once the fingers
 stopped closing (their opening changed less than `FINGER_STOP` since the last update). An attempt
-gets at most one of pickt / picko / erpop / ercon / erair, except that a pickt or picko can be
-followed by the erpop or ercon that loses the block.
+has at most one pick failure (erair or erpop) or loss (ercon): a block picked and then lost is one
+pickt (or picko) and one erpop (or ercon), and the fingers shutting after the loss add nothing.
 
 - pickt "Successful pick: task block." / picko "Successful pick: other block.": the attempt's block,
   still held, rose `LIFT` (1 cm) above its height when first held. pickt if its colour is one the
@@ -47,7 +47,8 @@ Releases. The gripper opens on a lifted block.
   event says `erbut: true` and an erbut event follows it at the same time.
 - place "Successful place: Stable place (of object in gripper). Code moment object stable at
   rest.": the released block at rest (slower than `REST_SPEED`) for `STABLE_TIME` (1 s), resting on
-  its intended target; or, with no target, after a release (not a drop) resting on anything.
+  its intended target (after a release or a drop: the paper codes the outcome of both); or, with
+  no target, after a release (not a drop) resting on anything.
 - erfal "Unsuccessful place attempt, contacted tower but fell.": it has an intended target, came to
   rest (or `SETTLE_TIMEOUT` passed) off it, and touched a block of the target's tower after the
   release.
@@ -64,10 +65,12 @@ nothing; it loses the blocks above one that is lifted out by the gripper (no err
 
 - erkno "Deconstructed ("knocked over") existing tower.": a block of a standing tower, not the
   one the gripper holds, moved more than `KNOCK_DISTANCE` (1 cm) from where it stood on the block
-  under it. One event per collapse: every block of one tower knocked within `COLLAPSE_TIME` of the
-  first is in it (`blocks`), the event names the lowest. A block knocked off is no longer part of
-  a tower, so it is counted again only after it stands in one again. Clutter (grey blocks, mixed
-  colours) never stands, so pushing it apart is no knock.
+  under it (struck by the arm, the hand, a carried or a falling block). One event per collapse: the
+  event names the lowest block knocked and lists those knocked in that update (`blocks`); the
+  blocks above them leave the tower with them, and further knocks of the same tower within
+  `COLLAPSE_TIME` are the same collapse. A block knocked off is no longer part of a tower, so it is
+  counted again only after it stands in one again. Clutter (grey blocks, mixed colours) never
+  stands, so pushing it apart is no knock.
 - blue1..3 / pink1..3 (milestones; "blue1: Assumed at start. Code after errors that cause
   deconstruction."): the height of a colour's tallest standing tower (1 with none) changed to the
   number in the code; height 1 is assumed at the start and not coded then.

@@ -1,0 +1,21 @@
+# both_towers_standing: a kinematic episode (format: tests/test_corpus.py)
+description: 'A blue and a pink tower of three stand still for 1 s: success.'
+kind: kinematic
+dt: 0.05
+blocks:
+  - {color: blue, at: [0.45, 0.0]}
+  - {color: blue, at: [0.45, 0.0, 0.048]}
+  - {color: blue, at: [0.45, 0.0, 0.08]}
+  - {color: pink, at: [0.6, 0.0]}
+  - {color: pink, at: [0.6, 0.0, 0.048]}
+  - {color: pink, at: [0.6, 0.0, 0.08]}
+script:
+  - {op: wait, seconds: 1.5}
+expected:
+  time_tolerance: 0.1  # s
+  events:
+    - {t: 1.05, code: blue3, block: null}
+    - {t: 1.05, code: tower, block: null}
+    - {t: 1.05, code: pink3, block: null}
+    - {t: 1.05, code: tower, block: null}
+    - {t: 1.05, code: success, block: null}

@@ -1,0 +1,20 @@
+# place_on_the_table: a kinematic episode (format: tests/test_corpus.py)
+description: 'Moved and set down on the table: pickt, release, place (table).'
+kind: kinematic
+dt: 0.05
+blocks:
+  - {color: blue, at: [0.5, 0.0]}
+script:
+  - {op: grasp, k: 0}
+  - {op: carry, k: 0, delta: [0, 0, 0.08]}
+  - {op: carry, k: 0, delta: [0.0, 0.1, 0]}
+  - {op: carry, k: 0, delta: [0, 0, -0.078], steps: 10}
+  - {op: release}
+  - {op: move, delta: [0, 0, 0.05]}
+  - {op: wait, seconds: 1.5}
+expected:
+  time_tolerance: 0.1  # s
+  events:
+    - {t: 0.45, code: pickt, block: blue_0}
+    - {t: 2.4, code: release, block: blue_0}
+    - {t: 3.4, code: place, block: blue_0}
