@@ -253,8 +253,9 @@ def test_only_reachable_grasps_are_offered_and_their_ik_reproduces_them(p_block,
 
 
 def test_pointing_just_past_a_block_keeps_its_grasp_and_farther_drops_it():
-    """The ray just past a block's edge keeps the block's grasp, unchecked this time (so its reach
-    checks are not counted twice); farther across the table, the grasp goes."""
+    """The ray just past a block's edge keeps the block's grasp (re-checked for collision against
+    the scene as it is, see test_sound_offers.py, but with no reach checks of its own, so that
+    they are not counted twice); farther across the table, the grasp goes."""
     from teleop_drake.assist.collision.warp_filter import WarpCollisionFilter
     from teleop_drake.assist.grasp import GraspPlanner
     from teleop_drake.assist.reach import ReachabilityChecker
