@@ -196,6 +196,7 @@ def test_a_page_that_closes_or_freezes_stops_the_keys_and_says_input_lost(chromi
     source, page, simulator, context = keyboard_and_page()
     with page, browser.open_page(page.url, width=640, height=400, timeout_s=30) as tab:
         assert "W / S" in tab.evaluate("document.getElementById('help').innerText")
+        assert tab.evaluate("document.getElementById('legend').hidden")  # con: no ghost, no ray
         assert advance_until(simulator, lambda: source.browser_input.drain().heard)
         tab.key_down("KeyW", "w")
         assert advance_until(simulator, lambda: twist_and_lost(source, context)[0][4] > 0)
@@ -258,6 +259,7 @@ def test_a_key_held_on_the_page_drives_steadily_and_stops_when_released(
     after 660 ms as X11 sends it, then released: the operator's twist holds through the repeat
     delay (wherever the page was heard), is zero at the first tick after the keyup, and the
     gripper comes to rest (below 5 mm/s) soon after: the control chain's settling, printed.
+    Then the shortest tap moves the gripper a few millimetres, not Meshcat's 5.8 cm.
     Simulated time throughout: this machine may run the diagram well below real time; the keys
     are sent between simulation steps, at known simulated times."""
     from pydrake.geometry import Meshcat, MeshcatParams
@@ -303,19 +305,25 @@ def test_a_key_held_on_the_page_drives_steadily_and_stops_when_released(
             t_up = context.get_time()
             tab.key_up("KeyW", "w")
             run_until(t_up + 0.8)
+            tap_from = teleop.X_WG(context).translation().copy()
+            tab.press_key("KeyW", "w")  # the shortest tap: down and up at once
+            run_until(context.get_time() + 0.8)
+            tap = float(np.linalg.norm(teleop.X_WG(context).translation() - tap_from))
 
         held = [(t, twist, lost) for t, _, twist, lost in rows if t_down + 0.1 < t <= t_up]
         heard = [twist[4] for _, twist, lost in held if not lost]
         assert heard and min(heard) > 0, "the twist dropped while W was held and the page heard"
         t_zero = next(t for t, _, twist, _ in rows if t > t_up and not twist.any())
         assert t_zero - t_up <= 0.1, f"the twist went to zero {t_zero - t_up:.3f} s after the keyup"
-        speeds = gripper_speeds(rows)
+        speeds = gripper_speeds([row for row in rows if row[0] <= t_up + 0.8])  # before the tap
         t_moving = max(t for t, v in speeds if v >= 0.005)
         lost_ticks = sum(1 for *_, lost in held if lost)
         print(f"keyup -> twist zero: {t_zero - t_up:.3f} s; keyup -> gripper below 5 mm/s: "
               f"{t_moving + PERIOD - t_up:.3f} s (simulated); ticks of the hold with the input lost "
-              f"(the page's heartbeat late): {lost_ticks} of {len(held)}; "
+              f"(the page's heartbeat late): {lost_ticks} of {len(held)}; the shortest tap moved "
+              f"{1000 * tap:.1f} mm; "
               f"real-time rate {simulator.get_actual_realtime_rate():.2f}")
         assert t_moving > t_up and t_moving - t_up <= 0.3
+        assert 0 < tap < 0.005  # Meshcat's bindings: 5.8 cm
     finally:
         page.stop()
