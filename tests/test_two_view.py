@@ -325,3 +325,36 @@ def test_switch_contexts_independent_and_reset_reproduces_run():
     run_a = [(0.03, {"view": [0.0]}), (0.06, {"view": [1.0]}), (0.09, {}), (0.12, {"view": [0.0]})]
     run_b = [(0.03, {"view": [1.0]}), (0.06, {"view": [0.0]}), (0.09, {}), (0.12, {"view": [1.0]})]
     check_contexts_and_reset(diagram, run_a, run_b, lambda: page.foreground)
+
+
+def test_one_view_page_shows_the_operators_input_lost_and_survives_a_taken_port(caplog):
+    """`add_operator_page` (the default one view): its PageInputStatus passes the source's
+    input_lost on to /state; a port taken since the session's check gives a free one, said."""
+    import socket
+
+    from teleop_drake.operators.scripted import ScriptedSource
+    from teleop_drake.viz.operator_page import add_operator_page
+
+    meshcat = Meshcat(MeshcatParams(host="localhost"))
+    builder = DiagramBuilder()
+    source = builder.AddNamedSystem("operator", ScriptedSource(
+        lambda t: ([0, 0, 0, 0, 0.5, 0], [0, 0, 0, 0]), PERIOD))
+    with socket.socket() as taken:
+        taken.bind(("localhost", 0))
+        taken.listen()
+        busy = taken.getsockname()[1]
+        page = add_operator_page(builder, meshcat, source, "exp", PERIOD, port=busy)
+    try:
+        assert page.port != busy and "is taken" in caplog.text
+        assert page.wrist_url is None and page.workspace_url == meshcat.web_url()
+        simulator = Simulator(builder.Build())
+        assert get_state(page)["input_lost"] is False and get_state(page)["condition"] == "exp"
+        page.set_input_lost(True)  # as a lost source would...
+        simulator.AdvanceTo(0.05)
+        assert get_state(page)["input_lost"] is False  # ...but the scripted one is fresh
+        with urllib.request.urlopen(page.url, timeout=5) as reply:
+            text = reply.read().decode()
+        assert "A computed operator drives: nothing to press." in text
+        assert 'const SENDS_INPUT = false' in text  # no device on the page: it sends nothing
+    finally:
+        page.stop()
