@@ -112,11 +112,13 @@ OTHER_CODES = {"unresolved", "tower", "success", "assist_on", "assist_off", "sug
 
 def test_corpus_covers_every_code_in_both_kinds():
     """At least 40 episodes; every code the detector emits is labelled in some kinematic episode,
-    and the physical ones label picks, places, releases, drops and failures from real contact."""
+    and the physical ones label picks, releases, drops, their outcomes and the failures from real
+    contact (ercon, which needs a block torn from a 60 N grip, only kinematically)."""
     assert len(EPISODES) >= 40
     codes = {kind: {e["code"] for p in of_kind(kind) for e in load(p)["expected"]["events"]}
              for kind in ("kinematic", "physical")}
     assert PAPER_CODES | OTHER_CODES <= codes["kinematic"], PAPER_CODES | OTHER_CODES - codes["kinematic"]
-    assert {"pickt", "release", "drop", "place", "erair", "erkno", "erbut"} <= codes["physical"]
+    assert {"pickt", "picko", "release", "drop", "place", "erair", "erpop", "erkno", "erbut",
+            "erfal", "erpmi", "unresolved", "success"} <= codes["physical"]
     for path in EPISODES:
         assert load(path)["description"].strip(), path
