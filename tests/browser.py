@@ -243,6 +243,15 @@ class Page:
         """The keyup of a key held with `key_down`."""
         self._call("Input.dispatchKeyEvent", type="keyUp", **_key_fields(code, key))
 
+    def pause_scripts(self) -> None:
+        """Stop the page's JavaScript at its next statement (timers included), as a page hung
+        in a long task would be; `resume_scripts` lets it go on."""
+        self._call("Debugger.enable")
+        self._call("Debugger.pause")
+
+    def resume_scripts(self) -> None:
+        self._call("Debugger.resume")
+
     def close_tab(self) -> None:
         """Close the page's tab, as the user would (unload events run); the browser stays up
         until `open_page` ends, and this Page can do nothing more."""

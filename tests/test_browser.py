@@ -188,11 +188,11 @@ def twist_and_lost(source, context):
 
 
 @pytest.mark.browser
-@pytest.mark.parametrize("how", ["closed", "frozen"])
-def test_a_page_that_closes_or_freezes_stops_the_keys_and_says_input_lost(chromium, how):
-    """A key held on the page drives; the tab closed (it says so as it goes) or frozen (its
-    heartbeat stops, nothing said): zero twist and "input lost" (on /state, which every page
-    polls); the help panel lists the keys."""
+@pytest.mark.parametrize("how", ["closed", "hung"])
+def test_a_page_that_closes_or_hangs_stops_the_keys_and_says_input_lost(chromium, how):
+    """A key held on the page drives; the tab closed (it says so as it goes) or hung (its
+    scripts stopped: the heartbeat stops, nothing said): zero twist and "input lost" (on /state,
+    which every page polls); the help panel lists the keys."""
     source, page, simulator, context = keyboard_and_page()
     with page, browser.open_page(page.url, width=640, height=400, timeout_s=30) as tab:
         assert "W / S" in tab.evaluate("document.getElementById('help').innerText")
@@ -204,12 +204,12 @@ def test_a_page_that_closes_or_freezes_stops_the_keys_and_says_input_lost(chromi
         if how == "closed":
             tab.close_tab()
         else:
-            tab._call("Page.setWebLifecycleState", state="frozen")
+            tab.pause_scripts()
         assert advance_until(simulator, lambda: twist_and_lost(source, context)[1] == 1.0)
         assert not twist_and_lost(source, context)[0].any()
         assert advance_until(simulator, lambda: page.state()["input_lost"])
-        if how == "frozen":  # thawed, it reports again (W still held): the keys drive again
-            tab._call("Page.setWebLifecycleState", state="active")
+        if how == "hung":  # going on, it reports again (W still held): the keys drive again
+            tab.resume_scripts()
             assert advance_until(simulator, lambda: twist_and_lost(source, context)[0][4] > 0)
 
 
