@@ -155,7 +155,8 @@ def test_a_spacemouse_at_rest_is_fresh_though_its_reports_stop():
     assert lost == 0.0 and np.all(twist == 0) and buttons[Button.ASSIST] == 1.0
 
 
-def test_a_frozen_spacemouse_stops_in_real_time():
+@pytest.mark.parametrize("stall", ["frozen", "blocked"])
+def test_a_stalled_spacemouse_stops_in_real_time(stall):
     """The same on the wall clock, in a real-time simulation (generous bounds only)."""
     device = StallingSpaceMouse()
     reader = SpaceMouseReader(opener=lambda: device, poll_period=0.002).start(device)
@@ -165,11 +166,12 @@ def test_a_frozen_spacemouse_stops_in_real_time():
         simulator.set_target_realtime_rate(1.0)
         simulator.AdvanceTo(0.3)
         assert sample(source, context)[0][4] == 0.5
-        device.mode = "frozen"
+        device.mode = stall
         simulator.AdvanceTo(0.3 + 10 * SILENCE_TIMEOUT)
         twist, buttons, lost = sample(source, context)
         assert np.all(twist == 0) and lost == 1.0
     finally:
+        device.unblock.set()
         reader.stop()
 
 
