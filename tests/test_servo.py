@@ -236,14 +236,16 @@ def sigma_min(arm, q) -> float:
 ], ids=["joint4-back-down", "joint7-yaw", "joint2-roll"])
 def test_driving_into_a_joint_limit_keeps_every_joint_inside_and_drives_out(scenario, arm, joint,
                                                                             twist):
+    """Into the limit for 4 s, the opposite command for 1.5 s, then Home."""
     # Measured on main before the margin: joint 4 came within 0.031 rad, joint 7 0.030, joint 2
     # 0.021 of their limits with these motions.
     from teleop_drake.diagram import workspace_view_rotation
 
     twist = np.array(twist, float)
     samples = drive(scenario, [Segment(0.0, 4.0, twist=tuple(twist)),
-                               Segment(4.0, 5.5, twist=tuple(-twist))],
-                    np.round(np.arange(0.05, 5.501, 0.05), 2))
+                               Segment(4.0, 5.5, twist=tuple(-twist)),
+                               Segment(5.5, 5.6, buttons=(Button.HOME,))],
+                    np.round(np.arange(0.05, 9.501, 0.05), 2))
     lower, upper = arm[0].GetPositionLowerLimits(), arm[0].GetPositionUpperLimits()
     room = np.array([np.minimum(q - lower, upper - q) for _, q, _, _ in samples])
     assert room.min() >= 0.09, np.round(room.min(axis=0), 4)  # on the plant, PD overshoot and all
@@ -258,6 +260,8 @@ def test_driving_into_a_joint_limit_keeps_every_joint_inside_and_drives_out(scen
     else:
         turned = se3.rotation_log(X_out.rotation() @ X_in.rotation().inverse())
         assert turned @ (R_WD @ -twist[:3]) > 0.3
+    # And Home takes it all the way back.
+    assert se3.pose_distance(at(samples, 9.5)[2], at(samples, 0.05)[2]) < 0.005
 
 
 @pytest.mark.slow
