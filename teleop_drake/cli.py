@@ -47,7 +47,7 @@ def make_parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=int, default=None, help="seed for --config random")
     run.add_argument(
         "--input", default="auto",
-        help="auto | spacemouse | keyboard | scripted | scripted:stack | synthetic[:SKILL] | "
+        help="auto | spacemouse | keyboard | gamepad | scripted | scripted:stack | synthetic[:SKILL] | "
              "replay:FILE (auto: SpaceMouse if present)",
     )
     run.add_argument("--condition", default=None, choices=CONDITIONS,

@@ -48,7 +48,8 @@ from teleop_drake.viz.two_view import add_two_views
 SourceFactory = Callable[[Scenario, Meshcat | None], OperatorSource]
 # Called with the builder, the Scene and the diagram's named output ports: "twist", "buttons"
 # (the operator's raw input), "X_WG_goal", "X_WG_filtered", "X_WG", "panda_state", "q_cmd", "body_poses",
-# "body_velocities", "gripper_closed", "view", and with assistance "suggestion", "assist_engaged".
+# "body_velocities", "gripper_closed", "view", "input_lost", and with assistance "suggestion",
+# "assist_engaged".
 Observer = Callable[[DiagramBuilder, Scene, dict], None]
 
 
@@ -202,6 +203,7 @@ def build_teleop(
         "body_velocities": S.GetOutputPort("body_spatial_velocities"),
         "gripper_closed": gripper.GetOutputPort("closed"),
         "view": integrator.GetOutputPort("view"),
+        "input_lost": source.GetOutputPort("input_lost"),
     }
     assistance = None
     if scenario.assist.condition in ("exp", "imp"):
@@ -254,6 +256,7 @@ def build_teleop(
         )
         builder.Connect(source.GetOutputPort("twist"), recorder.GetInputPort("twist"))
         builder.Connect(source.GetOutputPort("buttons"), recorder.GetInputPort("buttons"))
+        builder.Connect(source.GetOutputPort("input_lost"), recorder.GetInputPort("input_lost"))
 
     for observer in observers:
         observer(builder, scene, ports)

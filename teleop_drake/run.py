@@ -169,11 +169,14 @@ def current_blocks(teleop, simulator):
 
 def session_ports(port: int, views: str, questionnaires: bool = False) -> dict[int, str]:
     """What a session started on `port` listens on: {port: what listens there}. The wrist view, the
-    two-view page and the questionnaire page take the ports after the workspace view's."""
+    operator's page (the two-view page with two views) and the questionnaire page take the ports
+    after the workspace view's."""
     ports = {port: "the workspace view (Meshcat)"}
     if views == "two":
         ports[port + 1] = "the wrist view (Meshcat, --port + 1)"
         ports[port + 2] = "the two-view page (--port + 2)"
+    else:
+        ports[port + 2] = "the operator's page (--port + 2)"
     if questionnaires:
         ports[port + 3] = "the questionnaire page (--port + 3)"
     return ports

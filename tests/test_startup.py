@@ -43,6 +43,7 @@ def occupy():
     ("two", 1, "the wrist view (Meshcat, --port + 1)"),
     ("two", 2, "the two-view page (--port + 2)"),
     ("one", 0, "the workspace view (Meshcat)"),
+    ("one", 2, "the operator's page (--port + 2)"),
 ])
 def test_a_busy_port_is_named_with_a_port_that_works(occupy, capsys, views, offset, what):
     """`--views two --port P` with P+1 taken: the error names P+1 and what wanted it, and the
@@ -55,10 +56,10 @@ def test_a_busy_port_is_named_with_a_port_that_works(occupy, capsys, views, offs
     assert err.count("\n") == 1 and "Traceback" not in err
     assert f"port {port + offset}, which {what} needs, is busy" in err
     suggested = int(err.split("pass --port ")[1].split(" ")[0])
-    assert suggested > port + offset
-    needed = range(3) if views == "two" else range(1)
+    needed = range(3) if views == "two" else (0, 2)
+    assert suggested != port and port + offset not in [suggested + k for k in needed]
     assert all(port_is_free("localhost", suggested + k) for k in needed)
-    assert f"listens on {'P, P+1 and P+2' if views == 'two' else 'P'}; all must be free" in err
+    assert f"listens on {'P, P+1 and P+2' if views == 'two' else 'P and P+2'}; all must be free" in err
 
 
 def test_the_questionnaire_port_is_checked_too(occupy, capsys):
@@ -68,7 +69,7 @@ def test_the_questionnaire_port_is_checked_too(occupy, capsys):
     assert main(["study", "--participant", "1", "--input", "scripted", "--views", "one",
                  "--port", str(port)]) == 2
     assert re.search(rf"error: port {port + 3}, which the questionnaire page .* needs, is busy.*"
-                     r"listens on P and P\+3;", capsys.readouterr().err)
+                     r"listens on P, P\+2 and P\+3;", capsys.readouterr().err)
     assert session_port(load_scenario("default"), port, "one") == port  # without questionnaires
 
 
