@@ -104,6 +104,49 @@ def test_damped_least_squares_scales_to_the_speed_limit_and_damps():
                                                             big[:1], damping=1.0), [0.5])
 
 
+# The IK alone: the measured joints count --------------------------------------------------------
+
+Q_HOME = np.array([0.0, -0.35, 0.0, -2.3, 0.0, 1.95, 0.785])
+
+
+def ik_alone(arm, q_goal, q_measured, duration=1.0):
+    """PostureDiffIK in a small diagram, servoing to the gripper pose at `q_goal` from Q_HOME, with
+    the measured joints held at `q_measured`; returns the commanded joint 7 over time."""
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from teleop_drake.control.diff_ik import PostureDiffIK
+
+    plant, context, frame = arm
+    plant.SetPositions(context, q_goal)
+    X_goal = plant.CalcRelativeTransform(context, plant.world_frame(), frame)
+    builder = DiagramBuilder()
+    ik = builder.AddSystem(PostureDiffIK(plant, PERIOD, Q_HOME))
+    for port, value in (("X_AE_desired", ConstantValueSource(AbstractValue.Make(X_goal))),
+                        ("q_nominal", ConstantVectorSource(Q_HOME)),
+                        ("q_measured", ConstantVectorSource(q_measured))):
+        builder.Connect(builder.AddSystem(value).get_output_port(), ik.GetInputPort(port))
+    simulator = Simulator(builder.Build())
+    ik_context = ik.GetMyContextFromRoot(simulator.get_context())
+    q7 = []
+    for t in np.arange(PERIOD, duration + 1e-9, PERIOD):
+        simulator.AdvanceTo(t)
+        q7.append(ik.GetOutputPort("joint_positions").Eval(ik_context)[6])
+    return np.array(q7)
+
+
+def test_a_measured_joint_past_its_margin_stops_the_command_toward_it_but_not_away(arm):
+    # The command's joint 7 is far from its limit (0.785 of 2.897 rad), but the measured one is
+    # 0.05 rad from it (a PD overshoot, say): the command may not go nearer, and may go back.
+    upper = arm[0].GetPositionUpperLimits()[6]
+    q_measured = Q_HOME.copy()
+    q_measured[6] = upper - 0.05
+    e7 = np.eye(7)[6]
+    toward = ik_alone(arm, Q_HOME + 0.5 * e7, q_measured)
+    assert np.all(toward <= Q_HOME[6] + 1e-9)
+    away = ik_alone(arm, Q_HOME - 0.5 * e7, q_measured)
+    assert away[-1] < Q_HOME[6] - 0.4
+
+
 # The rate-limited status report ----------------------------------------------------------------
 
 def report(flagged_at, until=5.0):
