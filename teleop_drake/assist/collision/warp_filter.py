@@ -118,8 +118,7 @@ def projected_radius(L: wp.vec3, At: wp.mat33, ea: wp.vec3, w: wp.vec3, Bt: wp.m
 
 @wp.func
 def boxes_overlap(At: wp.mat33, ea: wp.vec3, Bt: wp.mat33, eb: wp.vec3, t: wp.vec3) -> bool:
-    """Closed-box SAT; t = centre of B minus centre of A. (The hand at rest: the swept test's
-    extra terms cost `collides` about a third more, so this one stays without them.)"""
+    """Closed-box SAT; t = centre of B minus centre of A (the hand at rest: no sweep terms)."""
     zero = wp.vec3(0.0)
     for j in range(NUM_BOX_AXES):
         L = sat_axis(j, At, Bt, zero)
@@ -146,24 +145,10 @@ def swept_box_overlaps(At: wp.mat33, ea: wp.vec3, w: wp.vec3, Bt: wp.mat33, eb: 
     return True
 
 
-@wp.kernel
-def _collide_candidates(
-    R_WC: wp.array(dtype=wp.mat33),
-    p_WC: wp.array(dtype=wp.vec3),
-    hand: wp.array(dtype=Box),
-    n_hand: int,
-    hand_sphere: wp.array(dtype=wp.vec4),  # [(centre in G, radius)] holding every hand box
-    hand_sweep: wp.array(dtype=wp.vec3),  # [half the hand's sweep, in G]
-    scene: wp.array(dtype=Box),
-    n_near: int,
-    out: wp.array(dtype=wp.uint8),
-):
-    i = wp.tid()
-    R = R_WC[i]
-    p = p_WC[i]
-    w = R * hand_sweep[0]
-    swept = wp.dot(w, w) > 0.0
-    sphere = hand_sphere[0]
+@wp.func
+def candidate_collides(R: wp.mat33, p: wp.vec3, w: wp.vec3, swept: bool, hand: wp.array(dtype=Box),
+                       n_hand: int, sphere: wp.vec4, scene: wp.array(dtype=Box), n_near: int) -> bool:
+    """Whether the hand at (R, p), swept by +-w when `swept`, hits one of the near scene boxes."""
     c0 = p + R * wp.vec3(sphere[0], sphere[1], sphere[2])
     for q in range(n_near):
         sb = scene[q]
@@ -175,13 +160,51 @@ def _collide_candidates(
                 if wp.dot(t, t) <= (hb.r + sb.r) * (hb.r + sb.r):  # spheres touch: exact test
                     At = hb.Rt * wp.transpose(R)
                     if swept:
-                        hit = swept_box_overlaps(At, hb.e, w, sb.Rt, sb.e, t)
-                    else:
-                        hit = boxes_overlap(At, hb.e, sb.Rt, sb.e, t)
-                    if hit:
-                        out[i] = wp.uint8(1)
-                        return
-    out[i] = wp.uint8(0)
+                        if swept_box_overlaps(At, hb.e, w, sb.Rt, sb.e, t):
+                            return True
+                    elif boxes_overlap(At, hb.e, sb.Rt, sb.e, t):
+                        return True
+    return False
+
+
+@wp.kernel
+def _collide_candidates(
+    R_WC: wp.array(dtype=wp.mat33),
+    p_WC: wp.array(dtype=wp.vec3),
+    hand: wp.array(dtype=Box),
+    n_hand: int,
+    hand_sphere: wp.array(dtype=wp.vec4),  # [(centre in G, radius)] holding every hand box
+    hand_sweep: wp.array(dtype=wp.vec3),  # [half the hand's sweep, in G]: unread (see below)
+    scene: wp.array(dtype=Box),
+    n_near: int,
+    out: wp.array(dtype=wp.uint8),
+):
+    """The hand at rest. A kernel of its own: compiled together with the swept test, this one ran
+    about a third slower on the CPU backend, though it never takes that branch."""
+    i = wp.tid()
+    hit = candidate_collides(R_WC[i], p_WC[i], wp.vec3(0.0), False, hand, n_hand, hand_sphere[0], scene,
+                             n_near)
+    out[i] = wp.uint8(1) if hit else wp.uint8(0)
+
+
+@wp.kernel
+def _collide_swept_candidates(
+    R_WC: wp.array(dtype=wp.mat33),
+    p_WC: wp.array(dtype=wp.vec3),
+    hand: wp.array(dtype=Box),
+    n_hand: int,
+    hand_sphere: wp.array(dtype=wp.vec4),
+    hand_sweep: wp.array(dtype=wp.vec3),  # [half the hand's sweep, in G]
+    scene: wp.array(dtype=Box),
+    n_near: int,
+    out: wp.array(dtype=wp.uint8),
+):
+    """A swept hand (the same arguments as `_collide_candidates`)."""
+    i = wp.tid()
+    R = R_WC[i]
+    hit = candidate_collides(R, p_WC[i], R * hand_sweep[0], True, hand, n_hand, hand_sphere[0], scene,
+                             n_near)
+    out[i] = wp.uint8(1) if hit else wp.uint8(0)
 
 
 @wp.func
@@ -384,6 +407,7 @@ class _Hand:
         self.key = _hand_key(hand, sweep_C)
         half = np.asarray(hand.half_extents, dtype=float) + tolerance
         self.sweep_half = 0.5 * sweep_C
+        self.swept = bool(np.any(sweep_C != 0.0))
         centers = np.asarray(hand.centers, dtype=float) + self.sweep_half
         self.packed = pack_boxes(centers, hand.rotations, half)
         radius = np.linalg.norm(half, axis=1) + np.linalg.norm(self.sweep_half)
@@ -572,7 +596,7 @@ class WarpCollisionFilter:
                 inputs.send("anchor_R", "p", padded)
                 inputs.send("R", "R", padded)
             self._launch(
-                _collide_candidates, padded,
+                _collide_swept_candidates if prepared.swept else _collide_candidates, padded,
                 [arrays["R"], arrays["p"], arrays["hand"], len(hand), arrays["hand_sphere"],
                  arrays["hand_sweep"], arrays["scene"], len(near), out],
             )  # fmt: skip
