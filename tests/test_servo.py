@@ -353,3 +353,45 @@ def test_the_status_at_a_boundary_is_a_few_lines_not_one_per_step(scenario, capl
     lines = [r for r in caplog.records if r.name == "teleop_drake.control.diff_ik"]
     assert 1 <= len(lines) <= 2, [r.getMessage() for r in lines]
     assert "singularity" in lines[0].getMessage()
+
+
+# Stop on release ---------------------------------------------------------------------------------
+
+def test_on_release_the_goal_comes_back_to_the_commanded_pose():
+    """The goal leads the arm while the operator drives; the tick the twist falls to zero it is
+    pulled back to the pose the IK tracks (X_WG_commanded), so the arm stops where it is."""
+    X_start = RigidTransform(RotationMatrix(np.diag([1.0, -1.0, -1.0])), [0.45, 0.0, 0.35])
+    X_commanded = RigidTransform(X_start.rotation(), [0.47, 0.0, 0.35])
+    script = segment_script([Segment(0.0, 0.5, twist=(0, 0, 0, 0, 1, 0))])
+    builder = DiagramBuilder()
+    source = builder.AddSystem(ScriptedSource(script, PERIOD))
+    integrator = builder.AddSystem(TwistIntegrator(PERIOD, X_start, max_lead_distance=10.0))
+    measured = builder.AddSystem(ConstantValueSource(AbstractValue.Make(X_start)))
+    commanded = builder.AddSystem(ConstantValueSource(AbstractValue.Make(X_commanded)))
+    builder.Connect(source.GetOutputPort("twist"), integrator.GetInputPort("twist"))
+    builder.Connect(source.GetOutputPort("buttons"), integrator.GetInputPort("buttons"))
+    builder.Connect(measured.get_output_port(), integrator.GetInputPort("X_WG_measured"))
+    builder.Connect(commanded.get_output_port(), integrator.GetInputPort("X_WG_commanded"))
+    simulator = Simulator(builder.Build())
+    context = integrator.GetMyContextFromRoot(simulator.get_context())
+
+    def goal_x():
+        return integrator.GetOutputPort("X_WG_goal").Eval(context).translation()[0]
+
+    simulator.AdvanceTo(0.5 - PERIOD / 2)
+    assert goal_x() > 0.45 + 0.06  # 0.5 s at 0.15 m/s, less a tick, ahead of the start
+    simulator.AdvanceTo(0.5 + 1.5 * PERIOD)  # the first tick without twist
+    assert goal_x() == pytest.approx(0.47)
+    simulator.AdvanceTo(1.0)  # and it stays there
+    assert goal_x() == pytest.approx(0.47)
+
+
+@pytest.mark.slow
+@pytest.mark.integration
+def test_a_released_drive_stops_within_a_few_millimetres(scenario):
+    """Full speed forward for 1 s, then released: the gripper travels under 3 mm past where it was
+    at the release (before the goal was pulled back to the commanded pose, the goal's lead carried
+    it about 8 mm on)."""
+    samples = drive(scenario, [Segment(0.5, 1.5, twist=(0, 0, 0, 0, 1, 0))], [1.5, 2.5])
+    travel = np.linalg.norm(at(samples, 2.5)[2].translation() - at(samples, 1.5)[2].translation())
+    assert travel < 0.003, f"{1000 * travel:.1f} mm after the release"
