@@ -605,7 +605,7 @@ class WarpCollisionFilter:
         if graph:
             inputs.views["R"][:n] = R
             inputs.views["p"][:n] = p
-            self._submit(("poses", padded, len(hand), len(near)), enqueue)
+            self._submit(("poses", padded, len(hand), len(near), prepared.swept), enqueue)  # which kernel
         else:
             self._fill_poses(R, p, n)  # casts and copies, in chunks when large
             enqueue()
