@@ -76,6 +76,8 @@ def test_trial_log_has_metadata_rows_and_events_from_the_simulation(air_grasp_tr
     np.testing.assert_allclose(np.diff(t), 0.05, atol=1e-9)  # a fixed rate
     assert log.column("block_poses").shape == (len(t), 7 * len(blocks))
     assert log.column("q").shape == (len(t), 9)
+    # A scripted operator is never silent; the row at t = 0 precedes its first sample.
+    assert not log.column("input_lost")[1:].any()
     codes = [e["code"] for e in log.events]
     assert codes == ["erair", "timeout"], log.events  # closed on nothing; nothing else happened
     (row,) = metrics_for_logs([result.path])

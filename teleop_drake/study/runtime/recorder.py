@@ -62,6 +62,7 @@ class TrialRecorder(LeafSystem):
             (AbstractValue[list[SpatialVelocity]]): from the plant.
         gripper_closed (1).
         suggestion (AbstractValue[Suggestion]), assist_engaged (1): left unconnected in `con`.
+        input_lost (1): optional; 1 while the operator's device has gone silent (logged as is).
     Output port:
         trial_status (AbstractValue[TrialStatus]): success, time-out and the events as of the last
             row written (at a row time, that row's, though its update has not run yet), so a
@@ -99,6 +100,7 @@ class TrialRecorder(LeafSystem):
         self.DeclareVectorInputPort("gripper_closed", 1)
         self.DeclareAbstractInputPort("suggestion", AbstractValue.Make(NO_SUGGESTION))
         self.DeclareVectorInputPort("assist_engaged", 1)
+        self.DeclareVectorInputPort("input_lost", 1)
         self._memory = self.DeclareAbstractState(AbstractValue.Make(DetectorMemory()))
         self._status = self.DeclareAbstractState(AbstractValue.Make(TrialStatus()))
         self._sample = self.DeclareCacheEntry(
@@ -173,6 +175,8 @@ class TrialRecorder(LeafSystem):
             "t": obs.t,
             "twist": port("twist").Eval(context),
             "buttons": port("buttons").Eval(context),
+            "input_lost": bool(port("input_lost").HasValue(context)
+                               and port("input_lost").Eval(context)[0] > 0.5),
             "X_WG_goal": pose_to_vector(port("X_WG_goal").Eval(context)),
             "X_WG_filtered": pose_to_vector(port("X_WG_filtered").Eval(context)),
             "X_WG": pose_to_vector(port("X_WG").Eval(context)),
