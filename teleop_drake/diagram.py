@@ -185,7 +185,6 @@ def build_teleop(
         upstream = gripper.GetOutputPort("closed") if name == "gripper_closed" else S.GetOutputPort(name)
         builder.Connect(upstream, port)
     builder.Connect(integrator.GetOutputPort("X_WG_goal"), pose_filter.GetInputPort("X_in"))
-    builder.Connect(pose_filter.GetOutputPort("X_out"), integrator.GetInputPort("X_WG_commanded"))
     builder.Connect(pose_filter.GetOutputPort("X_out"), diff_ik.GetInputPort("X_AE_desired"))
     builder.Connect(S.GetOutputPort("arm_position_measured"), diff_ik.GetInputPort("q_measured"))
     builder.Connect(diff_ik.GetOutputPort("joint_positions"), S.GetInputPort("arm_position"))

@@ -61,21 +61,16 @@ class TwistIntegrator(LeafSystem):
     followed. While `assist_engaged` is 1 the goal glides toward `assist_target` instead
     (at the assist speeds) and the twist is ignored; when it drops, the operator's twist moves the
     goal on from wherever it is, so nothing jumps. Rotations are applied about the gripper origin.
-    When the operator lets go (the twist falls to zero), the goal is pulled back to
-    `X_WG_commanded`, the pose the IK tracks now, so the arm stops where it is instead of running
-    on to a goal that led it (the servo's "stop on release"; without it the chain's lag carried the
-    gripper 0.2 s and about a centimetre past the release).
 
     Input ports:
         twist (6), buttons (4): the operator contract.
         X_WG_measured (AbstractValue[RigidTransform]).
         assist_target (AbstractValue[RigidTransform]), assist_engaged (1): optional.
-        X_WG_commanded (AbstractValue[RigidTransform]): optional; the filtered goal the IK tracks.
     Output ports:
         X_WG_goal (AbstractValue[RigidTransform]).
         view (1): 0 workspace view (world frame control), 1 wrist view (gripper frame control).
         homing (1): 1 while gliding home.
-    State (discrete): goal [p_WG (3), quaternion wxyz (4)], modes [view, homing, twisting],
+    State (discrete): goal [p_WG (3), quaternion wxyz (4)], modes [view, homing],
         previous buttons (4).
     """
 
@@ -106,9 +101,8 @@ class TwistIntegrator(LeafSystem):
         self.DeclareAbstractInputPort("X_WG_measured", AbstractValue.Make(RigidTransform()))
         self.DeclareAbstractInputPort("assist_target", AbstractValue.Make(RigidTransform()))
         self.DeclareVectorInputPort("assist_engaged", 1)
-        self.DeclareAbstractInputPort("X_WG_commanded", AbstractValue.Make(RigidTransform()))
         self._goal = self.DeclareDiscreteState(pose_to_vector(X_WG_home))
-        self._modes = self.DeclareDiscreteState([start_view, 0.0, 0.0])
+        self._modes = self.DeclareDiscreteState([start_view, 0.0])
         self._previous = self.DeclareDiscreteState(NUM_BUTTONS)
         self.DeclareAbstractOutputPort(
             "X_WG_goal", lambda: AbstractValue.Make(RigidTransform()), self._calc_goal,
@@ -136,7 +130,7 @@ class TwistIntegrator(LeafSystem):
         buttons = self.get_input_port(1).Eval(context)
         X_WG_measured = self.get_input_port(2).Eval(context)
         previous = context.get_discrete_state(self._previous).get_value()
-        view, homing, twisting = context.get_discrete_state(self._modes).get_value()
+        view, homing = context.get_discrete_state(self._modes).get_value()
         X_WG_goal = vector_to_pose(context.get_discrete_state(self._goal).get_value())
 
         if rising(buttons, previous, Button.VIEW):
@@ -147,10 +141,6 @@ class TwistIntegrator(LeafSystem):
         engaged = engaged_port.HasValue(context) and engaged_port.Eval(context)[0] > 0.5
         if np.any(twist != 0) or engaged:
             homing = 0.0  # the operator (or assist) takes over at once
-        released = twisting and not np.any(twist != 0) and not engaged
-        commanded = self.GetInputPort("X_WG_commanded")
-        if released and commanded.HasValue(context):
-            X_WG_goal = commanded.Eval(context)  # stop where the arm is being sent now
 
         if engaged:
             target = self.GetInputPort("assist_target").Eval(context)
@@ -175,6 +165,6 @@ class TwistIntegrator(LeafSystem):
         X_WG_goal = se3.step_toward(X_WG_measured, X_WG_goal, *self._max_lead)
 
         discrete_state.set_value(self._goal, pose_to_vector(X_WG_goal))
-        discrete_state.set_value(self._modes, [view, homing, float(np.any(twist != 0))])
+        discrete_state.set_value(self._modes, [view, homing])
         discrete_state.set_value(self._previous, buttons)
 
