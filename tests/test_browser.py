@@ -324,6 +324,9 @@ def test_a_key_held_on_the_page_drives_steadily_and_stops_when_released(
               f"{1000 * tap:.1f} mm; "
               f"real-time rate {simulator.get_actual_realtime_rate():.2f}")
         assert t_moving > t_up and t_moving - t_up <= 0.3
-        assert 0 < tap < 0.005  # Meshcat's bindings: 5.8 cm
+        # Meshcat's bindings: 5.8 cm. The tap's keydown and keyup reach the server as two POSTs, so
+        # how many ticks lie between them depends on the page's latency on this machine (1 mm on
+        # a quiet machine, 7 mm seen in a loaded full run): the bound keeps it far below 5.8 cm.
+        assert 0 < tap < 0.02
     finally:
         page.stop()
