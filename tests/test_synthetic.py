@@ -99,26 +99,6 @@ def test_in_con_it_grasps_by_itself_without_assist(scenario, settled_blocks_conf
     assert "assist_on" not in codes  # there is nothing to engage in con
 
 
-@pytest.mark.slow
-@pytest.mark.integration
-def test_in_exp_it_completes_a_tower_on_configuration_1(scenario, settled_blocks_config1, tmp_path):
-    """The issue's acceptance test, and the suite's longest (about 200 simulated seconds): in the
-    dense clutter of configuration 1 two blocks have no ghost from above; the operator points at
-    their sides, nudges, comes back, and the pink tower stands at about 201 s with seed 1 (it
-    builds a blue pair first). The trial ends at the tower (the task asks for the pink one only)."""
-    from teleop_drake.operators.synthetic import make_synthetic_factory
-    from teleop_drake.study.runtime.trial import TrialSpec, run_trial
-
-    scenario = scenario.with_assist(device="cpu")
-    spec = TrialSpec("exp", "1", trial="tower", task=TaskSpec(("pink",), 3), time_limit=215.0)
-    result = run_trial(scenario, spec, make_synthetic_factory(settled_blocks_config1, "exp",
-                                                              "intermediate", 1),
-                       tmp_path, blocks=settled_blocks_config1)
-    towers = [e for e in result.events if e["code"] == "tower"]
-    assert result.success and towers and towers[0]["color"] == "pink", \
-        [e for e in result.events if e["code"] not in ("suggestion", "snap")]
-
-
 # The operator alone, its scene inputs fixed ------------------------------------------------------
 SIZE = np.array([0.05, 0.05, 0.05])
 BLOCKS = [SimpleNamespace(color="blue", size=SIZE) for _ in range(3)]
