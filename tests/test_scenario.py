@@ -7,6 +7,7 @@ import typing
 
 import numpy as np
 import pytest
+from meshcat_input import press
 
 from teleop_drake.cli import main
 from teleop_drake.clutter import clutter_seed, generate_blocks
@@ -271,19 +272,6 @@ def test_switching_conditions_in_a_session_runs_a_new_scenario(tmp_path, settled
     assert "condition exp;" in err and "switching to condition con" in err and "condition con;" in err
     assert record.exists() and (tmp_path / "input.con.jsonl").exists()
     assert scenario == as_given
-
-
-def press(meshcat, label: str) -> None:
-    """What the browser sends when a control-panel button is clicked: the msgpack map
-    {"type": "button", "name": label}, encoded by hand (short strings only)."""
-
-    def short(text: str) -> bytes:
-        data = text.encode()
-        assert len(data) < 32, "fixstr holds up to 31 bytes"
-        return bytes([0xA0 | len(data)]) + data
-
-    meshcat._InjectWebsocketMessage(bytes([0x82]) + short("type") + short("button")
-                                    + short("name") + short(label))
 
 
 def test_a_clutter_that_does_not_fit_is_a_usage_error():

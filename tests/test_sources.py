@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+from meshcat_input import press
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
@@ -178,19 +179,6 @@ def test_short_button_tap_between_ticks_is_not_lost():
         assert NUM_BUTTONS == 4
     finally:
         reader.stop()
-
-
-def press(meshcat, label: str) -> None:
-    """What the browser sends when a bound key is pressed (or its control-panel button clicked):
-    the msgpack map {"type": "button", "name": label}, encoded by hand (short strings only)."""
-
-    def short(text: str) -> bytes:
-        data = text.encode()
-        assert len(data) < 32, "fixstr holds up to 31 bytes"
-        return bytes([0xA0 | len(data)]) + data
-
-    meshcat._InjectWebsocketMessage(bytes([0x82]) + short("type") + short("button")
-                                    + short("name") + short(label))
 
 
 def keys(code: str):
