@@ -8,7 +8,6 @@ from dataclasses import dataclass
 from enum import IntEnum, StrEnum
 
 import numpy as np
-from pydrake.math import RigidTransform, RotationMatrix
 
 
 class Button(IntEnum):
@@ -93,8 +92,12 @@ class Suggestion:
         object.__setattr__(self, "kind", SuggestionKind(self.kind))
 
     @property
-    def X_WG(self) -> RigidTransform:
-        """The suggested gripper pose (only for a valid suggestion)."""
+    def X_WG(self):
+        """The suggested gripper pose as a RigidTransform (only for a valid suggestion). Drake is
+        imported here, not with the module: the planners and their benchmark also run where
+        Drake is absent (the GPU machine)."""
+        from pydrake.math import RigidTransform, RotationMatrix
+
         return RigidTransform(RotationMatrix(self.R_WG), self.p_WG)
 
     @property

@@ -129,3 +129,17 @@ def test_wings_import_only_downstream(wing):
         if extra:
             problems.append(f"{path.relative_to(PACKAGE.parent)} imports {sorted(extra)}")
     assert not problems, "\n".join(problems)
+
+
+def test_the_algorithms_import_without_drake():
+    """The planners, the collision filters and the shared types run where Drake is absent (the GPU
+    machine runs the filter's benchmark with Warp alone): none imports pydrake at module level."""
+    import subprocess
+    import sys
+
+    modules = ["teleop_drake.messages", "teleop_drake.assist.grasp", "teleop_drake.assist.place",
+               "teleop_drake.assist.implicit", "teleop_drake.assist.collision.warp_filter",
+               "teleop_drake.assist.collision.reference", "teleop_drake.robot.model"]
+    code = "import sys; sys.modules['pydrake'] = None\n" + "".join(f"import {m}\n" for m in modules)
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr[-2000:]
