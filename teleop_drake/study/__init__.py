@@ -1,2 +1,2 @@
 """The user study: runtime/ (events, recorder, countdown, trial, session, batch runner), data/ (logs,
-metrics, replay), analysis/ (statistics, plots, reports), questionnaires/."""
+metrics, replay, labels), analysis/ (statistics, plots, reports), questionnaires/."""

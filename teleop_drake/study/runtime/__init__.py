@@ -1,2 +1,3 @@
-"""The study at run time: the event detector, the trial recorder, the countdown, one trial, a
-participant's session, and the batch runner of synthetic trials."""
+"""The study at run time: the event detector, the trial recorder, the countdown, one trial,
+the counterbalanced session plan and the `study` command's session (study_session.py), and the
+batch runner of synthetic trials."""
