@@ -379,3 +379,15 @@ def region_fraction_differing(png_path, box=(0.0, 0.0, 1.0, 1.0)) -> float:
     region = px[int(y0 * h) : max(int(y1 * h), int(y0 * h) + 1),
                 int(x0 * w) : max(int(x1 * w), int(x0 * w) + 1)]  # fmt: skip
     return float(_differing(region, _background(px)).mean())
+
+
+def advance_until(simulator, condition, period: float = 0.01, timeout: float = 10.0) -> bool:
+    """Simulates on, `period` at a time, while the browser (another process) catches up; True once
+    `condition()` holds, False after `timeout` wall seconds."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        simulator.AdvanceTo(simulator.get_context().get_time() + period)
+        if condition():
+            return True
+        time.sleep(0.005)
+    return False

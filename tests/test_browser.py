@@ -171,17 +171,6 @@ def keyboard_and_page(iframe_url="about:blank", condition="con"):
     return source, page, simulator, source.GetMyContextFromRoot(simulator.get_mutable_context())
 
 
-def advance_until(simulator, condition, timeout=10.0) -> bool:
-    """Simulates on, a period at a time, while the browser (another process) catches up."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        simulator.AdvanceTo(simulator.get_context().get_time() + PERIOD)
-        if condition():
-            return True
-        time.sleep(0.005)
-    return False
-
-
 def twist_and_lost(source, context):
     return (source.GetOutputPort("twist").Eval(context).copy(),
             source.GetOutputPort("input_lost").Eval(context)[0])
@@ -197,20 +186,20 @@ def test_a_page_that_closes_or_hangs_stops_the_keys_and_says_input_lost(chromium
     with page, browser.open_page(page.url, width=640, height=400, timeout_s=30) as tab:
         assert "W / S" in tab.evaluate("document.getElementById('help').innerText")
         assert tab.evaluate("document.getElementById('legend').hidden")  # con: no ghost, no ray
-        assert advance_until(simulator, lambda: source.browser_input.drain().heard)
+        assert browser.advance_until(simulator, lambda: source.browser_input.drain().heard)
         tab.key_down("KeyW", "w")
-        assert advance_until(simulator, lambda: twist_and_lost(source, context)[0][4] > 0)
-        assert advance_until(simulator, lambda: not page.state()["input_lost"])
+        assert browser.advance_until(simulator, lambda: twist_and_lost(source, context)[0][4] > 0)
+        assert browser.advance_until(simulator, lambda: not page.state()["input_lost"])
         if how == "closed":
             tab.close_tab()
         else:
             tab.pause_scripts()
-        assert advance_until(simulator, lambda: twist_and_lost(source, context)[1] == 1.0)
+        assert browser.advance_until(simulator, lambda: twist_and_lost(source, context)[1] == 1.0)
         assert not twist_and_lost(source, context)[0].any()
-        assert advance_until(simulator, lambda: page.state()["input_lost"])
+        assert browser.advance_until(simulator, lambda: page.state()["input_lost"])
         if how == "hung":  # going on, it reports again (W still held): the keys drive again
             tab.resume_scripts()
-            assert advance_until(simulator, lambda: twist_and_lost(source, context)[0][4] > 0)
+            assert browser.advance_until(simulator, lambda: twist_and_lost(source, context)[0][4] > 0)
 
 
 @pytest.mark.slow
@@ -238,9 +227,9 @@ def test_a_drag_in_the_view_orbits_its_camera_and_the_keys_stay_on_the_page(chro
             tab.wait(0.1)
         assert tab.evaluate("document.activeElement === document.body && document.hasFocus()")
         tab.key_down("KeyA", "a")
-        assert advance_until(simulator, lambda: twist_and_lost(source, context)[0][3] < 0)
+        assert browser.advance_until(simulator, lambda: twist_and_lost(source, context)[0][3] < 0)
         tab.key_up("KeyA", "a")
-        assert advance_until(simulator, lambda: not twist_and_lost(source, context)[0].any())
+        assert browser.advance_until(simulator, lambda: not twist_and_lost(source, context)[0].any())
         assert meshcat.GetButtonClicks("left (A)") == 0  # Meshcat never saw the key
 
 

@@ -4,7 +4,6 @@ the Gamepad API read by the operator's page."""
 
 import json
 import math
-import time
 import urllib.error
 import urllib.request
 
@@ -167,17 +166,6 @@ Object.defineProperty(navigator, "getGamepads", {value: () => window.testPad ===
 """
 
 
-def advance_until(simulator, condition, timeout=10.0):
-    """Simulates on while the page (another process) catches up; True once `condition()`."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        simulator.AdvanceTo(simulator.get_context().get_time() + PERIOD)
-        if condition():
-            return True
-        time.sleep(0.005)
-    return False
-
-
 @pytest.mark.browser
 def test_gamepad_in_chromium(chromium):
     source = GamepadSource(BrowserInput(), PERIOD)
@@ -186,8 +174,8 @@ def test_gamepad_in_chromium(chromium):
     simulator, context = source_diagram(source, page)
     with page, browser.open_page(page.url, width=800, height=500, timeout_s=30,
                                  init_script=INJECT_PAD) as tab:
-        assert advance_until(simulator, lambda: page.state()["input_lost"])  # no pad yet...
-        assert advance_until(simulator, lambda: tab.evaluate(
+        assert browser.advance_until(simulator, lambda: page.state()["input_lost"])  # no pad yet...
+        assert browser.advance_until(simulator, lambda: tab.evaluate(
             "document.body.classList.contains('lost')"))  # ...and the page says so
         assert "input lost" in tab.evaluate("document.getElementById('lost').innerText")
         help_text = tab.evaluate("document.getElementById('help').innerText")
@@ -201,11 +189,11 @@ def test_gamepad_in_chromium(chromium):
                 return (lost == 0.0 and np.allclose(got_twist, twist, atol=1e-9)
                         and np.array_equal(got_buttons, expected_buttons(held)))
 
-            assert advance_until(simulator, shows), (state, outputs(source, context))
-        assert advance_until(simulator, lambda: not tab.evaluate(
+            assert browser.advance_until(simulator, shows), (state, outputs(source, context))
+        assert browser.advance_until(simulator, lambda: not tab.evaluate(
             "document.body.classList.contains('lost')"))
         tab.evaluate("window.testPad = null; 0")  # unplugged
-        assert advance_until(simulator, lambda: outputs(source, context)[2] == 1.0)
+        assert browser.advance_until(simulator, lambda: outputs(source, context)[2] == 1.0)
         assert not outputs(source, context)[0].any()
 
 
