@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from teleop_drake.errors import UsageError
+from teleop_drake.errors import UsageError, run_script
 from teleop_drake.study.data.metrics import metrics_for_logs
 
 Row = dict[str, Any]
@@ -829,13 +829,7 @@ def run(args) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """`python -m teleop_drake.study.analysis.report`, as `teleop-drake analyze`; a bad argument or
     a DIR without trials exits with status 2 and the usage."""
-    parser = argparse.ArgumentParser(prog="teleop-drake analyze", description=DESCRIPTION)
-    add_arguments(parser)
-    args = parser.parse_args(argv)
-    try:
-        return run(args)
-    except UsageError as e:
-        parser.error(str(e))
+    return run_script("teleop-drake analyze", DESCRIPTION, add_arguments, run, argv)
 
 
 if __name__ == "__main__":

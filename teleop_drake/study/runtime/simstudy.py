@@ -45,7 +45,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from teleop_drake.errors import UsageError
+from teleop_drake.errors import UsageError, run_script
 from teleop_drake.study.data.metrics import format_metrics_table, metrics_for_logs, write_metrics_csv
 from teleop_drake.study.data.trial_log import TrialLogError, read_trial_log
 
@@ -560,13 +560,7 @@ def run(args) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """`python -m teleop_drake.study.runtime.simstudy`, as `teleop-drake simstudy`; a bad argument
     exits with status 2 and the usage."""
-    parser = argparse.ArgumentParser(prog="teleop-drake simstudy", description=DESCRIPTION)
-    add_arguments(parser)
-    args = parser.parse_args(argv)
-    try:
-        return run(args)
-    except UsageError as e:
-        parser.error(str(e))
+    return run_script("teleop-drake simstudy", DESCRIPTION, add_arguments, run, argv)
 
 
 def run_sim_trial_auto(trial: SimTrial, out_dir: str | os.PathLike[str]) -> dict[str, Any]:
