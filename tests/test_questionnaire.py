@@ -8,6 +8,7 @@ import urllib.error
 import urllib.request
 
 import pytest
+from http_json import post
 
 from teleop_drake.study.analysis.survey import (
     binom_test,
@@ -33,16 +34,6 @@ from teleop_drake.study.questionnaires.page import QuestionnaireServer
 
 SYSTEMS = {"exp": "System A", "con": "System B", "imp": "System C"}
 CONDITION_WORD = re.compile(r"\b(con|imp|exp|CON|IMP|EXP)\b")
-
-
-def post(url, payload):
-    request = urllib.request.Request(url, data=json.dumps(payload).encode(), method="POST",
-                                     headers={"Content-Type": "application/json"})
-    try:
-        with urllib.request.urlopen(request, timeout=5) as reply:
-            return reply.status, json.loads(reply.read())
-    except urllib.error.HTTPError as e:
-        return e.code, json.loads(e.read())
 
 
 def get(url):

@@ -13,6 +13,7 @@ import urllib.error
 import urllib.request
 
 import browser
+import http_json
 import numpy as np
 import pytest
 from pydrake.common.yaml import yaml_dump_typed
@@ -72,13 +73,7 @@ def camera_position(meshcat) -> bytes:
 
 
 def post(page, path, payload):
-    request = urllib.request.Request(page.url + path.lstrip("/"), json.dumps(payload).encode(),
-                                     method="POST")
-    try:
-        with urllib.request.urlopen(request, timeout=5) as reply:
-            return reply.status, json.loads(reply.read())
-    except urllib.error.HTTPError as e:
-        return e.code, json.loads(e.read())
+    return http_json.post(page.url + path.lstrip("/"), payload)
 
 
 def test_replay_opens_at_the_workspace_camera_and_poses_a_time(replay_log):
