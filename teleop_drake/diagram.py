@@ -283,8 +283,8 @@ def _add_assistance(builder, scenario, station, source, integrator, gripper, mes
         planners = (None, None)
         implicit = ImplicitPlanner(collision_filter, a.grasp, a.place, reach)
     else:
-        planners = (GraspPlanner(collision_filter, a.grasp, reach),
-                    PlacementPlanner(collision_filter, a.place, reach))
+        planners = (GraspPlanner(collision_filter, a.grasp, reach, filter_collisions=a.collision_filter),
+                    PlacementPlanner(collision_filter, a.place, reach, filter_collisions=a.collision_filter))
         implicit = None
     assistance = builder.AddNamedSystem(
         "assistance",

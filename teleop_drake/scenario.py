@@ -166,6 +166,9 @@ class AssistConfig:
     linear_speed: float = field(default=0.12, metadata={"range": "(0, 2] m/s"})
     angular_speed: float = field(default=0.8, metadata={"range": "(0, 10] rad/s"})
     check_reachability: bool = True  # offer only suggestions with collision-free IK (and standoff)
+    # False: offer the best-scored candidate near the anchor whether it collides or not (the study's
+    # negative control). Explicit assistance (exp) only; the reach check then solves IK alone.
+    collision_filter: bool = True
     grasp: GraspConfig = field(default_factory=GraspConfig)
     place: PlaceConfig = field(default_factory=PlaceConfig)
 
@@ -373,4 +376,7 @@ def validate(s: Scenario) -> list[str]:
     a = s.assist
     need(a.condition in CONDITIONS, f"assist.condition must be one of {', '.join(CONDITIONS)}")
     need(a.device in ("auto", "cpu", "cuda"), "assist.device must be 'auto', 'cpu' or 'cuda'")
+    need(a.collision_filter or a.condition == "exp",
+         "assist.collision_filter: false applies to the explicit condition only; set assist.condition "
+         "to exp or the filter back on")
     return problems

@@ -1,6 +1,8 @@
-"""The synthetic study's batch runner: the plan (paired seeds, interleaved order), resume after an
-interruption, a truncated log or a failure, the process pool and Ray giving the summary of a plain
-run, the atomic log of a simulated trial, and the command end to end in the real simulation.
+"""The synthetic study's batch runner: the participant design (Williams condition orders, Latin
+square configuration orders, one seed per participant), the cell design (paired seeds, interleaved
+order), the controls, resume after an interruption, a truncated log or a failure, the process pool
+and Ray giving the summary of a plain run, the atomic log of a simulated trial, and the command end
+to end in the real simulation.
 
 The runner's semantics are tested with fake trial functions (module level, so that spawned workers
 and Ray can unpickle them) that write small but real trial logs, so metrics and summaries are real.
@@ -8,6 +10,7 @@ and Ray can unpickle them) that write small but real trial logs, so metrics and 
 
 import copy
 import os
+import re
 import sys
 import time
 import types
@@ -19,9 +22,19 @@ import pytest
 
 from teleop_drake.study.data.trial_log import TrialLogWriter, encode_events, read_trial_log
 from teleop_drake.study.runtime import simstudy
-from teleop_drake.study.runtime.simstudy import SimTrial, is_done, plan_trials, run_study
+from teleop_drake.study.runtime.simstudy import (
+    SimTrial,
+    is_done,
+    plan_controls,
+    plan_participants,
+    plan_trials,
+    run_study,
+    skill_tag,
+    williams_design,
+)
 
 CONDITIONS = ("con", "imp", "exp")
+RUNNER_CONDITIONS = list(simstudy.CONDITIONS)  # and exp-nofilter
 
 
 # Fake trials ----------------------------------------------------------------------------------------
@@ -39,7 +52,7 @@ def calls(out_dir: Path) -> list[str]:
 
 def write_fake_log(trial: SimTrial, path: Path, rows: int | None = None, close: bool = True) -> None:
     """A few rows of a trial log with events chosen from the seed and the condition."""
-    rng = np.random.default_rng([trial.seed, CONDITIONS.index(trial.condition)])
+    rng = np.random.default_rng([trial.seed, RUNNER_CONDITIONS.index(trial.condition)])
     n = int(rng.integers(4, 9)) if rows is None else rows
     success = bool(rng.random() < 0.6)
     events = {1: [{"code": "pickt", "block": "blue_0"}], 3: [{"code": "place", "block": "blue_0"}]}
@@ -50,7 +63,9 @@ def write_fake_log(trial: SimTrial, path: Path, rows: int | None = None, close: 
         events.setdefault(2, []).append({"code": "erair"})
     if success:
         events.setdefault(n - 1, []).extend([{"code": "tower", "color": "blue"}, {"code": "success"}])
-    metadata = {"participant": f"sim-{trial.skill}", "condition": trial.condition, "config": trial.config,
+    # As run_sim_trial logs it: the assist condition that ran (exp for exp-nofilter).
+    condition = simstudy.CONDITIONS[trial.condition]["condition"]
+    metadata = {"participant": trial.participant_label, "condition": condition, "config": trial.config,
                 "seed": trial.seed, "trial": trial.name, "time_limit": trial.time_limit}
     writer = TrialLogWriter(path, metadata, flush_period=0.2)
     for k in range(n):
@@ -146,6 +161,187 @@ def test_trial_names_and_log_paths(tmp_path):
     assert trial.time_limit == 420.0 and trial.scenario == "default"
     with pytest.raises(ValueError, match="repeated"):
         plan_trials(1, ["con", "con"], ["1"], ["novice"])
+
+
+def latin_square_ok(trials: list[SimTrial]) -> None:
+    """Asserts the participant design's balance (the trials of whole sessions): each participant does
+    every condition and every configuration once, at positions 1..k, with one seed; each condition
+    and each configuration is equally often at each position; each condition follows each other
+    one equally often (first-order carryover); each condition meets each configuration equally
+    often; and the configuration order is independent of the condition order (every pair of the
+    two orders equally often)."""
+    sessions = {}
+    for t in trials:
+        sessions.setdefault(t.participant, []).append(t)
+    conditions = sorted({t.condition for t in trials})
+    configs = sorted({t.config for t in trials})
+    k = len(conditions)
+    orders = []
+    for session in sessions.values():
+        session = sorted(session, key=lambda t: t.position)
+        assert [t.position for t in session] == list(range(1, k + 1))
+        assert sorted(t.condition for t in session) == conditions
+        assert sorted(t.config for t in session) == configs
+        assert len({t.seed for t in session}) == 1
+        orders.append((tuple(t.condition for t in session), tuple(t.config for t in session)))
+
+    def equal_counts(keys, universe):
+        counts = {key: 0 for key in universe}
+        for key in keys:
+            counts[key] += 1
+        assert len(set(counts.values())) == 1, counts
+
+    positions = range(k)
+    equal_counts([(p, c[p]) for c, _ in orders for p in positions],
+                 [(p, c) for p in positions for c in conditions])
+    equal_counts([(p, g[p]) for _, g in orders for p in positions],
+                 [(p, g) for p in positions for g in configs])
+    equal_counts([(c[p], c[p + 1]) for c, _ in orders for p in range(k - 1)],
+                 [(a, b) for a in conditions for b in conditions if a != b])
+    equal_counts([(c[p], g[p]) for c, g in orders for p in positions],
+                 [(c, g) for c in conditions for g in configs])
+    condition_orders, config_orders = {c for c, _ in orders}, {g for _, g in orders}
+    equal_counts(orders, [(c, g) for c in condition_orders for g in config_orders])
+
+
+def test_participant_design_counterbalances_condition_and_configuration_orders():
+    for n in (18, 36):
+        latin_square_ok(plan_participants(n))
+    # Conditions alone are balanced over every 6 participants (all six orders); configurations
+    # over 18 (each order of the conditions with each row of the Latin square).
+    six = plan_participants(6, skill="novice")
+    assert {tuple(t.condition for t in six[3 * p: 3 * p + 3]) for p in range(6)} == {
+        ("con", "imp", "exp"), ("imp", "exp", "con"), ("exp", "con", "imp"),
+        ("exp", "imp", "con"), ("con", "exp", "imp"), ("imp", "con", "exp")}
+    with pytest.raises(AssertionError):
+        latin_square_ok(six)  # one configuration order only
+    # Two conditions on two configurations: 2 condition orders x 2 configuration orders.
+    latin_square_ok(plan_participants(4, ["con", "exp"], ["2", "1"]))
+
+
+def test_participant_trials_name_the_participant_position_and_seed():
+    trials = plan_participants(20, skill="intermediate", base_seed=5, time_limit=60.0)
+    assert len(trials) == 60 and len({t.name for t in trials}) == 60
+    t = trials[3 * 7 + 1]
+    assert (t.participant, t.position, t.participant_label) == (7, 2, "sim-07")
+    assert t.name == f"sim_p07_2_{t.condition}_c{t.config}_intermediate_s{t.seed}"
+    assert t.time_limit == 60.0 and t.scenario == "default" and t.index == 0
+    seeds = [trials[3 * p].seed for p in range(20)]
+    assert len(set(seeds)) == 20 and all(0 <= s < 2**31 for s in seeds)
+    # Stable: the same plan again, more participants extend it, the base seed matters, and the
+    # seeds do not depend on the skill (a sweep over skills meets the same people).
+    assert plan_participants(20, skill="intermediate", base_seed=5, time_limit=60.0) == trials
+    assert plan_participants(22, skill="intermediate", base_seed=5, time_limit=60.0)[:60] == trials
+    assert not set(seeds) & {t.seed for t in plan_participants(20, base_seed=6)}
+    assert [t.seed for t in plan_participants(20, skill="expert", base_seed=5)][::3] == seeds
+    with pytest.raises(ValueError, match="as many configs as conditions"):
+        plan_participants(2, ["con", "exp"], ["1", "2", "3"])
+    with pytest.raises(ValueError, match="repeated conditions"):
+        plan_participants(2, ["con", "con"], ["1", "2"])
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 5, 6])
+def test_williams_design_balances_position_and_carryover(n):
+    orders = williams_design(n)
+    assert len(orders) == (2 * n if n % 2 and n > 1 else n)
+    assert all(sorted(order) == list(range(n)) for order in orders)
+    for position in range(n):
+        assert sorted(order[position] for order in orders) == sorted(list(range(n)) * (len(orders) // n))
+    pairs = [(order[p], order[p + 1]) for order in orders for p in range(n - 1)]
+    assert len({pairs.count(pair) for pair in pairs}) <= 1
+    assert len(set(pairs)) == n * (n - 1)
+
+
+def test_skill_specs_in_names_are_file_name_safe_and_distinct():
+    assert skill_tag("calibrated") == "calibrated" and skill_tag("noise_free") == "noise_free"
+    spec = "calibrated,patience=2.0,pointing_noise=0.004"
+    tag = skill_tag(spec)
+    assert tag.startswith("calibrated-") and len(tag) == len("calibrated-") + 8
+    assert tag == skill_tag(spec) != skill_tag("calibrated,patience=2.5,pointing_noise=0.004")
+    trial = SimTrial("exp", "3", spec, 42, 0, participant=7, position=2)
+    assert trial.name == f"sim_p07_2_exp_c3_{tag}_s42" and trial.skill == spec
+    assert all(ch.isalnum() or ch in "_-" for ch in trial.name)
+
+
+def test_controls_repeat_exp_without_the_filter_and_add_the_noise_free_operator():
+    main = plan_participants(6, skill="intermediate", base_seed=2, time_limit=30.0)
+    controls = plan_controls(main, base_seed=2)
+    negative = [t for t in controls if t.condition == "exp-nofilter"]
+    exp = [t for t in main if t.condition == "exp"]
+    assert len(negative) == len(exp) == 6
+    for original, control in zip(exp, negative):
+        assert (control.participant, control.seed, control.config, control.position, control.skill) == (
+            original.participant, original.seed, original.config, original.position, original.skill)
+    positive = [t for t in controls if t.condition != "exp-nofilter"]
+    assert sorted((t.condition, t.config) for t in positive) == [
+        (c, g) for c in ("con", "exp") for g in ("1", "2", "3")]
+    assert all(t.skill == "noise_free" and t.participant == -1 and t.position == 1
+               and t.time_limit == 30.0 for t in positive)
+    assert len({t.name for t in main + controls}) == len(main) + len(controls)
+    assert simstudy.CONDITIONS["exp-nofilter"] == {"condition": "exp", "collision_filter": False}
+    with pytest.raises(ValueError, match="add exp"):
+        plan_controls(plan_participants(2, ["con", "imp"], ["1", "2"]))
+
+
+def test_summary_rows_carry_participant_position_and_skill_and_study_json_the_design(tmp_path):
+    main = plan_participants(2, ["con", "exp"], ["1", "2"], skill="novice", base_seed=1, time_limit=5.0)
+    trials = main + plan_controls(main, base_seed=1)
+    args = _parse(["--participants", "2", "--conditions", "con,exp", "--configs", "1,2", "--skill",
+                   "novice", "--seed", "1", "--time-limit", "5", "--controls"])
+    planned, parameters = simstudy.plan_from_arguments(args)
+    assert planned == trials
+    rows = {row["trial"]: row for row in run_study(trials, tmp_path, trial_fn=fake_trial, progress=False,
+                                                   parameters=parameters)}
+    second = next(t for t in main if t.participant == 1 and t.position == 2)
+    row = rows[second.name]
+    assert (row["participant"], row["position"], row["skill"], row["error"]) == ("sim-01", 2, "novice", None)
+    nofilter = rows[next(t.name for t in trials if t.condition == "exp-nofilter")]
+    assert nofilter["condition"] == "exp-nofilter"  # the plan's, though its log says exp
+    header = summary(tmp_path).splitlines()[0].split(",")
+    assert {"participant", "position", "skill", "condition"} <= set(header)
+    import json
+
+    study = json.loads((tmp_path / "study.json").read_text())
+    p = study["parameters"]
+    assert p["design"]["kind"] == "participants" and p["design"]["n_participants"] == 2
+    assert p["controls"]["negative"]["n_trials"] == 2 and p["controls"]["positive"]["skill"] == "noise_free"
+    assert p["condition_settings"]["exp-nofilter"] == {"condition": "exp", "collision_filter": False}
+    sessions = p["participants"]
+    assert [s["participant"] for s in sessions] == ["sim-00", "sim-01"]
+    assert sessions[1]["conditions"] == [t.condition for t in main[2:]]
+    assert sessions[1]["configs"] == [t.config for t in main[2:]]
+    assert sessions[1]["seed"] == main[2].seed
+    assert {t["name"]: t["position"] for t in study["trials"]}[second.name] == 2
+
+
+def _parse(argv):
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    simstudy.add_arguments(parser)
+    return parser.parse_args(argv)
+
+
+def test_the_command_checks_its_design(monkeypatch):
+    def check(argv):
+        simstudy.check_arguments(_parse(argv))
+
+    check([])  # the default: 20 participants, con, imp, exp on 1, 2, 3
+    check(["--trials", "2", "--skill", "novice", "--skill", "calibrated,patience=2.0"])
+    cases = [(["--configs", "1,2"], "as many --configs as --conditions"),
+             (["--skill", "novice", "--skill", "expert"], "takes one --skill"),
+             (["--conditions", "con,imp", "--configs", "1,2", "--controls"], "add exp"),
+             (["--conditions", "con,nofilter,exp"], "unknown condition(s) nofilter"),
+             (["--participants", "0"], "--participants must be at least 1")]
+    for argv, message in cases:
+        with pytest.raises(simstudy.UsageError, match=re.escape(message)):
+            check(argv)
+    with pytest.raises(SystemExit):  # argparse: one design or the other
+        _parse(["--participants", "2", "--trials", "2"])
+    args = _parse([])
+    trials, parameters = simstudy.plan_from_arguments(args)
+    assert len(trials) == 60 and parameters["design"]["skill"] == "calibrated"
+    assert parameters["controls"] is None
 
 
 # Resume ---------------------------------------------------------------------------------------------
@@ -276,14 +472,13 @@ def fake_synthetic(monkeypatch):
 
     made = []
 
-    def make_synthetic_factory(blocks, condition, skill, seed):
-        made.append((len(blocks), condition, skill, seed))
+    def make_synthetic_factory(blocks, condition, skill, seed, practice=0):
+        made.append((len(blocks), condition, skill, seed, practice))
         idle = lambda t: (np.zeros(6), np.zeros(NUM_BUTTONS))  # noqa: E731
         return lambda scenario, meshcat: ScriptedSource(idle, scenario.control.period)
 
     module = types.ModuleType("teleop_drake.operators.synthetic")
     module.make_synthetic_factory = make_synthetic_factory
-    module.SKILLS = {"novice": {}, "intermediate": {}, "expert": {}}
     monkeypatch.setitem(sys.modules, "teleop_drake.operators.synthetic", module)
     return made
 
@@ -305,26 +500,29 @@ def test_a_simulated_trial_reaches_its_log_path_only_when_it_ends(tmp_path, fake
     monkeypatch.setattr(teleop_drake.scenario, "load_scenario", load_scenario)
     seen = []
 
+    trial = SimTrial("imp", "2", "expert", 99, 3, time_limit=20.0)
+    broken = SimTrial("con", "1", "novice", 5, 0, time_limit=200.0)
+    nofilter = SimTrial("exp-nofilter", "3", "calibrated,patience=2.0", 77, 0, time_limit=20.0,
+                        participant=4, position=3)
+    planned = {t.name: t for t in (trial, broken, nofilter)}
+
     def run_trial(scenario, spec, make_source, log_dir, blocks=None, **_):
-        seen.append((scenario.assist.device, scenario.assist.condition, spec, Path(log_dir)))
+        seen.append((scenario.assist.device, scenario.assist.condition, scenario.assist.collision_filter,
+                     spec, Path(log_dir)))
         make_source(scenario, None)  # the operator the registry builds for the trial
         path = Path(log_dir) / spec.log_name()
-        sim = SimTrial(spec.condition, spec.config, spec.participant[4:], spec.seed,
-                       int(spec.trial.split("_r")[1][:3]), spec.time_limit)
-        assert sim.name == spec.trial
-        write_fake_log(sim, path, rows=6, close=spec.time_limit < 100)
+        write_fake_log(planned[spec.trial], path, rows=6, close=spec.time_limit < 100)
         if spec.time_limit >= 100:
             raise RuntimeError("the simulation diverged")
         return trial_module.TrialResult(path, False, 1.25, [])
 
     monkeypatch.setattr(trial_module, "run_trial", run_trial)
-    trial = SimTrial("imp", "2", "expert", 99, 3, time_limit=20.0)
     row = simstudy.run_sim_trial(trial, tmp_path)
-    device, condition, spec, log_dir = seen[0]
-    assert (device, condition) == ("cpu", "imp")
+    device, condition, collision_filter, spec, log_dir = seen[0]
+    assert (device, condition, collision_filter) == ("cpu", "imp", True)
     assert (spec.participant, spec.trial, spec.seed, spec.time_limit) == ("sim-expert", trial.name, 99, 20.0)
     assert spec.task.colors == ("blue", "pink") and spec.task.height == 3
-    assert fake_synthetic == [(0, "imp", "expert", 99)]
+    assert fake_synthetic == [(0, "imp", "expert", 99, 0)]  # a cell trial: no practice
     assert log_dir != trial.log_path(tmp_path).parent  # written elsewhere first...
     assert is_done(trial, tmp_path)  # ...then moved into place
     assert list((tmp_path / "trials").iterdir()) == [trial.log_path(tmp_path)]
@@ -332,47 +530,68 @@ def test_a_simulated_trial_reaches_its_log_path_only_when_it_ends(tmp_path, fake
     assert row["trial"] == trial.name and row["skill"] == "expert" and row["seed"] == 99
     assert row["file"] == f"trials/{trial.name}.arrows" and row["wall_s"] >= 0
 
-    broken = SimTrial("con", "1", "novice", 5, 0, time_limit=200.0)
     with pytest.raises(RuntimeError, match="diverged"):
         simstudy.run_sim_trial(broken, tmp_path, device="auto")
     assert seen[1][0] == "auto"
     assert not broken.log_path(tmp_path).exists() and not any((tmp_path / ".partial").iterdir())
+
+    # The negative control runs the scenario's exp with the filter off, the operator told exp, its
+    # skill spec unchanged and its practice (two trials before, at position 3).
+    row = simstudy.run_sim_trial(nofilter, tmp_path)
+    device, condition, collision_filter, spec, _ = seen[2]
+    assert (condition, collision_filter, spec.condition, spec.participant) == ("exp", False, "exp", "sim-04")
+    assert fake_synthetic[-1] == (0, "exp", "calibrated,patience=2.0", 77, 2)
+    assert (row["condition"], row["participant"], row["position"]) == ("exp-nofilter", "sim-04", 3)
+    assert is_done(nofilter, tmp_path)
+    with pytest.raises(ValueError, match="unknown condition 'nofilter'"):
+        simstudy.run_sim_trial(SimTrial("nofilter", "1", "novice", 1, 0), tmp_path)
     # Each trial ran a derived scenario; the loaded ones are as they were loaded.
-    assert len(loaded) == 2 and all(scenario == before for scenario, before in loaded)
+    assert len(loaded) == 3 and all(scenario == before for scenario, before in loaded)
     assert loaded[0][0].assist.device == "auto"  # the scenario file's, not the trial's "cpu"
 
 
 @pytest.mark.integration
 def test_the_command_runs_a_simulated_study(tmp_path, fake_synthetic, settled_blocks_config1, monkeypatch,
                                             capsys):
-    """End to end in the real simulation (an idle operator, half a second per trial)."""
+    """End to end in the real simulation (an idle operator, half a second per trial): one
+    participant in con and exp on configurations 1 and 2, with the controls."""
+    import json
+
     import teleop_drake.diagram
 
     monkeypatch.setattr(teleop_drake.diagram, "make_blocks",
                         lambda scenario, config, seed=None: settled_blocks_config1)
     out = tmp_path / "study"
-    argv = ["--trials", "1", "--conditions", "con,exp", "--configs", "1", "--skill", "novice",
-            "--time-limit", "0.5", "--out", str(out), "--seed", "3"]
+    argv = ["--participants", "1", "--conditions", "con,exp", "--configs", "1,2", "--skill", "novice",
+            "--controls", "--time-limit", "0.5", "--out", str(out), "--seed", "3"]
     assert simstudy.main(argv) == 0
     captured = capsys.readouterr()
-    assert "[2/2] sim_exp_c1_novice" in captured.err
-    assert "sim_con_c1_novice_r000" in captured.out  # the table
-    trials = plan_trials(1, ["con", "exp"], ["1"], ["novice"], base_seed=3, time_limit=0.5)
+    main = plan_participants(1, ["con", "exp"], ["1", "2"], "novice", base_seed=3, time_limit=0.5)
+    trials = main + plan_controls(main, base_seed=3)
+    assert len(trials) == 2 + 1 + 4 and f"[7/7] {trials[-1].name}" in captured.err
+    assert main[0].name in captured.out  # the table
     assert all(is_done(t, out) for t in trials)
-    log = read_trial_log(trials[0].log_path(out))
-    assert log.metadata["participant"] == "sim-novice" and log.metadata["trial"] == trials[0].name
-    assert log.metadata["seed"] == trials[0].seed == trials[1].seed
+    log = read_trial_log(main[0].log_path(out))
+    assert log.metadata["participant"] == "sim-00" and log.metadata["trial"] == main[0].name
+    assert log.metadata["seed"] == main[0].seed == main[1].seed
+    nofilter = read_trial_log(trials[2].log_path(out))  # the diagram built with the filter off
+    assert nofilter.metadata["condition"] == "exp" and "collision_filter: false" in nofilter.metadata[
+        "scenario_yaml"]
+    # The operator was told its practice: the second trial of the session had one before it.
+    assert [made[-1] for made in fake_synthetic[:3]] == [0, 1, 1]
     lines = summary(out).splitlines()
-    assert len(lines) == 3 and "error" in lines[0]
+    assert len(lines) == 8 and "error" in lines[0]
+    study = json.loads((out / "study.json").read_text())
+    assert study["parameters"]["participants"][0]["conditions"] == [t.condition for t in main]
     # Resumed, through the teleop-drake command's own subcommand: nothing to run.
     from teleop_drake.cli import main as cli_main
 
     assert cli_main(["simstudy", *argv, "--quiet"]) == 0
     assert summary(out).splitlines() == lines
     capsys.readouterr()
-    assert cli_main(["simstudy", "--skill", "grandmaster", "--out", str(out)]) == 2
+    assert cli_main(["simstudy", "--configs", "1,2", "--out", str(out)]) == 2
     err = capsys.readouterr().err
-    assert "unknown skill(s) grandmaster; choose from novice" in err and "Traceback" not in err
+    assert "give as many --configs as --conditions" in err and "Traceback" not in err
     with pytest.raises(SystemExit) as exit_info:
-        simstudy.main(["--skill", "grandmaster", "--out", str(out)])
+        simstudy.main(["--conditions", "con,nofilter,exp", "--out", str(out)])
     assert exit_info.value.code == 2

@@ -53,8 +53,6 @@ class GraspConfig:
     pattern: PatternConfig = field(default_factory=PatternConfig)
 
 
-
-
 def grasp_anchor(hit: RayHit, R_WG: np.ndarray, depth: float) -> tuple[np.ndarray, np.ndarray]:
     """The anchor X_WA: approach axis exactly -n (orthogonal to the surface however obliquely the
     operator points), the rotation about it nearest the current gripper, `depth` inside the face."""
@@ -108,7 +106,8 @@ def snap_grasps(block: int, scene: Boxes, depth: float) -> CandidatePoses:
 def first_reachable(reach, poses, scene: Boxes, q_seed, standoff, approach_W=None, held_ids=()):
     """The first of `poses` [(R_WG, p_WG)] whose pose and standoff have collision-free IK
     solutions: (index, q, checks made, IK solves made), or (None, None, checks, solves) when none
-    has. `held_ids`: boxes the arm carries (not obstacles)."""
+    has. `held_ids`: boxes the arm carries (not obstacles). `scene` None: IK within the limits only,
+    no arm collision check."""
     ik_calls = 0
     for k, (R, p) in enumerate(poses):
         found = reach.check(R, p, scene, q_seed, standoff=standoff, approach_W=approach_W,
@@ -124,12 +123,18 @@ class GraspPlanner:
 
     With a `reach` checker (see assist/reach.py), the offered grasp is also reachable: the snap
     pose or the best `max_reach_checks` free candidates are checked in order, and the first whose
-    pose and standoff have collision-free IK is offered, with its joint configuration."""
+    pose and standoff have collision-free IK is offered, with its joint configuration.
+
+    `filter_collisions` False (the study's negative control, `AssistConfig.collision_filter`): the
+    filter still runs, so the diagnostics count the free candidates, but its verdicts are ignored:
+    the snap pose or the candidate nearest the anchor is offered whether it collides or not, and
+    the reach check solves IK within the limits without the arm's collision check."""
 
     def __init__(self, collision_filter, config: GraspConfig | None = None, reach=None,
-                 max_reach_checks: int = 6):
+                 max_reach_checks: int = 6, filter_collisions: bool = True):
         self.config = config or GraspConfig()
         self.filter = collision_filter
+        self.filter_collisions = filter_collisions
         self.reach = reach
         self.max_reach_checks = max_reach_checks
         self.pattern = make_pattern(self.config.pattern)
@@ -165,9 +170,9 @@ class GraspPlanner:
         R_WA, p_WA = grasp_anchor(hit, R_WG, c.grasp_depth)
         colliding, n_near = self.filter.collides_pattern(R_WA, p_WA, self.pattern, self.hand_with_corridor,
                                                          ignore_ids, return_near_count=True)
-        free = self.order[~colliding[self.order]]  # nearest first
-        n_free = len(free)
-        count = min(n_free, 1 if self.reach is None else self.max_reach_checks)
+        n_free = int(np.count_nonzero(~colliding))
+        free = self.order[~self._verdict(colliding)[self.order]]  # nearest first
+        count = min(len(free), 1 if self.reach is None else self.max_reach_checks)
         poses = [(R_WA @ self.pattern.rotations[self.pattern.rotation_index[i]],
                   p_WA + R_WA @ self.pattern.positions[i]) for i in free[:count]]
         snapped = self._snap(hit.box, scene, ignore_ids, poses[0] if poses else (R_WA, p_WA))
@@ -175,7 +180,8 @@ class GraspPlanner:
             poses.insert(0, snapped)
         best, q, checks, ik_calls = (0, None, 0, 0) if poses else (None, None, 0, 0)
         if poses and self.reach is not None:
-            best, q, checks, ik_calls = first_reachable(self.reach, poses, scene, q_seed, c.standoff)
+            best, q, checks, ik_calls = first_reachable(self.reach, poses, self._reach_scene(scene), q_seed,
+                                                        c.standoff)
         diagnostics = SuggestionDiagnostics(
             hit=hit, R_WA=R_WA, p_WA=p_WA, n_candidates=len(self.pattern), n_free=n_free, n_near=n_near,
             compute_ms=(time.perf_counter() - start) * 1000, reach_checks=checks, ik_calls=ik_calls,
@@ -209,7 +215,15 @@ class GraspPlanner:
             return False
         self.filter.set_scene(scene)
         pose = CandidatePoses(previous.R_WG[None], previous.p_WG[None])
-        return not self.filter.collides(pose, self.hand_with_corridor, ignore_ids)[0]
+        return not self._verdict(self.filter.collides(pose, self.hand_with_corridor, ignore_ids))[0]
+
+    def _verdict(self, colliding: np.ndarray) -> np.ndarray:
+        """The filter's verdicts, or none colliding with `filter_collisions` off."""
+        return colliding if self.filter_collisions else np.zeros_like(colliding)
+
+    def _reach_scene(self, scene: Boxes) -> Boxes | None:
+        """The scene the reach check tests the arm against; None (IK only) with the filter off."""
+        return scene if self.filter_collisions else None
 
     def _snap(self, box: int, scene: Boxes, ignore_ids, reference):
         """The feasible axis-aligned grasp of the hit block nearest `reference`, if within reach."""
@@ -221,7 +235,7 @@ class GraspPlanner:
             return None
         near = near[np.argsort(d[near], kind="stable")]
         candidates = CandidatePoses(snaps.rotations[near], snaps.positions[near])
-        colliding = self.filter.collides(candidates, self.hand_with_corridor, ignore_ids)
+        colliding = self._verdict(self.filter.collides(candidates, self.hand_with_corridor, ignore_ids))
         if np.all(colliding):
             return None
         k = near[int(np.argmin(colliding))]  # the first free one, nearest first

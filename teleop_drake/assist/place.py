@@ -72,12 +72,15 @@ class PlacementPlanner:
     """`suggest` runs one placement update for a held block: placements on level faces only (the
     hit face within `support_tilt_deg` of level), their object centred over that face, the hand and
     the object free along the whole approach. With a `reach` checker, the offered placement's
-    gripper pose and standoff are reachable (see GraspPlanner)."""
+    gripper pose and standoff are reachable (see GraspPlanner). `filter_collisions` False (the
+    study's negative control): the collision verdicts are ignored as in GraspPlanner; the support
+    check still holds (a block placed off an edge falls, whatever the filter says)."""
 
     def __init__(self, collision_filter, config: PlaceConfig | None = None, reach=None,
-                 max_reach_checks: int = 6):
+                 max_reach_checks: int = 6, filter_collisions: bool = True):
         self.config = config or PlaceConfig()
         self.filter = collision_filter
+        self.filter_collisions = filter_collisions
         self.reach = reach
         self.max_reach_checks = max_reach_checks
         self.pattern = make_pattern(self.config.pattern)
@@ -126,9 +129,11 @@ class PlacementPlanner:
         colliding, n_near = self.filter.collides_pattern(R_WF, p_WF, self.pattern, boxes, ignore,
                                                          return_near_count=True)
         supported = self._supported(R_WF, p_WF, R_OF, p_OF, hit.box, scene)
+        n_free = int(np.count_nonzero(~colliding & supported))
+        if not self.filter_collisions:
+            colliding = np.zeros_like(colliding)
         ok = self.order[~colliding[self.order] & supported[self.order]]  # nearest first
-        n_free = len(ok)
-        count = min(n_free, 1 if self.reach is None else self.max_reach_checks)
+        count = min(len(ok), 1 if self.reach is None else self.max_reach_checks)
         frames = [(R_WF @ self.pattern.rotations[self.pattern.rotation_index[i]],
                    p_WF + R_WF @ self.pattern.positions[i]) for i in ok[:count]]
         snapped = self._snap(hit, scene, boxes, ignore, R_OF, p_OF,
@@ -138,8 +143,11 @@ class PlacementPlanner:
         best, q, checks, ik_calls = (0, None, 0, 0) if frames else (None, None, 0, 0)
         if frames and self.reach is not None:
             grippers = [(R @ R_FG, R @ p_FG + p) for R, p in frames]
-            best, q, checks, ik_calls = first_reachable(self.reach, grippers, scene, q_seed, c.standoff,
-                                                        approach_W=-hit.n_W, held_ids=ignore)
+            # With the filter off, IK only: no arm collision check either (scene None).
+            best, q, checks, ik_calls = first_reachable(self.reach, grippers,
+                                                        scene if self.filter_collisions else None,
+                                                        q_seed, c.standoff, approach_W=-hit.n_W,
+                                                        held_ids=ignore)
         diagnostics = SuggestionDiagnostics(
             hit=hit, R_WA=R_WF, p_WA=p_WF, n_candidates=len(self.pattern), n_free=n_free, n_near=n_near,
             compute_ms=(time.perf_counter() - start) * 1000, reach_checks=checks, ik_calls=ik_calls,
@@ -196,6 +204,8 @@ class PlacementPlanner:
             return None
         near = near[np.argsort(d[near], kind="stable")]
         colliding = self.filter.collides(CandidatePoses(rotations[near], p[near]), boxes, ignore)
+        if not self.filter_collisions:
+            colliding = np.zeros_like(colliding)
         if np.all(colliding):
             return None
         k = near[int(np.argmin(colliding))]

@@ -1,20 +1,49 @@
-"""The batch runner of a synthetic user study: many headless trials of the synthetic operator, one
-per (condition, clutter configuration, skill, repetition), in parallel, resumable.
+"""The batch runner of a synthetic user study: many headless trials of the synthetic operator, in
+parallel, resumable.
+
+Two designs (``plan_participants``, ``plan_trials``):
+
+- Participants (the default; the paper's within-subjects design, N=20): simulated participant p
+  (``sim-07``, one seed for all its trials) does each condition once, in the order of a Williams
+  design (for 3 conditions: all 6 orders, cycled over the participants), and meets the clutter
+  configurations in the order of a row of a cyclic Latin square chosen independently, row
+  (p // 6) % 3: over every 18 participants each condition order meets each configuration order once,
+  so each condition and each configuration is equally often at each position and every condition
+  meets every configuration equally often. A trial's ``position`` (1..3) is its place in the
+  session; the operator's practice is position - 1 earlier trials.
+- Cells (``--trials N``, for sweeps with few simulated people): N trials of every (condition,
+  configuration, skill) cell, the same simulated person (skill, seed) in every condition of a
+  (configuration, repetition), each trial at position 1 (no practice).
+
+Controls (``--controls``, ``plan_controls``) are added to either plan:
+
+- negative: every ``exp`` trial again as ``exp-nofilter`` (same participant, seed, configuration
+  and position): the scenario's assist condition is exp, so the operator sees and does what it
+  does in exp, but the collision filter is off (``AssistConfig.collision_filter``): the ghost sits
+  at the best-scored candidate near the anchor, colliding or not, and the reach check solves IK
+  only. The filter's worth is exp against exp-nofilter.
+- positive: the ``noise_free`` skill (no human noise) in con and exp on each configuration, one
+  trial each at position 1: the task's ceiling under each condition.
+
+``CONDITIONS`` maps each condition of the runner to the scenario's assist settings it runs under.
+The skill is a spec passed to the synthetic operator unchanged (``"calibrated"``,
+``"calibrated,patience=2.0"``); trial names carry it file-name-safe (``skill_tag``).
 
 Layout of a study directory::
 
-    study.json          the plan (every trial) and the parameters that define the study
+    study.json          the plan (every trial) and the design: participants with their condition
+                        and configuration orders and seeds, the skill, the controls
     trials/*.arrows     one complete trial log per finished trial (``SimTrial.log_path``)
     .partial/           trials in progress (a killed run leaves its debris here, never in trials/)
-    summary.csv         one metrics row per planned trial, sorted by trial name; failed trials carry
-                        an ``error`` and no metrics. Nothing in it depends on the machine or the
-                        clock, so a study interrupted and resumed gives the same file as one that ran
-                        straight through
+    summary.csv         one metrics row per planned trial, sorted by trial name, with participant,
+                        position and skill; failed trials carry an ``error`` and no metrics. Nothing
+                        in it depends on the machine or the clock, so a study interrupted and
+                        resumed gives the same file as one that ran straight through
     timings.csv         the volatile part: wall-clock seconds per trial run
 
-The design is paired: the same simulated person (skill, seed) meets every condition on the same
-clutter, so conditions are compared within subjects. Seeds depend on (base seed, config, skill,
-repetition) only, so raising ``--trials`` later extends a study without changing its first trials.
+Seeds depend on (base seed, participant) in the participant design and on (base seed, config,
+skill, repetition) in the cell design, so more participants (or ``--trials``) later extend a study
+without changing its first trials.
 
 Resume: a trial counts as done only when its log at ``SimTrial.log_path`` reads as complete (the
 writer closed it); logs are written under ``.partial/`` and renamed into ``trials/`` on success, so
@@ -35,13 +64,14 @@ import hashlib
 import json
 import multiprocessing
 import os
+import re
 import shutil
 import sys
 import time
 import traceback
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -59,59 +89,162 @@ STUDY_FORMAT = "teleop_drake simstudy 1"
 VOLATILE_FIELDS = ("wall_s",)  # kept out of summary.csv (they go to timings.csv)
 DEFAULT_CONDITIONS = ("con", "imp", "exp")
 DEFAULT_CONFIGS = ("1", "2", "3")
+DEFAULT_SKILL = "calibrated"
+# What each condition of the runner runs under: changes to the scenario's assist (with_assist).
+CONDITIONS: dict[str, dict[str, Any]] = {
+    "con": {"condition": "con"},
+    "imp": {"condition": "imp"},
+    "exp": {"condition": "exp"},
+    # The negative control: exp as the operator sees it, the ghost offered colliding or not.
+    "exp-nofilter": {"condition": "exp", "collision_filter": False},
+}
+NEGATIVE_CONTROL = "exp-nofilter"  # repeats each exp trial
+POSITIVE_CONTROL_SKILL = "noise_free"
+POSITIVE_CONTROL_CONDITIONS = ("con", "exp")
 RAY_INSTALL_HINT = "pip install 'teleop_drake[ray]'"
 
 TrialFn = Callable[["SimTrial", Path], dict]
 
 
+def skill_tag(skill: str) -> str:
+    """The skill spec as part of a file name: the spec itself when it is a plain name
+    ("calibrated"), else its name and the first 8 hex digits of the spec's sha1
+    ("calibrated-1f0c2a9e" for "calibrated,patience=2.0")."""
+    if re.fullmatch(r"[A-Za-z0-9_]+", skill):
+        return skill
+    name = re.sub(r"[^A-Za-z0-9_]", "", skill.split(",")[0]) or "skill"
+    return f"{name}-{hashlib.sha1(skill.encode()).hexdigest()[:8]}"
+
+
 @dataclass(frozen=True)
 class SimTrial:
     """One trial of the synthetic study: a simulated person (skill, seed) doing the stacking task
-    on clutter `config` under `condition`; `index` is the repetition within its cell."""
+    on clutter `config` under `condition` (a key of CONDITIONS). In the participant design,
+    `participant` (0..) and `position` (1.., the trial's place in that participant's session);
+    in the cell design participant -1, position 1 and `index` the repetition within its cell."""
 
     condition: str
     config: str
-    skill: str
+    skill: str  # the synthetic operator's skill spec, passed on unchanged
     seed: int
     index: int
     time_limit: float = 420.0  # simulated seconds
     scenario: str = "default"  # scenario name or path (load_scenario)
+    participant: int = -1
+    position: int = 1
 
     @property
     def name(self) -> str:
         """A stable file stem, unique within a study."""
-        return f"sim_{self.condition}_c{self.config}_{self.skill}_r{self.index:03d}_s{self.seed}"
+        skill = skill_tag(self.skill)
+        if self.participant < 0:
+            return f"sim_{self.condition}_c{self.config}_{skill}_r{self.index:03d}_s{self.seed}"
+        return (f"sim_p{self.participant:02d}_{self.position}_{self.condition}_c{self.config}_{skill}"
+                f"_s{self.seed}")
+
+    @property
+    def participant_label(self) -> str:
+        """Who, in the logs and the summary: "sim-07" (participant design), or "sim-<skill tag>"
+        (cell design: the people of a skill are told apart by their seeds)."""
+        return f"sim-{self.participant:02d}" if self.participant >= 0 else f"sim-{skill_tag(self.skill)}"
 
     def log_path(self, out_dir: str | os.PathLike[str]) -> Path:
         return Path(out_dir) / TRIALS_DIR / f"{self.name}{LOG_SUFFIX}"
 
 
-def trial_seed(base_seed: int, config: str, skill: str, index: int) -> int:
-    """The simulated person's seed for repetition `index` of (config, skill): independent of the
-    condition (the paired design), stable across runs and Python processes (no `hash()`), in
-    [0, 2**31), and distinct across indices of the same (config, skill) (an odd stride modulo 2**31
-    is a bijection)."""
-    digest = hashlib.sha256(f"{int(base_seed)}|{config}|{skill}".encode()).digest()
-    base = int.from_bytes(digest[:4], "big")
+def _strided_seed(key: str, index: int) -> int:
+    """A seed in [0, 2**31) from the sha256 of `key` (stable across runs and processes, unlike
+    `hash()`), distinct across `index` (an odd stride modulo 2**31 is a bijection)."""
+    base = int.from_bytes(hashlib.sha256(key.encode()).digest()[:4], "big")
     return (base + int(index) * 0x9E3779B1) % 2**31
+
+
+def trial_seed(base_seed: int, config: str, skill: str, index: int) -> int:
+    """The simulated person's seed for repetition `index` of (config, skill) in the cell design:
+    independent of the condition (the paired design), distinct across indices."""
+    return _strided_seed(f"{int(base_seed)}|{config}|{skill}", index)
+
+
+def participant_seed(base_seed: int, participant: int) -> int:
+    """Participant `participant`'s seed, the same in all its trials (and for any skill, so that a
+    sweep over skills meets the same people); distinct across participants."""
+    return _strided_seed(f"{int(base_seed)}|participant", participant)
+
+
+def williams_design(n: int) -> list[tuple[int, ...]]:
+    """The orders of a Williams design for n treatments: n orders (n even) or 2n (n odd; for 3,
+    all six permutations) in which each treatment is equally often at each position and follows
+    each other one equally often (first-order carryover balanced). Williams (1949): the first
+    order 0, 1, n-1, 2, n-2, ..., the others shifted by 1..n-1 (mod n), and for odd n their
+    reverses too."""
+    if n < 1:
+        raise ValueError(f"a Williams design needs at least one treatment, got {n}")
+    first = [0]
+    low, high = 1, n - 1
+    while len(first) < n:
+        first.append(low)
+        low += 1
+        if len(first) < n:
+            first.append(high)
+            high -= 1
+    orders = [tuple((t + shift) % n for t in first) for shift in range(n)]
+    return orders + [order[::-1] for order in orders] if n % 2 and n > 1 else orders
+
+
+def latin_square(n: int) -> list[tuple[int, ...]]:
+    """The rows of the cyclic n x n Latin square: row r is r, r+1, ... (mod n)."""
+    return [tuple((r + k) % n for k in range(n)) for r in range(n)]
+
+
+def _distinct(what: str, values: Iterable[Any]) -> list[Any]:
+    values = list(values)
+    if not values:
+        raise ValueError(f"no {what} given")
+    if len(set(values)) != len(values):
+        raise ValueError(f"repeated {what}: {values}")
+    return values
+
+
+def plan_participants(n_participants: int = 20, conditions: Iterable[str] = DEFAULT_CONDITIONS,
+                      configs: Iterable[str] = DEFAULT_CONFIGS, skill: str = DEFAULT_SKILL,
+                      base_seed: int = 0, time_limit: float = 420.0,
+                      scenario: str = "default") -> list[SimTrial]:
+    """The participant design (see the module docstring): participant p does `conditions` in
+    Williams order p mod len(orders), on `configs` in Latin-square row (p // len(orders)) mod
+    len(configs), one configuration per condition. Participant-major, by position, so that a
+    study stopped half way holds whole sessions, and more participants extend a plan without
+    changing its first trials."""
+    conditions = _distinct("conditions", conditions)
+    configs = _distinct("configs", [str(c) for c in configs])
+    if n_participants < 0:
+        raise ValueError(f"n_participants must be >= 0, got {n_participants}")
+    if len(configs) != len(conditions):
+        raise ValueError(f"each participant meets one configuration per condition: give as many "
+                         f"configs as conditions (got {len(configs)} for {len(conditions)})")
+    orders, rows = williams_design(len(conditions)), latin_square(len(configs))
+    trials = []
+    for p in range(n_participants):
+        seed = participant_seed(base_seed, p)
+        order, row = orders[p % len(orders)], rows[(p // len(orders)) % len(rows)]
+        trials += [SimTrial(conditions[c], configs[k], skill, seed, 0, float(time_limit), scenario,
+                            participant=p, position=position)
+                   for position, (c, k) in enumerate(zip(order, row), start=1)]
+    return trials
 
 
 def plan_trials(trials_per_cell: int, conditions: Iterable[str] = DEFAULT_CONDITIONS,
                 configs: Iterable[str] = DEFAULT_CONFIGS, skills: Iterable[str] = ("intermediate",),
                 base_seed: int = 0, time_limit: float = 420.0, scenario: str = "default") -> list[SimTrial]:
-    """`trials_per_cell` trials for every (condition, config, skill) cell.
+    """The cell design: `trials_per_cell` trials for every (condition, config, skill) cell.
 
     Index-major order (repetition, then skill, config, condition), so that a study stopped half way
     has covered every cell about equally, and each simulated person meets the conditions one after
     the other."""
-    conditions, configs, skills = list(conditions), [str(c) for c in configs], list(skills)
+    conditions = _distinct("conditions", conditions)
+    configs = _distinct("configs", [str(c) for c in configs])
+    skills = _distinct("skills", skills)
     if trials_per_cell < 0:
         raise ValueError(f"trials_per_cell must be >= 0, got {trials_per_cell}")
-    for what, values in (("conditions", conditions), ("configs", configs), ("skills", skills)):
-        if not values:
-            raise ValueError(f"no {what} given")
-        if len(set(values)) != len(values):
-            raise ValueError(f"repeated {what}: {values}")
     return [SimTrial(condition, config, skill, trial_seed(base_seed, config, skill, index), index,
                      float(time_limit), scenario)
             for index in range(trials_per_cell)
@@ -120,39 +253,57 @@ def plan_trials(trials_per_cell: int, conditions: Iterable[str] = DEFAULT_CONDIT
             for condition in conditions]
 
 
+def plan_controls(plan: Sequence[SimTrial], positive_skill: str = POSITIVE_CONTROL_SKILL,
+                  positive_conditions: Iterable[str] = POSITIVE_CONTROL_CONDITIONS,
+                  base_seed: int = 0) -> list[SimTrial]:
+    """The controls of `plan` (see the module docstring): each of its exp trials again under
+    NEGATIVE_CONTROL (same participant, seed, config and position), then `positive_skill` in each
+    of `positive_conditions` on each of the plan's configurations (one trial each, cell design,
+    the plan's time limit and scenario)."""
+    exp = [t for t in plan if t.condition == "exp"]
+    if not exp:
+        raise ValueError("the negative control repeats the plan's exp trials and it has none; "
+                         "add exp to the conditions")
+    negative = [replace(t, condition=NEGATIVE_CONTROL) for t in exp]
+    positive = plan_trials(1, positive_conditions, _unique(t.config for t in plan), [positive_skill],
+                           base_seed, exp[0].time_limit, exp[0].scenario)
+    return negative + positive
+
+
 # One trial ------------------------------------------------------------------------------------------
 def trial_row(trial: SimTrial, out_dir: str | os.PathLike[str]) -> dict[str, Any]:
     """The summary row of a finished trial, computed from its log: the metrics (``file`` relative
-    to `out_dir`, so that rows do not depend on where the study lives), with skill, index and an
-    empty error."""
+    to `out_dir`, so that rows do not depend on where the study lives), with skill, index, position
+    and an empty error. Who, which condition and which clutter are the plan's: an exp-nofilter
+    trial's log says exp, the assist condition it ran."""
     out_dir = Path(out_dir)
     path = trial.log_path(out_dir)
     (metrics,) = metrics_for_logs([path])
     metrics["file"] = path.relative_to(out_dir).as_posix()
     # The study's own fields first, so that the CSV's extra columns keep one order whatever rows exist.
-    row: dict[str, Any] = {"skill": trial.skill, "index": trial.index, "error": None, **metrics}
-    for key, value in _identity(trial).items():
-        row.setdefault(key, value)
-    return row
+    return {"skill": trial.skill, "index": trial.index, "position": trial.position, "error": None,
+            **metrics, **_identity(trial)}
 
 
 def error_row(trial: SimTrial, error: str) -> dict[str, Any]:
     """The summary row of a failed trial: who and what, the error, no metrics."""
-    return {"skill": trial.skill, "index": trial.index, "error": error, **_identity(trial)}
+    return {"skill": trial.skill, "index": trial.index, "position": trial.position, "error": error,
+            **_identity(trial)}
 
 
 def _identity(trial: SimTrial) -> dict[str, Any]:
-    return {"participant": f"sim-{trial.skill}", "condition": trial.condition, "config": trial.config,
+    return {"participant": trial.participant_label, "condition": trial.condition, "config": trial.config,
             "seed": trial.seed, "trial": trial.name}
 
 
 def run_sim_trial(trial: SimTrial, out_dir: str | os.PathLike[str], device: str = "cpu") -> dict[str, Any]:
     """Runs one trial of the synthetic operator headless and returns its summary row plus wall_s.
 
-    The log is written under ``out_dir/.partial/<name>/`` and moved to ``trial.log_path(out_dir)``
-    only once the trial has ended normally, so a crash or a kill never leaves a finished-looking
-    log. `device`: where the assist's collision kernels run ("cpu" keeps parallel workers off the
-    GPU)."""
+    The scenario's assist runs under ``CONDITIONS[trial.condition]``; the operator is told the
+    skill spec, the seed and its practice (position - 1 earlier trials in the session). The log is
+    written under ``out_dir/.partial/<name>/`` and moved to ``trial.log_path(out_dir)`` only once
+    the trial has ended normally, so a crash or a kill never leaves a finished-looking log.
+    `device`: where the assist's collision kernels run ("cpu" keeps parallel workers off the GPU)."""
     # Imported here: Drake and Warp load only in the processes that simulate.
     from teleop_drake.diagram import make_blocks
     from teleop_drake.operators.registry import InputChoice, make_source_factory
@@ -160,14 +311,19 @@ def run_sim_trial(trial: SimTrial, out_dir: str | os.PathLike[str], device: str 
     from teleop_drake.study.runtime.events import STACKING
     from teleop_drake.study.runtime.trial import TrialSpec, run_trial
 
+    if trial.condition not in CONDITIONS:
+        raise ValueError(f"unknown condition '{trial.condition}'; use one of {', '.join(CONDITIONS)}")
+    assist = CONDITIONS[trial.condition]
     start = time.perf_counter()
     out_dir = Path(out_dir)
-    scenario = load_scenario(trial.scenario).with_assist(device=device, condition=trial.condition)
+    scenario = load_scenario(trial.scenario).with_assist(device=device, **assist)
     # The seed only matters for config "random"; the fixed configurations have their own.
     blocks = make_blocks(scenario, trial.config, trial.seed)
-    factory = make_source_factory(InputChoice("synthetic", skill=trial.skill), blocks, trial.seed)
-    spec = TrialSpec(trial.condition, trial.config, seed=trial.seed, participant=f"sim-{trial.skill}",
-                     trial=trial.name, task=STACKING, time_limit=trial.time_limit)
+    factory = make_source_factory(InputChoice("synthetic", skill=trial.skill), blocks, trial.seed,
+                                  practice=trial.position - 1)
+    spec = TrialSpec(assist["condition"], trial.config, seed=trial.seed,
+                     participant=trial.participant_label, trial=trial.name, task=STACKING,
+                     time_limit=trial.time_limit)
     partial = out_dir / PARTIAL_DIR / trial.name
     shutil.rmtree(partial, ignore_errors=True)  # debris of a killed earlier attempt
     partial.mkdir(parents=True)
@@ -272,13 +428,28 @@ def _unique(values: Iterable[Any]) -> list[Any]:
 
 
 def study_parameters(trials: Sequence[SimTrial]) -> dict[str, Any]:
-    """What defines the study, as far as the plan tells it (no workers, no paths)."""
+    """What defines the study, as far as the plan tells it (no workers, no paths): its conditions
+    with the assist settings each runs under, configurations, skills, and each participant's seed
+    and condition and configuration orders (by position; controls left out)."""
+    sessions: dict[tuple[int, str], list[SimTrial]] = {}
+    for t in trials:
+        if t.participant >= 0 and t.condition != NEGATIVE_CONTROL:
+            sessions.setdefault((t.participant, t.skill), []).append(t)
+    participants = []
+    for session in sessions.values():  # in plan order
+        session = sorted(session, key=lambda t: t.position)
+        participants.append({"participant": session[0].participant_label, "seed": session[0].seed,
+                             "skill": session[0].skill, "conditions": [t.condition for t in session],
+                             "configs": [t.config for t in session]})
+    conditions = _unique(t.condition for t in trials)
     return {"n_trials": len(trials),
-            "conditions": _unique(t.condition for t in trials),
+            "conditions": conditions,
+            "condition_settings": {c: CONDITIONS[c] for c in conditions if c in CONDITIONS},
             "configs": _unique(t.config for t in trials),
             "skills": _unique(t.skill for t in trials),
             "time_limits": _unique(t.time_limit for t in trials),
-            "scenarios": _unique(t.scenario for t in trials)}
+            "scenarios": _unique(t.scenario for t in trials),
+            "participants": participants}
 
 
 def write_study_json(trials: Sequence[SimTrial], out_dir: Path, parameters: dict | None) -> None:
@@ -471,20 +642,35 @@ def _comma_list(text: str) -> list[str]:
     return values
 
 
-DESCRIPTION = ("A synthetic user study: the synthetic operator does the stacking task headless, every "
-               "condition x configuration x skill, --trials times each (paired: the same simulated "
-               "person meets every condition). Run the same command again to resume.")
+DESCRIPTION = ("A synthetic user study: the synthetic operator does the stacking task headless. By default "
+               "--participants simulated participants each do every condition once, condition order "
+               "from a Williams design and configuration order from a Latin square; --trials N runs N "
+               "trials of every condition x configuration x skill cell instead. --controls adds the "
+               "negative (exp with the collision filter off) and positive (noise-free operator) "
+               "controls. Run the same command again to resume.")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of `teleop-drake simstudy` (its subcommand and this module's `main`)."""
-    parser.add_argument("--trials", type=int, default=1, help="trials per cell (default 1)")
+    design = parser.add_mutually_exclusive_group()
+    design.add_argument("--participants", type=int, default=None,
+                        help="simulated participants, each doing every condition once (the default "
+                        "design; default 20)")
+    design.add_argument("--trials", type=int, default=None,
+                        help="instead of participants: trials per condition x configuration x skill cell")
     parser.add_argument("--conditions", type=_comma_list, default=list(DEFAULT_CONDITIONS),
-                        help="comma list of con, imp, exp (default all)")
+                        help=f"comma list of {', '.join(CONDITIONS)} (default con,imp,exp)")
     parser.add_argument("--configs", type=_comma_list, default=list(DEFAULT_CONFIGS),
-                        help="comma list of clutter configurations 1, 2, 3, random (default 1,2,3)")
-    parser.add_argument("--skill", "--skills", dest="skills", type=_comma_list, default=["intermediate"],
-                        help="comma list of synthetic skill levels (default intermediate)")
+                        help="comma list of clutter configurations 1, 2, 3, random (default 1,2,3; "
+                        "with --participants as many as conditions)")
+    parser.add_argument("--skill", dest="skills", action="append", default=None, metavar="SPEC",
+                        help="the synthetic operator's skill spec, passed on as it is: a name and "
+                        "comma-separated overrides, e.g. calibrated,patience=2.0 (default "
+                        f"{DEFAULT_SKILL}); repeat it for several skills with --trials")
+    parser.add_argument("--controls", action="store_true",
+                        help=f"add the controls: each exp trial again as {NEGATIVE_CONTROL} (collision "
+                        f"filter off), and skill {POSITIVE_CONTROL_SKILL} in "
+                        f"{' and '.join(POSITIVE_CONTROL_CONDITIONS)} on each configuration")
     parser.add_argument("--workers", type=int, default=1,
                         help="parallel trials (processes, or local Ray CPUs; default 1: in this process)")
     parser.add_argument("--out", default="simstudy", help="study directory (default ./simstudy)")
@@ -501,29 +687,43 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def check_arguments(args) -> None:
-    """Raises UsageError naming the first bad option: a count out of range, an unknown condition,
-    configuration or skill, or a missing synthetic operator or Ray."""
-    if args.trials < 1:
+    """Raises UsageError naming the first bad option: a count out of range, an unknown condition
+    or configuration, a participant design whose configurations do not match its conditions, or
+    several skills for one, controls without exp, or a missing synthetic operator or Ray. Skill
+    specs are the operator's to check (a bad one fails its trials, each with the operator's
+    message)."""
+    if args.participants is not None and args.participants < 1:
+        raise UsageError("--participants must be at least 1")
+    if args.trials is not None and args.trials < 1:
         raise UsageError("--trials must be at least 1")
     if args.workers < 1:
         raise UsageError("--workers must be at least 1")
     if args.time_limit <= 0:
         raise UsageError("--time-limit must be positive")
-    bad = [c for c in args.conditions if c not in DEFAULT_CONDITIONS]
+    bad = [c for c in args.conditions if c not in CONDITIONS]
     if bad:
-        raise UsageError(f"unknown condition(s) {', '.join(bad)}; "
-                         f"choose from {', '.join(DEFAULT_CONDITIONS)}")
+        raise UsageError(f"unknown condition(s) {', '.join(bad)}; choose from {', '.join(CONDITIONS)}")
     bad = [c for c in args.configs if c not in (*DEFAULT_CONFIGS, "random")]
     if bad:
         raise UsageError(f"unknown configuration(s) {', '.join(bad)}; choose from 1, 2, 3, random")
+    for what, values in (("--conditions", args.conditions), ("--configs", args.configs),
+                         ("--skill", args.skills or [])):
+        if len(set(values)) != len(values):
+            raise UsageError(f"{what} repeats a value: {', '.join(values)}")
+    if args.trials is None:
+        if len(args.configs) != len(args.conditions):
+            raise UsageError(f"each participant meets one configuration per condition: give as many "
+                             f"--configs as --conditions (got {len(args.configs)} for "
+                             f"{len(args.conditions)}), or use --trials")
+        if args.skills is not None and len(args.skills) > 1:
+            raise UsageError("the participant design takes one --skill; give several with --trials")
+    if args.controls and "exp" not in args.conditions:
+        raise UsageError("--controls repeats the exp trials with the filter off: add exp to --conditions")
     try:
-        from teleop_drake.operators.synthetic import SKILLS
+        import teleop_drake.operators.synthetic  # noqa: F401
     except ImportError as e:
         raise UsageError(f"the synthetic operator (teleop_drake.operators.synthetic) is not available: "
                          f"{e}; reinstall teleop_drake") from None
-    bad = [s for s in args.skills if s not in SKILLS]
-    if bad:
-        raise UsageError(f"unknown skill(s) {', '.join(bad)}; choose from {', '.join(SKILLS)}")
     if args.ray_address is not None:
         try:
             _import_ray()
@@ -531,15 +731,41 @@ def check_arguments(args) -> None:
             raise UsageError(str(e)) from None
 
 
+def plan_from_arguments(args) -> tuple[list[SimTrial], dict[str, Any]]:
+    """The plan of checked `args` and the design as study.json records it."""
+    skills = args.skills or [DEFAULT_SKILL]
+    if args.trials is None:
+        n = 20 if args.participants is None else args.participants
+        trials = plan_participants(n, args.conditions, args.configs, skills[0], args.seed,
+                                   args.time_limit, args.scenario)
+        design = {"kind": "participants", "n_participants": n, "conditions": args.conditions,
+                  "configs": args.configs, "skill": skills[0],
+                  "condition_orders": "Williams design, order p mod its length",
+                  "config_orders": "cyclic Latin square, row (p // Williams orders) mod its length"}
+    else:
+        trials = plan_trials(args.trials, args.conditions, args.configs, skills, args.seed,
+                             args.time_limit, args.scenario)
+        design = {"kind": "cells", "trials_per_cell": args.trials, "conditions": args.conditions,
+                  "configs": args.configs, "skills": skills}
+    controls = None
+    if args.controls:
+        extra = plan_controls(trials, base_seed=args.seed)
+        controls = {"negative": {"condition": NEGATIVE_CONTROL, "repeats": "exp",
+                                 "settings": CONDITIONS[NEGATIVE_CONTROL],
+                                 "n_trials": sum(t.condition == NEGATIVE_CONTROL for t in extra)},
+                    "positive": {"skill": POSITIVE_CONTROL_SKILL,
+                                 "conditions": list(POSITIVE_CONTROL_CONDITIONS),
+                                 "n_trials": sum(t.condition != NEGATIVE_CONTROL for t in extra)}}
+        trials += extra
+    return trials, {"design": design, "controls": controls, "base_seed": args.seed,
+                    "time_limit": args.time_limit, "scenario": args.scenario, "device": args.device}
+
+
 def run(args) -> int:
     """`teleop-drake simstudy` with parsed `args`: exit status 0 when every trial is done, 1 when
     some failed. Raises UsageError for bad arguments or a missing synthetic operator or Ray."""
     check_arguments(args)
-    trials = plan_trials(args.trials, args.conditions, args.configs, args.skills, args.seed,
-                         args.time_limit, args.scenario)
-    parameters = {"trials_per_cell": args.trials, "conditions": args.conditions, "configs": args.configs,
-                  "skills": args.skills, "base_seed": args.seed, "time_limit": args.time_limit,
-                  "scenario": args.scenario, "device": args.device}
+    trials, parameters = plan_from_arguments(args)
     out = Path(args.out)
     trial_fn = run_sim_trial if args.device == "cpu" else _DEVICE_TRIAL_FNS[args.device]
     print(f"teleop-drake simstudy: {len(trials)} trials into {out}", file=sys.stderr)
