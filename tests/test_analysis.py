@@ -1,5 +1,6 @@
-"""Study analysis: hand-computed summaries, Kaplan-Meier, the exact Poisson rate test, paired bootstrap
-ratios, CSV round trip, plots and the report (whose EXP-vs-IMP sentence follows the data)."""
+"""Study analysis: hand-computed summaries, the failure models as the report uses them, CSV round trip,
+plots and the report (whose EXP-vs-IMP sentence follows the data, beside the paper's numbers). The
+models themselves: tests/test_models.py."""
 
 from __future__ import annotations
 
@@ -8,21 +9,17 @@ import math
 import numpy as np
 import pytest
 
+from teleop_drake.study.analysis.models import RateRatio
 from teleop_drake.study.analysis.report import (
+    PAPER_FAILURE_COUNTS,
     compare,
-    completion_curve,
     condition_summary,
-    kaplan_meier,
+    failure_models,
     load_rows,
     main,
-    pair_trials,
-    pairwise_ratios,
     plot_completion,
     plot_failures,
-    poisson_rate_test,
     read_metrics_csv,
-    step_value,
-    wilson_interval,
     write_report,
 )
 from teleop_drake.study.data.metrics import write_metrics_csv
@@ -68,7 +65,6 @@ def test_condition_summary_hand_computed():
     lo, hi = s["con"]["completion_rate_ci"]  # Wilson 2/4
     assert lo == pytest.approx(0.15004, abs=1e-5) and hi == pytest.approx(0.84996, abs=1e-5)
     assert s["imp"]["completion_rate_ci"] == pytest.approx((0.30064, 0.95441), abs=1e-5)
-    assert wilson_interval(0, 4) == pytest.approx((0.0, 0.48989), abs=1e-5)
     assert [s[c]["pick_failures"]["mean"] for c in s] == [4.0, 2.0, 1.0]
     assert [s[c]["place_failures"]["mean"] for c in s] == [1.0, 0.5, 0.25]
     assert [s[c]["pick_failures"]["total"] for c in s] == [16, 8, 4]
@@ -79,8 +75,9 @@ def test_condition_summary_hand_computed():
     assert s["imp"]["completion_time"]["mean"] == pytest.approx(290.0)
     # count_tower appears only in the rows where towers occurred; elsewhere it is 0.
     assert [s[c]["towers"]["mean"] for c in s] == [0.0, 0.0, 1.75]
-    # Kaplan-Meier: CON reaches half completed at 360 s; IMP at 300 s.
+    # Kaplan-Meier: CON reaches half completed at 360 s; IMP at 300 s; EXP's upper bound is not reached.
     assert s["con"]["km_median_time"] == 360.0 and s["imp"]["km_median_time"] == 300.0
+    assert s["exp"]["km_median_time"] == 250.0 and s["exp"]["km_median_ci"][1] is None
     for c in s:  # bootstrap CIs bracket the mean
         for key in ("pick_failures", "place_failures", "assist_time"):
             lo, hi = s[c][key]["ci"]
@@ -88,102 +85,23 @@ def test_condition_summary_hand_computed():
     assert s == condition_summary(ROWS + extra, n_boot=N_BOOT)  # deterministic for a seed
 
 
-def test_kaplan_meier_hand_computed():
-    # Completions at 2, 3, 5, 8; censored at 3 (same time as a completion: still at risk) and 7.
-    times = [2, 3, 3, 5, 7, 8]
-    done = [True, True, False, True, False, True]
-    t, s = kaplan_meier(times, done)
-    assert t.tolist() == [0, 2, 3, 5, 8]
-    # 1; x 5/6 (6 at risk); x 4/5 (5 at risk at 3); x 2/3 (3 at risk at 5); x 0/1 (1 at risk at 8)
-    assert s == pytest.approx([1, 5 / 6, 2 / 3, 4 / 9, 0])
-    queries = [0, 1.9, 2, 2.5, 3, 4.9, 5, 7, 7.9, 8, 100]
-    expected = [1, 1, 5 / 6, 5 / 6, 2 / 3, 2 / 3, 4 / 9, 4 / 9, 4 / 9, 0, 0]
-    assert step_value(t, s, queries) == pytest.approx(expected)
-    t_c, c = completion_curve(times, done)
-    assert t_c.tolist() == t.tolist() and c == pytest.approx(1 - s)
-    # No censoring: the empirical distribution function.
-    t, s = kaplan_meier([1, 2, 2, 4], [True] * 4)
-    assert t.tolist() == [0, 1, 2, 4] and s == pytest.approx([1, 0.75, 0.25, 0])
-    # Nothing completed: survival stays 1.
-    t, s = kaplan_meier([420, 420], [False, False])
-    assert t.tolist() == [0] and s.tolist() == [1]
-
-
-def test_poisson_rate_test_exact():
-    # Equal exposure: 2 vs 8, Binomial(10, 1/2): P(K <= 2) + P(K >= 8) = 2 (1 + 10 + 45) / 1024.
-    assert poisson_rate_test(2, 4, 8, 4) == pytest.approx(112 / 1024, rel=1e-12)
-    assert poisson_rate_test(8, 4, 2, 4) == pytest.approx(112 / 1024, rel=1e-12)
-    # Exposures 2 vs 4: Binomial(6, 1/3) at 0; outcomes no more likely: k = 0, 4, 5, 6 (in 729ths:
-    # 64, 60, 12, 1; k = 1, 2, 3 have 192, 240, 160).
-    assert poisson_rate_test(0, 2, 6, 4) == pytest.approx((64 + 60 + 12 + 1) / 729, rel=1e-12)
-    assert poisson_rate_test(0, 1, 0, 1) == 1.0
-    assert poisson_rate_test(5, 2, 5, 2) == pytest.approx(1.0)
-    with pytest.raises(ValueError):
-        poisson_rate_test(1.5, 1, 2, 1)
-
-
-def test_pairwise_ratios_hand_computed():
-    r = pairwise_ratios(ROWS, "pick_failures", n_boot=N_BOOT)
-    assert list(r)[:3] == [("exp", "imp"), ("exp", "con"), ("imp", "con")]  # the paper's table
-    assert len(r) == 6
-    ei = r[("exp", "imp")]
-    assert ei["ratio"] == 0.5 and ei["mean_a"] == 1.0 and ei["mean_b"] == 2.0
-    assert ei["paired"] and ei["pair_keys"] == ("config", "seed") and ei["n_pairs"] == 4
-    # 4 vs 8 with 4 trials each: 2 P(K <= 4), K ~ Binomial(12, 1/2).
-    assert ei["p"] == pytest.approx(2 * sum(math.comb(12, k) for k in range(5)) / 2**12)
-    ec = r[("exp", "con")]
-    assert ec["ratio"] == 0.25
-    assert ec["p"] == pytest.approx(2 * sum(math.comb(20, k) for k in range(5)) / 2**20)
-    # (B, A) is the reciprocal, from the same resamples.
-    ie = r[("imp", "exp")]
-    assert ie["ratio"] == 2.0 and ie["p"] == ei["p"]
-    assert ie["ci"][0] == pytest.approx(1 / ei["ci"][1]) and ie["ci"][1] == pytest.approx(1 / ei["ci"][0])
-    assert ei["ci"][0] <= 0.5 <= ei["ci"][1]
-    # 4 pairs of which one has more EXP than IMP failures: not a clear difference.
-    assert "no evidence of a difference" in compare(ei, "pick failures")
-    assert pairwise_ratios(ROWS, "pick_failures", n_boot=N_BOOT) == r  # deterministic
-    assert pairwise_ratios(ROWS, "pick_failures", n_boot=N_BOOT, seed=1)[("exp", "imp")]["ci"] != ei["ci"]
-
-
-def test_paired_bootstrap():
-    # EXP has exactly half IMP's failures in every matched pair, while trials differ a lot: every
-    # paired resample has ratio 1/2; independent resampling does not.
-    imp = [trial("imp", i, pick, 0) for i, pick in enumerate([2, 10, 4, 20, 6, 8])]
-    exp = [trial("exp", i, pick // 2, 0) for i, pick in enumerate([2, 10, 4, 20, 6, 8])]
-    paired = pairwise_ratios(imp + exp, "pick_failures", n_boot=N_BOOT)[("exp", "imp")]
-    assert paired["paired"] and paired["ratio"] == 0.5
-    assert paired["ci"] == pytest.approx((0.5, 0.5))
-    unpaired_rows = [r | {"seed": None} for r in imp + exp]  # no seed: the trials cannot be matched
-    unpaired = pairwise_ratios(unpaired_rows, "pick_failures", n_boot=N_BOOT)[("exp", "imp")]
-    assert not unpaired["paired"] and unpaired["ratio"] == 0.5
-    assert unpaired["ci"][0] < 0.4 and unpaired["ci"][1] > 0.6
-
-    # Simulated: per-pair difficulty shared across conditions, true rate ratio EXP/IMP = 0.5.
-    rng = np.random.default_rng(7)
-    rows = []
-    for i in range(60):
-        difficulty = rng.gamma(2.0, 1.0)
-        rows += [trial("imp", i, int(rng.poisson(2.0 * difficulty)), 0),
-                 trial("exp", i, int(rng.poisson(1.0 * difficulty)), 0)]
-    result = pairwise_ratios(rows, "pick_failures", n_boot=1000, seed=3)[("exp", "imp")]
-    assert result["paired"] and result["n_pairs"] == 60
-    assert result["ci"][0] < 0.5 < result["ci"][1]
-    assert result["ci"][1] < 1 and result["p"] < 0.05
-    assert pairwise_ratios(rows, "pick_failures", n_boot=1000, seed=3)[("exp", "imp")] == result
-
-
-def test_pair_trials_keys():
-    # A human study: participants do each condition once, on different configurations.
-    human = [{"condition": c, "participant": str(p), "config": str(1 + (p + k) % 3), "seed": None}
-             for p in range(3) for k, c in enumerate(("con", "imp", "exp"))]
-    con = [r for r in human if r["condition"] == "con"]
-    exp = [r for r in human if r["condition"] == "exp"]
-    keys, pairs = pair_trials(con, exp)
-    assert keys == ("participant",)
-    assert all(con[i]["participant"] == exp[j]["participant"] for i, j in pairs) and len(pairs) == 3
-    # Keys that repeat within a condition do not pair.
-    repeated = [{"condition": "exp", "config": "1"}, {"condition": "exp", "config": "1"}]
-    assert pair_trials(repeated, [{"condition": "imp", "config": "1"}] * 2) == (None, [])
+def test_failure_models_of_the_report():
+    fits = failure_models(ROWS)
+    pick = fits["pick_failures"]
+    assert list(pick.ratios) == [("exp", "imp"), ("exp", "con"), ("imp", "con")]  # the paper's table
+    # One participant ("none"): a Poisson GLM, config its only other term (no position column).
+    assert pick.model == "GLM" and pick.terms == ("config",)
+    assert any("no order term" in note for note in pick.notes)
+    ei = pick.ratios[("exp", "imp")]
+    # Balanced configs, no interaction: the GLM's ratio is the ratio of the totals, 4 / 8.
+    assert ei.ratio == pytest.approx(0.5) and ei.ci[0] < 0.5 < ei.ci[1]
+    assert (ei.total_a, ei.total_b) == (4, 8) and ei.method == "model"
+    assert pick.means["con"].mean == pytest.approx(4.0, rel=0.05)
+    # Place failures: the same model; p-values Holm-adjusted (never below the raw ones).
+    place = fits["place_failures"]
+    assert all(r.p_adjusted >= r.p for r in place.ratios.values())
+    assert failure_models(ROWS) == fits  # deterministic
+    assert failure_models([r for r in ROWS if r["condition"] == "con"]) == {}
 
 
 def test_csv_round_trip_and_directory_sources(tmp_path):
@@ -240,7 +158,12 @@ def test_report(tmp_path):
     assert "1 with an error" in text and "crashed" in text
     assert "EXP has fewer pick failures than IMP" in text
     assert "EXP has fewer pick failures than CON" in text
-    assert "Wilson" in text and "Poisson" in text and "paired on config, seed" in text
+    assert "Wilson" in text and "Poisson GEE" in text and "lifelines" in text and "Holm" in text
+    # The paper's Table "Failure Counts" beside the study's numbers.
+    assert "| EXP/IMP |" in text and ".46 (.23, .91) | .028 |" in text and "4.22 (1.15)" in text
+    assert ".93 (.38, 2.29) | .980 |" in text
+    assert PAPER_FAILURE_COUNTS["place_failures"]["means"]["con"] == (1.22, 0.30)
+    assert "no order term" in text and "Log-rank test across conditions" in text
 
     text = write_report(flipped(rows), tmp_path / "flipped", "Flipped", n_boot=N_BOOT).read_text()
     assert "EXP has more pick failures than IMP" in text
@@ -248,15 +171,36 @@ def test_report(tmp_path):
     assert "Produced by" not in text
 
 
+def test_report_of_a_participant_study(tmp_path):
+    # 12 simulated participants, each doing the three conditions in a rotating order (position 1..3)
+    # on rotating configurations: the GEE with order and configuration, and the GLMM check.
+    rng = np.random.default_rng(2)
+    rows = []
+    for p in range(12):
+        effect = rng.normal(0, 0.4)
+        for k in range(3):
+            condition = ("con", "imp", "exp")[(p + k) % 3]
+            rate = {"con": 4.0, "imp": 2.5, "exp": 1.0}[condition] * math.exp(effect)
+            rows.append(trial(condition, p, int(rng.poisson(rate)), int(rng.poisson(rate / 3)),
+                              time=300.0 + k, participant=f"sim-{p:02d}", position=k + 1,
+                              config=str(1 + (p // 3 + k) % 3)))
+    text = write_report(rows, tmp_path, "Participants", n_boot=N_BOOT).read_text()
+    assert "GEE (condition + order + configuration; exchangeable within 12 participants)" in text
+    pick = text[text.index("### Pick failures"):text.index("### Place failures")]
+    exp_imp = next(line for line in pick.splitlines() if line.startswith("| EXP/IMP |"))
+    cells = [c.strip() for c in exp_imp.strip("|").split("|")]
+    assert cells[5] == "GEE" and cells[6] != "-" and cells[7:] == [".46 (.23, .91)", ".028"]
+
+
 def test_compare_sentences():
-    base = {"a": "exp", "b": "imp", "ratio": 0.6, "total_a": 6, "total_b": 10}
-    assert compare(base | {"ci": (0.4, 0.9), "p": 0.01}).endswith("EXP has fewer pick failures than IMP.")
-    assert compare(base | {"ci": (0.4, 0.9), "p": 0.01}).startswith(
-        "EXP/IMP pick-failure ratio 0.60 [0.40, 0.90], p = 0.01")
-    assert "no evidence of a difference" in compare(base | {"ci": (0.4, 1.2), "p": 0.3})
-    assert "inconclusive" in compare(base | {"ci": (0.4, 0.9), "p": 0.2})
-    none = {"ratio": math.nan, "ci": (math.nan, math.nan), "p": 1.0, "total_a": 0, "total_b": 0}
-    assert "no pick failures at all" in compare(base | none)
+    def ratio(ci, p, total_a=6, total_b=10, value=0.6):
+        return RateRatio("exp", "imp", value, ci, p, p, "model", total_a, total_b)
+    assert compare(ratio((0.4, 0.9), 0.01)).endswith("EXP has fewer pick failures than IMP.")
+    assert compare(ratio((0.4, 0.9), 0.01)).startswith(
+        "EXP/IMP pick-failure ratio 0.60 [0.40, 0.90], p = 0.010")
+    assert "no evidence of a difference" in compare(ratio((0.4, 1.2), 0.3))
+    assert "inconclusive" in compare(ratio((0.4, 0.9), 0.2))
+    assert "no pick failures at all" in compare(ratio((0.0, math.inf), 1.0, 0, 0, math.nan))
 
 
 def test_analyze_command(tmp_path, capsys):

@@ -11,8 +11,6 @@ import pytest
 from http_json import post
 
 from teleop_drake.study.analysis.survey import (
-    binom_test,
-    holm,
     pairwise_preferences,
     per_condition_scores,
     preference_counts,
@@ -96,18 +94,14 @@ def test_analysis_hand_checked():
     assert scores["con"]["workload"] == pytest.approx([(5 + 3 + 4 + 7 + 5 + 2) / 6])
     assert preference_counts([p1, p2], "EQ1") == {"exp": 1, "imp": 1, "con": 0}
 
-    # Exact binomial, by hand: 2 * (C(13,0) + C(13,1)) / 2^13 = 28 / 8192.
-    assert binom_test(1, 13) == pytest.approx(28 / 8192)
-    assert binom_test(12, 13) == pytest.approx(28 / 8192)
-    assert binom_test(1, 8) == pytest.approx(2 * 9 / 256)
+    # Exact binomial (scipy), by hand: 2 * (C(13,0) + C(13,1)) / 2^13 = 28 / 8192; 12 of 19:
+    # 2 * sum_{k >= 12} C(19, k) / 2^19. Holm (statsmodels) over the three pairs: 3 p_min, ...
+    rows = pairwise_preferences({"exp": 1, "con": 12, "imp": 12})
+    assert rows[0]["p"] == pytest.approx(28 / 8192) and rows[2]["p"] == pytest.approx(1.0)
+    assert rows[0]["p_holm"] == pytest.approx(3 * 28 / 8192)
     upper = sum(math.comb(19, k) for k in range(12, 20))  # 94184
-    assert binom_test(12, 19) == pytest.approx(2 * upper / 2**19)
-    assert binom_test(5, 10) == 1.0 and binom_test(0, 0) == 1.0
-    assert binom_test(3, 10, p=0.3) == pytest.approx(1.0)
-
-    # Holm: sorted p's times 3, 2, 1, made non-decreasing; output in input order.
-    assert holm([0.04, 0.01, 0.03]) == pytest.approx([0.06, 0.03, 0.06])
-    assert holm([0.5, 0.01, 0.6]) == pytest.approx([1.0, 0.03, 1.0])
+    assert pairwise_preferences({"exp": 12, "con": 7, "imp": 0})[0]["p"] == pytest.approx(2 * upper / 2**19)
+    assert pairwise_preferences({"exp": 0, "con": 0, "imp": 0})[0]["p"] == 1.0
 
     # The paper's EQ0 table: EXP 12, CON 1, IMP 7 -> p .010, .359, .141 and CI (64, 100).
     rows = pairwise_preferences({"exp": 12, "con": 1, "imp": 7})
@@ -118,6 +112,15 @@ def test_analysis_hand_checked():
 
     report = survey_report([p1, p2])
     assert "| EXP | 2 |" in report and "| EQ1 | EXP | CON | 1 | 0 |" in report
+    assert "| EQ1 | 2 |" in report and "multinomial" in report
+    assert "workload: no model" in report  # 3 answers of 2 participants
+    # Four more participants rating CON about 1.8 points more loaded than EXP: the mixed model sees it.
+    others = [make_answers(i, {"exp": {**tlx, "Q1": 1 + i % 3, "Q2": 1 + i % 2},
+                               "con": {**tlx, "Q1": 6 + i % 3, "Q2": 5 + i % 4, "Q3": 7}}, {})
+              for i in range(3, 7)]
+    report = survey_report([p1, p2, *others])
+    assert re.search(r"\| workload \| EXP - CON \| -1\.79 \[-2\.\d\d, -1\.\d\d\] \| 0\.000 \|", report)
+    assert "composite: no model" in report  # asked in EXP and IMP only: here EXP alone
 
 
 # -- store and server ------------------------------------------------------------------------

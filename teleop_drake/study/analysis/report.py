@@ -1,20 +1,20 @@
 """The analysis of a study (human or synthetic) from its per-trial metrics rows
 (`teleop_drake.study.data.metrics`), mirroring what "Fast Explicit-Input Assistance for Teleoperation in
-Clutter" reports: its Table "Failure Counts" (ratios of mean pick and place failures per trial between
-conditions, with 95% confidence intervals and p-values) and its survival figure (the fraction of
-trials completed over time, 1 - Kaplan-Meier).
+Clutter" reports: its Table "Failure Counts" (estimated marginal means of pick and place failures per
+trial and their ratios between conditions, with 95% confidence intervals and adjusted p-values, shown
+beside the paper's own numbers, `PAPER_FAILURE_COUNTS`) and its survival figure (the fraction of trials
+completed over time, 1 - Kaplan-Meier).
 
-The paper fits Poisson GLMMs with participant random effects (and Tukey-adjusted pairwise tests); this
-module is deliberately model-free and dependency-free (numpy only):
+The models are `teleop_drake.study.analysis.models` (statsmodels, scipy, lifelines); this module
+selects the rows, formats the tables, draws the plots and writes the report:
 
-- completion rate: Wilson score 95% interval;
-- means per trial (failures, assists, assist time, towers) and completion times: bootstrap percentile
-  95% intervals, resampling trials within the condition (completion times: the completed trials);
-- ratios of mean per trial between two conditions: paired bootstrap when the trials pair up (see
-  `pair_trials`), else independent resampling within each condition; p-value from the exact
-  conditional binomial test of equal Poisson rates (`poisson_rate_test`), no multiplicity adjustment;
-- completion over time: the product-limit (Kaplan-Meier) estimate, a trial that did not complete
-  censored at its duration; 95% band from Greenwood's variance on the log scale (R survival's default).
+- failure counts: `models.fit_counts` (Poisson GEE within participant with condition, order and
+  configuration; exact conditional intervals where an arm has no events), Holm-adjusted p-values;
+- completion rate: Wilson score 95% interval (scipy); completion over time: lifelines' Kaplan-Meier,
+  a trial that did not complete censored at its duration, and log-rank tests between conditions;
+- descriptive means per trial (failures, assists, assist time, towers) and completion times of the
+  completed trials: bootstrap percentile 95% intervals (scipy.stats.bootstrap), resampling trials
+  within the condition.
 
 Trials with an ``error`` set are excluded (and counted), as are warm-ups (a ``trial`` name containing
 "warmup": a different task and time limit) unless ``include_warmups``.
@@ -36,17 +36,17 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy import stats
 
 from teleop_drake.errors import UsageError, run_script
+from teleop_drake.study.analysis import models
 from teleop_drake.study.data.metrics import metrics_for_logs
 
 Row = dict[str, Any]
 Source = str | os.PathLike[str] | Iterable[Row]
 
-LEVEL = 0.95
-Z95 = 1.959963984540054  # standard normal 97.5% quantile
+LEVEL = models.LEVEL
 ALPHA = 0.05
-PAIR_FIELDS = ("config", "seed", "skill", "index")
 CONDITION_ORDER = ("con", "imp", "exp")  # tables and plots; ratios are listed exp/imp, exp/con, imp/con
 CONDITION_COLOURS = {"con": "#7f7f7f", "imp": "#ff7f0e", "exp": "#1f77b4"}
 _OTHER_COLOURS = ("#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22")
@@ -59,6 +59,22 @@ PER_TRIAL_METRICS = {  # condition_summary key -> row column
     "assist_time": "assist_time",
 }
 TOWER_COLUMN = "count_tower"
+FAILURE_METRICS = {"pick_failures": "pick failures", "place_failures": "place failures"}  # column -> noun
+TERM_NAMES = {models.ORDER_COLUMN: "order", models.CONFIG_COLUMN: "configuration"}
+# The paper's Table "Failure Counts": per metric, means[condition] = (M, SE) and ratios[(A, B)] =
+# (M_A/M_B, CI low, CI high, p), its GLMM estimates with Tukey-adjusted intervals and p-values.
+PAPER_FAILURE_COUNTS = {
+    "pick_failures": {
+        "means": {"exp": (1.13, 0.32), "imp": (2.48, 0.59), "con": (4.22, 1.15)},
+        "ratios": {("exp", "imp"): (0.46, 0.23, 0.91, 0.028), ("exp", "con"): (0.27, 0.10, 0.75, 0.008),
+                   ("imp", "con"): (0.59, 0.27, 1.27, 0.242)},
+    },
+    "place_failures": {
+        "means": {"exp": (0.55, 0.18), "imp": (0.59, 0.18), "con": (1.22, 0.30)},
+        "ratios": {("exp", "imp"): (0.93, 0.38, 2.29, 0.980), ("exp", "con"): (0.45, 0.20, 0.98, 0.043),
+                   ("imp", "con"): (0.48, 0.23, 1.04, 0.065)},
+    },
+}
 
 
 # ----------------------------------------------------------------------------------------------- input
@@ -164,14 +180,6 @@ def _values(rows: Sequence[Row], column: str) -> np.ndarray:
     return np.asarray(out, dtype=float)
 
 
-def _times(rows: Sequence[Row]) -> tuple[np.ndarray, np.ndarray]:
-    """(time, completed): the completion time of a completed trial, else its duration (censored)."""
-    done = np.array([bool(r.get("completion")) for r in rows], dtype=bool)
-    times = np.array([float(r["completion_time"]) if d and _present(r.get("completion_time"))
-                      else float(r.get("duration") or 0.0) for r, d in zip(rows, done)], dtype=float)
-    return times, done
-
-
 # ------------------------------------------------------------------------------------------ statistics
 
 
@@ -181,118 +189,26 @@ def _rng(seed: int, *names: str) -> np.random.Generator:
     return np.random.default_rng([int(seed), *(zlib.crc32(n.encode()) for n in names)])
 
 
-def _nanmean(x: np.ndarray, axis: int | None = None) -> Any:
+def _bootstrap_ci(values: np.ndarray, statistic: Any, n_boot: int,
+                  rng: np.random.Generator) -> tuple[float, float]:
+    """scipy.stats.bootstrap percentile 95% interval of `statistic`; one value: (value, value)."""
+    if values.size == 1:
+        return (float(values[0]), float(values[0]))
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # mean of an all-NaN slice is NaN
-        return np.nanmean(x, axis=axis)
+        warnings.simplefilter("ignore", stats.DegenerateDataWarning)  # every resample equal
+        ci = stats.bootstrap((values,), statistic, n_resamples=n_boot, method="percentile",
+                             confidence_level=LEVEL, rng=rng).confidence_interval
+    return (float(ci.low), float(ci.high))
 
 
-def percentile_ci(samples: np.ndarray, level: float = LEVEL) -> tuple[float, float]:
-    """Percentile interval of bootstrap samples, NaN samples (undefined, e.g. 0/0) dropped. Linear
-    interpolation, or none (inverted CDF) when some samples are infinite."""
-    s = np.asarray(samples, dtype=float)
-    s = s[~np.isnan(s)]
-    if s.size == 0:
-        return (math.nan, math.nan)
-    q = [(1 - level) / 2, (1 + level) / 2]
-    lo, hi = np.quantile(s, q, method="linear" if np.isfinite(s).all() else "inverted_cdf")
-    return (float(lo), float(hi))
-
-
-def wilson_interval(k: int, n: int, z: float = Z95) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion k/n (95% for the default z)."""
+def _mean_stats(values: np.ndarray, n_boot: int, rng: np.random.Generator) -> dict[str, Any]:
+    """n, mean, standard error, bootstrap percentile 95% CI and total of the non-NaN values."""
+    x = values[~np.isnan(values)]
+    n = x.size
     if n == 0:
-        return (math.nan, math.nan)
-    p = k / n
-    denominator = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / denominator
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denominator
-    return (max(0.0, centre - half), min(1.0, centre + half))
-
-
-def _mean_stats(values: np.ndarray, idx: np.ndarray) -> dict[str, Any]:
-    """Mean, standard error, bootstrap percentile CI (resamples idx: n_boot x n) and total."""
-    n = int(np.sum(~np.isnan(values)))
-    mean = float(_nanmean(values)) if n else math.nan
-    se = float(np.nanstd(values, ddof=1) / math.sqrt(n)) if n > 1 else math.nan
-    ci = percentile_ci(_nanmean(values[idx], axis=1)) if n else (math.nan, math.nan)
-    return {"n": n, "mean": mean, "se": se, "ci": ci, "total": float(np.nansum(values))}
-
-
-def poisson_rate_test(count_a: int, exposure_a: float, count_b: int, exposure_b: float) -> float:
-    """Exact two-sided p-value for equal Poisson rates, count_a / exposure_a vs count_b / exposure_b:
-    conditional on the total N = count_a + count_b, count_a ~ Binomial(N, exposure_a / (exposure_a +
-    exposure_b)) under the null; the p-value sums the probabilities of the outcomes no more likely than
-    the one observed (as R's poisson.test / binom.test, relative tolerance 1e-7)."""
-    if exposure_a <= 0 or exposure_b <= 0:
-        raise ValueError("exposures must be positive")
-    if count_a < 0 or count_b < 0 or count_a != int(count_a) or count_b != int(count_b):
-        raise ValueError(f"counts must be non-negative integers, got {count_a} and {count_b}")
-    count_a, count_b = int(count_a), int(count_b)
-    n = count_a + count_b
-    if n == 0:
-        return 1.0
-    p0 = exposure_a / (exposure_a + exposure_b)
-    k = np.arange(n + 1)
-    log_choose = math.lgamma(n + 1) - np.array([math.lgamma(i + 1) + math.lgamma(n - i + 1) for i in k])
-    pmf = np.exp(log_choose + k * math.log(p0) + (n - k) * math.log1p(-p0))
-    return float(min(1.0, pmf[pmf <= pmf[count_a] * (1 + 1e-7)].sum()))
-
-
-def kaplan_meier(times: Sequence[float], completed: Sequence[bool]) -> tuple[np.ndarray, np.ndarray]:
-    """Product-limit estimate of the fraction of trials NOT yet completed over time.
-
-    times: the completion time of a completed trial, else the time it was censored (its duration).
-    Returns (t, survival), the corners of the right-continuous step function: t[0] = 0, survival[0] =
-    1, then one entry per distinct completion time t_j, survival *= 1 - d_j / n_j (d_j completions at
-    t_j, n_j trials with time >= t_j: a trial censored at t_j is still at risk at t_j). S(t) =
-    survival[i] for t[i] <= t < t[i+1] (`step_value`)."""
-    t_all = np.asarray(times, dtype=float)
-    done = np.asarray(completed, dtype=bool)
-    if t_all.shape != done.shape or t_all.ndim != 1:
-        raise ValueError("times and completed must be 1-D and of the same length")
-    if np.isnan(t_all).any() or (t_all < 0).any():
-        raise ValueError("times must be non-negative numbers")
-    t, s, survival = [0.0], [1.0], 1.0
-    for tj in np.unique(t_all[done]):
-        at_risk = int(np.sum(t_all >= tj))
-        completions = int(np.sum(done & (t_all == tj)))
-        survival *= 1 - completions / at_risk
-        t.append(float(tj))
-        s.append(survival)
-    return np.asarray(t), np.asarray(s)
-
-
-def completion_curve(times: Sequence[float], completed: Sequence[bool]) -> tuple[np.ndarray, np.ndarray]:
-    """(t, 1 - Kaplan-Meier survival): the estimated fraction of trials completed by time t."""
-    t, survival = kaplan_meier(times, completed)
-    return t, 1 - survival
-
-
-def step_value(t: np.ndarray, y: np.ndarray, query: float | np.ndarray) -> Any:
-    """Value at `query` of the right-continuous step function with corners (t, y); y[0] before t[0]."""
-    i = np.searchsorted(np.asarray(t), query, side="right") - 1
-    return np.asarray(y)[np.maximum(i, 0)]
-
-
-def kaplan_meier_band(times: Sequence[float], completed: Sequence[bool],
-                      z: float = Z95) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(t, lower, upper) pointwise 95% band of the survival, on the corners of `kaplan_meier`:
-    exp(log S +- z se), se^2 = sum d_j / (n_j (n_j - d_j)) (Greenwood); NaN where S = 0."""
-    t, survival = kaplan_meier(times, completed)
-    t_all, done = np.asarray(times, dtype=float), np.asarray(completed, dtype=bool)
-    var, lower, upper = 0.0, [1.0], [1.0]
-    for tj, s in zip(t[1:], survival[1:]):
-        n = np.sum(t_all >= tj)
-        d = np.sum(done & (t_all == tj))
-        var = var + d / (n * (n - d)) if n > d else math.inf
-        if s <= 0 or not math.isfinite(var):
-            lower.append(math.nan)
-            upper.append(math.nan)
-        else:
-            lower.append(s * math.exp(-z * math.sqrt(var)))
-            upper.append(min(1.0, s * math.exp(z * math.sqrt(var))))
-    return t, np.asarray(lower), np.asarray(upper)
+        return {"n": 0, "mean": math.nan, "se": math.nan, "ci": (math.nan, math.nan), "total": 0.0}
+    return {"n": n, "mean": float(x.mean()), "se": float(x.std(ddof=1) / math.sqrt(n)) if n > 1 else math.nan,
+            "ci": _bootstrap_ci(x, np.mean, n_boot, rng), "total": float(x.sum())}
 
 
 def condition_summary(source: Source, n_boot: int = 2000, seed: int = 0,
@@ -301,135 +217,65 @@ def condition_summary(source: Source, n_boot: int = 2000, seed: int = 0,
     truncated logs, completions; completion_rate with its Wilson score 95% interval
     (completion_rate_ci); completion_time among the completed trials (seconds: n, median, mean, each
     with a bootstrap percentile 95% CI resampling the completed trials); km_median_time, the time by
-    which the Kaplan-Meier estimate reaches half completed (None if it never does); and per trial
-    (n, mean, se, ci: bootstrap percentile 95% resampling the condition's trials, total)
-    pick_failures, place_failures, assist_engagements, assist_time, and towers (count_tower) when that
-    column exists. Stats are None for a condition without analysed trials."""
+    which the Kaplan-Meier estimate reaches half completed (None if it never does), and its 95% interval
+    km_median_ci; and per trial (n, mean, se, ci: bootstrap percentile 95% resampling the condition's
+    trials, total) pick_failures, place_failures, assist_engagements, assist_time, and towers
+    (count_tower) when that column exists. Stats are None for a condition without analysed trials."""
     if n_boot < 1:
         raise ValueError("n_boot must be at least 1")
     groups, excluded = _select(source, include_warmups)
     has_towers = any(TOWER_COLUMN in r for rows in groups.values() for r in rows)
+    columns = PER_TRIAL_METRICS | ({"towers": TOWER_COLUMN} if has_towers else {})
     summary: dict[str, dict[str, Any]] = {}
     for condition, rows in groups.items():
         n = len(rows)
-        stats: dict[str, Any] = {"trials": n, **excluded[condition],
-                                 "truncated": sum(bool(r.get("truncated")) for r in rows)}
-        metrics = [*PER_TRIAL_METRICS, *(["towers"] if has_towers else [])]
+        stats_: dict[str, Any] = {"trials": n, **excluded[condition],
+                                  "truncated": sum(bool(r.get("truncated")) for r in rows)}
         if n == 0:
-            stats |= {"completed": 0, "completion_rate": None, "completion_rate_ci": None,
-                      "completion_time": None, "km_median_time": None, **dict.fromkeys(metrics)}
-            summary[condition] = stats
+            stats_ |= {"completed": 0, "completion_rate": None, "completion_rate_ci": None,
+                       "completion_time": None, "km_median_time": None, "km_median_ci": None,
+                       **dict.fromkeys(columns)}
+            summary[condition] = stats_
             continue
-        times, done = _times(rows)
+        times, done = models.trial_times(rows)
         k = int(done.sum())
-        stats |= {"completed": k, "completion_rate": k / n, "completion_rate_ci": wilson_interval(k, n)}
+        rate, rate_ci = models.completion_rate(k, n)
+        stats_ |= {"completed": k, "completion_rate": rate, "completion_rate_ci": rate_ci}
         completed_times = times[done]
-        if k:
-            idx = _rng(seed, "completion_time", condition).integers(0, k, size=(n_boot, k))
-            boot = completed_times[idx]
-            stats["completion_time"] = {
-                "n": k, "median": float(np.median(completed_times)),
-                "median_ci": percentile_ci(np.median(boot, axis=1)),
-                "mean": float(completed_times.mean()), "mean_ci": percentile_ci(boot.mean(axis=1))}
-        else:
-            stats["completion_time"] = None
-        t, survival = kaplan_meier(times, done)
-        reached = np.nonzero(survival <= 0.5)[0]
-        stats["km_median_time"] = float(t[reached[0]]) if reached.size else None
-        idx = _rng(seed, "per_trial", condition).integers(0, n, size=(n_boot, n))
-        columns = PER_TRIAL_METRICS | ({"towers": TOWER_COLUMN} if has_towers else {})
+        stats_["completion_time"] = None if k == 0 else {
+            "n": k, "median": float(np.median(completed_times)),
+            "median_ci": _bootstrap_ci(completed_times, np.median, n_boot,
+                                       _rng(seed, "completion_time", "median", condition)),
+            "mean": float(completed_times.mean()),
+            "mean_ci": _bootstrap_ci(completed_times, np.mean, n_boot,
+                                     _rng(seed, "completion_time", "mean", condition))}
+        curve = models.completion_curve(condition, rows)
+        stats_["km_median_time"], stats_["km_median_ci"] = curve.median, curve.median_ci
         for key, column in columns.items():
-            stats[key] = _mean_stats(_values(rows, column), idx)
-        summary[condition] = stats
+            stats_[key] = _mean_stats(_values(rows, column), n_boot, _rng(seed, "per_trial", key, condition))
+        summary[condition] = stats_
     return summary
 
 
-def pair_trials(rows_a: Sequence[Row], rows_b: Sequence[Row]) -> tuple[tuple[str, ...] | None,
-                                                                         list[tuple[int, int]]]:
-    """(key fields, [(i, j)]) pairing rows_a[i] with rows_b[j], or (None, []) when they do not pair.
-
-    Keys: those of PAIR_FIELDS (config, seed, skill, index) present in every row of both conditions,
-    led by participant when it is present everywhere and varies (a human study: then, if the full key
-    matches no pairs, participant alone, as each participant did each condition once on a different
-    configuration). A key is used when it is unique within each condition and matches >= 2 pairs;
-    unmatched trials are left out of a paired comparison."""
-    both = [*rows_a, *rows_b]
-    fields = tuple(f for f in PAIR_FIELDS if all(_present(r.get(f)) for r in both))
-    candidates = [fields] if fields else []
-    if all(_present(r.get("participant")) for r in both) and len({str(r["participant"]) for r in both}) > 1:
-        candidates = [("participant", *fields), ("participant",)]
-    for keys in candidates:
-        keys_a = [tuple(str(r[f]) for f in keys) for r in rows_a]
-        keys_b = [tuple(str(r[f]) for f in keys) for r in rows_b]
-        if len(set(keys_a)) < len(keys_a) or len(set(keys_b)) < len(keys_b):
-            continue
-        index_b = {key: j for j, key in enumerate(keys_b)}
-        pairs = [(i, index_b[key]) for i, key in enumerate(keys_a) if key in index_b]
-        if len(pairs) >= 2:
-            return keys, pairs
-    return None, []
-
-
-def _ratio(num: Any, den: Any) -> Any:
-    with np.errstate(divide="ignore", invalid="ignore"):  # x/0 = inf, 0/0 = NaN (undefined)
-        return np.divide(num, den)
-
-
-def _count_total(values: np.ndarray) -> int | None:
-    total = float(np.nansum(values))
-    ok = np.isnan(values).sum() == 0 and (values >= 0).all() and all(float(v).is_integer() for v in values)
-    return int(round(total)) if ok else None
-
-
-def _ratio_result(a: str, b: str, metric: str, xa: np.ndarray, xb: np.ndarray, boot: np.ndarray,
-                  keys: tuple[str, ...] | None, n_pairs: int) -> dict[str, Any]:
-    def se(x: np.ndarray) -> float:
-        return float(np.std(x, ddof=1) / math.sqrt(len(x))) if len(x) > 1 else math.nan
-    total_a, total_b = _count_total(xa), _count_total(xb)
-    p = (poisson_rate_test(total_a, len(xa), total_b, len(xb))
-         if total_a is not None and total_b is not None else None)
-    return {"a": a, "b": b, "metric": metric, "n_a": len(xa), "n_b": len(xb),
-            "mean_a": float(xa.mean()), "mean_b": float(xb.mean()), "se_a": se(xa), "se_b": se(xb),
-            "total_a": float(xa.sum()), "total_b": float(xb.sum()),
-            "ratio": float(_ratio(xa.mean(), xb.mean())), "ci": percentile_ci(boot), "p": p,
-            "paired": keys is not None, "pair_keys": keys, "n_pairs": n_pairs}
-
-
-def pairwise_ratios(source: Source, metric: str, n_boot: int = 2000, seed: int = 0,
-                    include_warmups: bool = False) -> dict[tuple[str, str], dict[str, Any]]:
-    """For every ordered pair of conditions (A, B), the ratio of mean `metric` (a row column, e.g.
-    pick_failures) per trial, A/B, keyed (A, B) (the paper's orientation, `ratio_order`, first):
-    a, b, n_a, n_b, mean_a, mean_b, se_a, se_b, total_a, total_b, ratio, ci, p, paired, pair_keys,
-    n_pairs.
-
-    ci: bootstrap percentile 95% interval, n_boot resamples. Paired bootstrap (resampling pairs) when
-    the trials pair (`pair_trials`), the estimate and test then using the paired trials only; else
-    trials resampled independently within each condition. Resamples where both means are 0 (ratio
-    undefined) are dropped; B's mean 0 gives an infinite ratio.
-    p: exact conditional binomial test of equal Poisson rates on the total counts, exposure = number of
-    trials (`poisson_rate_test`), two-sided, unadjusted for multiple comparisons; None when the metric
-    is not a count. (B, A) uses the same resamples as (A, B), so its CI is the reciprocal."""
-    if n_boot < 1:
-        raise ValueError("n_boot must be at least 1")
+def failure_models(source: Source, include_warmups: bool = False,
+                   check: bool = True) -> dict[str, models.CountModel]:
+    """`models.fit_counts` of pick_failures and place_failures over the analysed trials, the pairs in
+    the paper's order (`ratio_order`); {} when fewer than two conditions have trials."""
     groups, _ = _select(source, include_warmups)
     groups = {c: rows for c, rows in groups.items() if rows}
-    out: dict[tuple[str, str], dict[str, Any]] = {}
-    pairs = ratio_order(groups)
-    for a, b in pairs:
-        rng = _rng(seed, "ratio", metric, a, b)
-        keys, matched = pair_trials(groups[a], groups[b])
-        va, vb = _values(groups[a], metric), _values(groups[b], metric)
-        if keys is not None:
-            xa, xb = va[[i for i, _ in matched]], vb[[j for _, j in matched]]
-            idx = rng.integers(0, len(matched), size=(n_boot, len(matched)))
-            boot_a, boot_b = xa[idx].mean(axis=1), xb[idx].mean(axis=1)
-        else:
-            xa, xb = va, vb
-            boot_a = xa[rng.integers(0, len(xa), size=(n_boot, len(xa)))].mean(axis=1)
-            boot_b = xb[rng.integers(0, len(xb), size=(n_boot, len(xb)))].mean(axis=1)
-        out[(a, b)] = _ratio_result(a, b, metric, xa, xb, _ratio(boot_a, boot_b), keys, len(matched))
-        out[(b, a)] = _ratio_result(b, a, metric, xb, xa, _ratio(boot_b, boot_a), keys, len(matched))
-    return {key: out[key] for key in [*pairs, *((b, a) for a, b in pairs)]}
+    if len(groups) < 2:
+        return {}
+    rows = [r for c in groups for r in groups[c]]
+    return {metric: models.fit_counts(rows, metric, ratio_order(groups), check=check)
+            for metric in FAILURE_METRICS}
+
+
+def completion_tests(source: Source, include_warmups: bool = False) -> models.LogRank | None:
+    """`models.logrank` over the conditions with analysed trials (pairs in `ratio_order`); None with
+    fewer than two."""
+    groups, _ = _select(source, include_warmups)
+    groups = {c: rows for c, rows in groups.items() if rows}
+    return models.logrank(groups, ratio_order(groups)) if len(groups) >= 2 else None
 
 
 # ------------------------------------------------------------------------------------------ formatting
@@ -458,9 +304,9 @@ def fmt_ratio(x: Any) -> str:
 
 
 def fmt_p(p: float | None) -> str:
-    if p is None:
+    if p is None or math.isnan(p):
         return "-"
-    return "< 0.001" if p < 0.001 else f"{p:.2g}"
+    return "< 0.001" if p < 0.001 else f"{p:.3f}"
 
 
 def _p_phrase(p: float | None) -> str:
@@ -471,11 +317,12 @@ def _p_phrase(p: float | None) -> str:
 def _ci(ci: tuple[float, float] | None, scale: float = 1.0, digits: int = 3) -> str:
     if ci is None:
         return "-"
-    return f"[{fmt(ci[0] * scale, digits)}, {fmt(ci[1] * scale, digits)}]"
+    return f"[{fmt(None if ci[0] is None else ci[0] * scale, digits)}, " \
+           f"{fmt(None if ci[1] is None else ci[1] * scale, digits)}]"
 
 
-def _ratio_ci(r: dict[str, Any]) -> str:
-    return f"{fmt_ratio(r['ratio'])} [{fmt_ratio(r['ci'][0])}, {fmt_ratio(r['ci'][1])}]"
+def _ratio_ci(ratio: float, ci: tuple[float, float]) -> str:
+    return f"{fmt_ratio(ratio)} [{fmt_ratio(ci[0])}, {fmt_ratio(ci[1])}]"
 
 
 def _pct(x: float | None) -> str:
@@ -486,25 +333,35 @@ def label(condition: str) -> str:
     return condition.upper()
 
 
-def _mean_ci(stats: dict[str, Any] | None) -> str:
-    return "-" if stats is None else f"{fmt(stats['mean'])} {_ci(stats['ci'])}"
+def _mean_ci(stats_: dict[str, Any] | None) -> str:
+    return "-" if stats_ is None else f"{fmt(stats_['mean'])} {_ci(stats_['ci'])}"
+
+
+def _km_median(s: dict[str, Any]) -> str:
+    if s["km_median_time"] is None:
+        return "-" if s["completion_rate"] is None else "not reached"
+    low, high = s["km_median_ci"]
+    return f"{fmt(s['km_median_time'] / 60)} [{fmt(None if low is None else low / 60)}, " \
+           f"{'not reached' if high is None else fmt(high / 60)}]"
 
 
 def _condition_cells(summary: dict[str, dict[str, Any]]) -> tuple[list[str], list[list[str]]]:
     towers = any(s.get("towers") is not None for s in summary.values())
-    header = ["condition", "trials", "completion rate [95% CI]", "median time, min [95% CI]",
-              "pick failures/trial [95% CI]", "place failures/trial [95% CI]", "assists/trial",
-              "assist time/trial, s", *(["towers/trial"] if towers else [])]
+    header = ["condition", "trials", "completion rate [95% CI]", "half completed by, min [95% CI]",
+              "median time of the completed, min [95% CI]", "pick failures/trial [95% CI]",
+              "place failures/trial [95% CI]", "assists/trial", "assist time/trial, s",
+              *(["towers/trial"] if towers else [])]
     lines = []
     for condition, s in summary.items():
-        ct = s["completion_time"]
         rate = "-" if s["completion_rate"] is None else (
             f"{_pct(s['completion_rate'])} [{_pct(s['completion_rate_ci'][0])}, "
             f"{_pct(s['completion_rate_ci'][1])}]")
+        ct = s["completion_time"]
         time = "-" if ct is None else f"{fmt(ct['median'] / 60)} {_ci(ct['median_ci'], 1 / 60)}"
         assists, assist_time = s["assist_engagements"], s["assist_time"]
-        lines.append([label(condition), str(s["trials"]), rate, time, _mean_ci(s["pick_failures"]),
-                      _mean_ci(s["place_failures"]), "-" if assists is None else fmt(assists["mean"]),
+        lines.append([label(condition), str(s["trials"]), rate, _km_median(s), time,
+                      _mean_ci(s["pick_failures"]), _mean_ci(s["place_failures"]),
+                      "-" if assists is None else fmt(assists["mean"]),
                       "-" if assist_time is None else fmt(assist_time["mean"]),
                       *([_mean_ci(s.get("towers"))] if towers else [])])
     return header, lines
@@ -523,35 +380,59 @@ def _markdown_table(header: list[str], lines: list[list[str]]) -> str:
     return "\n".join("| " + " | ".join(r) + " |" for r in rows)
 
 
-def _pairing_text(r: dict[str, Any]) -> str:
-    if r["paired"]:
-        return f"paired on {', '.join(r['pair_keys'])} ({r['n_pairs']} pairs)"
-    return f"unpaired ({r['n_a']} vs {r['n_b']} trials)"
+def _paper_number(x: float) -> str:
+    """As the paper prints it: two decimals, no leading zero (.46, 1.13)."""
+    text = f"{x:.2f}"
+    return text[1:] if text.startswith("0.") else text
 
 
-def ratio_table(ratios: dict[tuple[str, str], dict[str, Any]]) -> str:
-    """Markdown table of the paper-oriented pairs (`ratio_order`) of `pairwise_ratios`' result."""
-    header = ["A", "B", "M_A (SE_A)", "M_B (SE_B)", "M_A/M_B [95% CI]", "p", "trials"]
-    conditions = {c for pair in ratios for c in pair}
+def _paper_p(p: float) -> str:
+    return f"{p:.3f}"[1:]
+
+
+def means_table(model: models.CountModel) -> str:
+    """Markdown: per condition the study's marginal mean per trial (SE) [95% CI] and the paper's M (SE)."""
+    paper = PAPER_FAILURE_COUNTS.get(model.metric, {}).get("means", {})
     lines = []
-    for a, b in ratio_order(conditions):
-        r = ratios[(a, b)]
-        lines.append([label(a), label(b), f"{fmt(r['mean_a'])} ({fmt(r['se_a'], 2)})",
-                      f"{fmt(r['mean_b'])} ({fmt(r['se_b'], 2)})", _ratio_ci(r),
-                      fmt_p(r["p"]), _pairing_text(r)])
-    return _markdown_table(header, lines)
+    for condition in ordered_conditions(model.means):
+        m = model.means[condition]
+        ref = paper.get(condition.lower())
+        how = "model" if model.model != "none" and m.total > 0 else "raw"
+        lines.append([label(condition), str(m.trials), fmt(m.total), f"{fmt(m.mean)} ({fmt(m.se, 2)})",
+                      _ci(m.ci), how,
+                      "-" if ref is None else f"{_paper_number(ref[0])} ({_paper_number(ref[1])})"])
+    return _markdown_table(["condition", "trials", "events", "M (SE)", "95% CI", "estimate", "paper M (SE)"],
+                           lines)
 
 
-def compare(r: dict[str, Any], noun: str = "pick failures") -> str:
-    """One sentence stating, from a `pairwise_ratios` result, whether A has fewer or more `noun` than
-    B: both the 95% CI excluding 1 and p < 0.05 are required; neither: no evidence of a difference;
+def ratio_table(model: models.CountModel) -> str:
+    """Markdown: the paper-oriented pairs of `model`'s rate ratios, each with the study's ratio [95% CI],
+    raw and Holm-adjusted p, how it was computed, the Bayesian GLMM's check and the paper's ratio (CI), p."""
+    paper = PAPER_FAILURE_COUNTS.get(model.metric, {}).get("ratios", {})
+    lines = []
+    for (a, b), r in model.ratios.items():
+        ref = paper.get((a.lower(), b.lower()))
+        how = (f"{model.model}" if r.method == "model" else "exact conditional")
+        check = "-" if r.check is None else _ratio_ci(*r.check)
+        lines.append([f"{label(a)}/{label(b)}", f"{fmt(r.total_a)} vs {fmt(r.total_b)}",
+                      _ratio_ci(r.ratio, r.ci), fmt_p(r.p_adjusted), fmt_p(r.p), how, check,
+                      "-" if ref is None else
+                      f"{_paper_number(ref[0])} ({_paper_number(ref[1])}, {_paper_number(ref[2])})",
+                      "-" if ref is None else _paper_p(ref[3])])
+    return _markdown_table(["A/B", "events A vs B", "M_A/M_B [95% CI]", "p (Holm)", "p (raw)", "from",
+                            "GLMM check [95% CrI]", "paper M_A/M_B (CI)", "paper p"], lines)
+
+
+def compare(r: models.RateRatio, noun: str = "pick failures") -> str:
+    """One sentence stating, from a rate ratio, whether A has fewer or more `noun` than B: both the
+    95% CI excluding 1 and the adjusted p < 0.05 are required; neither: no evidence of a difference;
     one only: inconclusive."""
-    a, b = label(r["a"]), label(r["b"])
+    a, b = label(r.a), label(r.b)
     singular = noun[:-1] if noun.endswith("s") else noun
-    head = f"{a}/{b} {singular.replace(' ', '-')} ratio {_ratio_ci(r)}, {_p_phrase(r['p'])}"
-    lo, hi = r["ci"]
-    significant = r["p"] is not None and r["p"] < ALPHA
-    if r["total_a"] == 0 and r["total_b"] == 0:
+    head = f"{a}/{b} {singular.replace(' ', '-')} ratio {_ratio_ci(r.ratio, r.ci)}, {_p_phrase(r.p_adjusted)}"
+    lo, hi = r.ci
+    significant = r.p_adjusted < ALPHA
+    if r.total_a == 0 and r.total_b == 0:
         return f"{a} and {b} have no {noun} at all: no evidence of a difference."
     if significant and hi < 1:
         return f"{head}: {a} has fewer {noun} than {b}."
@@ -559,26 +440,26 @@ def compare(r: dict[str, Any], noun: str = "pick failures") -> str:
         return f"{head}: {a} has more {noun} than {b}."
     if not significant and not (hi < 1 or lo > 1):
         return f"{head}: no evidence of a difference in {noun} between {a} and {b}."
-    why = ("the 95% CI excludes 1 but the Poisson test gives p >= 0.05" if not significant
-           else "the Poisson test gives p < 0.05 but the 95% CI includes 1")
+    why = ("the 95% CI excludes 1 but the adjusted p >= 0.05" if not significant
+           else "the adjusted p < 0.05 but the 95% CI includes 1")
     return f"{head}: inconclusive whether {a} and {b} differ in {noun} ({why})."
 
 
-def findings(ratios_by_noun: dict[str, dict[tuple[str, str], dict[str, Any]]],
-             conditions: Iterable[str] = ()) -> list[str]:
-    """The EXP vs IMP and EXP vs CON sentences (`compare`) for each metric's ratios, by noun.
-    `conditions`: those with analysed trials (to name the missing ones), else those in the ratios."""
+def findings(fits: dict[str, models.CountModel], conditions: Iterable[str] = ()) -> list[str]:
+    """The EXP vs IMP and EXP vs CON sentences (`compare`) for each metric's model, by noun.
+    `conditions`: those with analysed trials (to name the missing ones), else those in the models."""
     out = []
     analysed = list(conditions)
-    for noun, ratios in ratios_by_noun.items():
-        conditions = {c.lower(): c for c in analysed or [c for pair in ratios for c in pair]}
+    for metric, noun in FAILURE_METRICS.items():
+        model = fits.get(metric)
+        known = {c.lower(): c for c in analysed or (model.means if model else ())}
         for other in ("imp", "con"):
-            if "exp" not in conditions or other not in conditions:
-                missing = [label(c) for c in ("exp", other) if c not in conditions]
+            if "exp" not in known or other not in known or model is None:
+                missing = [label(c) for c in ("exp", other) if c not in known]
                 out.append(f"EXP vs {label(other)} ({noun}): not computed, the data have no "
                            f"{' or '.join(missing)} trials.")
                 continue
-            out.append(compare(ratios[(conditions["exp"], conditions[other])], noun))
+            out.append(compare(model.ratios[(known["exp"], known[other])], noun))
     return out
 
 
@@ -602,28 +483,27 @@ def _figure(width: float = 6.4, height: float = 4.0) -> Any:
 
 
 def plot_completion(source: Source, path: str | os.PathLike[str], include_warmups: bool = False) -> Path:
-    """PNG: per condition, the fraction of trials completed over simulated time (1 - Kaplan-Meier, a
-    step line to the condition's last trial end) with its 95% band; x marks trials that ended without
-    completion."""
+    """PNG: per condition, the fraction of trials completed over simulated time (1 - Kaplan-Meier,
+    `models.completion_curve`, a step line to the condition's last trial end) with its 95% band;
+    x marks trials that ended without completion."""
     groups, _ = _select(source, include_warmups)
     groups = {c: rows for c, rows in groups.items() if rows}
     fig = _figure()
     ax = fig.add_subplot()
     for condition, rows in groups.items():
-        times, done = _times(rows)
+        curve = models.completion_curve(condition, rows)
         colour_ = colour(condition, list(groups))
-        t, completed = completion_curve(times, done)
-        end = max(float(times.max()), float(t[-1]))
-        x = np.append(t, end) / 60
-        ax.step(x, 100 * np.append(completed, completed[-1]), where="post", color=colour_, linewidth=2,
-                label=f"{label(condition)} ({int(done.sum())}/{len(rows)} completed)")
-        _, lower, upper = kaplan_meier_band(times, done)
-        low, high = 1 - np.append(upper, upper[-1]), 1 - np.append(lower, lower[-1])
-        ax.fill_between(x, 100 * low, 100 * high, step="post", color=colour_, alpha=0.12, linewidth=0)
+        x = curve.t / 60
+        ax.step(x, 100 * curve.completed, where="post", color=colour_, linewidth=2,
+                label=f"{label(condition)} ({curve.completions}/{curve.trials} completed)")
+        ax.fill_between(x, 100 * curve.lower, 100 * curve.upper, step="post", color=colour_, alpha=0.12,
+                        linewidth=0)
+        times, done = models.trial_times(rows)
         censored = times[~done]
         if censored.size:
-            ax.plot(censored / 60, 100 * step_value(t, completed, censored), "x", color=colour_,
-                    markersize=7, markeredgewidth=1.5)
+            at = np.searchsorted(curve.t, censored, side="right") - 1
+            ax.plot(censored / 60, 100 * curve.completed[at], "x", color=colour_, markersize=7,
+                    markeredgewidth=1.5)
     ax.set_xlabel("simulated time (min)")
     ax.set_ylabel("trials completed (%)")
     ax.set_ylim(0, 100)
@@ -672,29 +552,78 @@ COMPLETION_PNG = "completion.png"
 FAILURES_PNG = "failures.png"
 
 
-def _methods(n_boot: int, seed: int, include_warmups: bool) -> list[str]:
+def _model_methods(fits: dict[str, models.CountModel]) -> list[str]:
+    """What each failure model was, from its fit: its terms, clusters and notes."""
+    out = []
+    for metric, noun in FAILURE_METRICS.items():
+        model = fits.get(metric)
+        if model is None:
+            continue
+        if model.model == "none":
+            what = "no model (exact conditional tests only)"
+        else:
+            terms = " + ".join(["condition", *(TERM_NAMES[t] for t in model.terms)])
+            within = (f"exchangeable within {model.participants} participants" if model.model == "GEE"
+                      else "trials independent")
+            what = f"{model.model} ({terms}; {within})"
+        notes = "".join(f"; {n}" for n in model.notes)
+        out.append(f"{noun.capitalize()}: {what}, {model.trials} trials{notes}.")
+    return out
+
+
+def _methods(n_boot: int, seed: int, include_warmups: bool, fits: dict[str, models.CountModel]) -> list[str]:
     return [
         "Trials with an error are excluded" + ("" if include_warmups else
                                                ", as are warm-ups (a trial name containing 'warmup')") + ".",
-        "Completion rate: Wilson score 95% interval.",
-        f"Means per trial and completion times: bootstrap percentile 95% intervals ({n_boot} resamples "
-        f"of the condition's trials, seed {seed}); completion times are of the completed trials only "
-        "(the completion plot accounts for the others).",
-        "Ratios M_A/M_B of mean per trial: bootstrap percentile 95% intervals, paired (resampling matched "
-        "trials) when trials match across the two conditions on the fields shown, else resampling each "
-        "condition's trials independently. Matching fields: config, seed, skill and index where every "
-        "trial has them (led by participant where that varies, or participant alone: a human study); "
-        "a paired comparison uses the matched trials only.",
-        "p: exact two-sided conditional binomial test of equal Poisson rates on the total counts, "
-        "exposure = number of trials (as R's poisson.test); not adjusted for multiple comparisons.",
-        "A difference is stated when p < 0.05 and the 95% CI excludes 1; neither: no evidence of a "
-        "difference.",
-        "Completion over time: Kaplan-Meier product-limit estimate, a trial that did not complete censored "
-        "at its duration; band: Greenwood variance on the log scale (R survival's default).",
-        "The paper instead fits Poisson GLMMs with participant random effects (pick failures: also order, "
-        "configuration and zero inflation) and reports Tukey-adjusted tests; the numbers here are the "
-        "model-free counterparts.",
+        "Failure counts (statsmodels): Poisson GEE, log link, participants as clusters with an exchangeable "
+        "working correlation and the Mancl-DeRouen bias-reduced sandwich covariance; fixed effects "
+        "condition + order (the trial's position 1..3 in the session) + configuration. Without a "
+        "`position` column the order term is dropped; with one participant the trials are modelled as "
+        "independent (Poisson GLM). Under a log link a participant's random intercept scales all their "
+        "rates alike, so the GEE's rate ratios estimate the paper's GLMM ratios. Marginal means average "
+        "the linear predictor over the order and configuration levels (as emmeans) and are "
+        "population-averaged (the paper's GLMM means are at a typical participant, slightly lower).",
+        "Rate ratios: Wald 95% intervals; p two-sided, Holm-adjusted over the table's pairs (three "
+        "for CON, IMP, EXP; statsmodels multipletests 'holm'). Where an arm has no events the model "
+        "has no finite estimate: exact conditional interval (Clopper-Pearson for the share of the "
+        "pair's events, exposure = total trial duration) and exact binomial p (scipy), in the same "
+        "Holm family; the condition's mean is then its raw mean with the exact Poisson interval.",
+        "GLMM check: the random-intercept Poisson GLMM (statsmodels PoissonBayesMixedGLM, variational "
+        "Bayes, vague N(0, 10²) prior on the fixed effects), exp(posterior mean) and a 95% credible "
+        "interval from the mean-field posterior SDs. In 200 simulated studies of 20 participants "
+        "(`bench/count_models.py`) these intervals covered the true ratio in 79-87% of studies, the "
+        "GEE's in 95-96%; hence GEE is primary.",
+        "The paper fits Poisson GLMMs (lme4/glmmTMB: pick failures order × condition + configuration with "
+        "zero inflation, place failures condition only) with Tukey-adjusted p-values (its intervals fit "
+        "Tukey-adjusted ones too, wider than the unadjusted intervals here); the paper's numbers are "
+        "shown beside the study's for reference, not as a test.",
+        "A difference is stated when the adjusted p < 0.05 and the 95% CI excludes 1; neither: no "
+        "evidence of a difference.",
+        *_model_methods(fits),
+        "Completion rate: Wilson score 95% interval (scipy). Completion over time: Kaplan-Meier "
+        "(lifelines), a trial that did not complete censored at its duration; band and median interval: "
+        "lifelines' exponential Greenwood (log(-log)) interval; log-rank tests across all conditions and "
+        "per pair (lifelines), pairwise p Holm-adjusted.",
+        f"Per-condition means per trial and completion times: bootstrap percentile 95% intervals "
+        f"(scipy.stats.bootstrap, {n_boot} resamples of the condition's trials, seed {seed}); completion "
+        "times are of the completed trials only (the Kaplan-Meier column accounts for the others).",
     ]
+
+
+def _completion_lines(summary: dict[str, dict[str, Any]], tests: models.LogRank | None) -> list[str]:
+    present = {c: s for c, s in summary.items() if s["trials"]}
+    km = [f"{label(c)} {_km_median(s)} min" for c, s in present.items() if s["km_median_time"] is not None]
+    lines = ["Time by which half the trials completed (Kaplan-Meier, [95% CI]): "
+             + ("; ".join(km) if km else "not reached in any condition") + ".", ""]
+    if tests is None:
+        return lines
+    if math.isnan(tests.p):
+        return [*lines, "Log-rank tests: none, no trial completed.", ""]
+    lines += [f"Log-rank test across conditions: χ²({tests.df}) = {tests.statistic:.2f}, "
+              f"{_p_phrase(tests.p)}.", ""]
+    cells = [[f"{label(a)} vs {label(b)}", f"{s:.2f}", fmt_p(q), fmt_p(p)]
+             for (a, b), (s, p, q) in tests.pairs.items()]
+    return [*lines, _markdown_table(["pair", "χ²(1)", "p (Holm)", "p (raw)"], cells), ""]
 
 
 def write_report(source: Source, out_dir: str | os.PathLike[str], title: str, command: str | None = None,
@@ -713,8 +642,7 @@ def write_report(source: Source, out_dir: str | os.PathLike[str], title: str, co
     out.mkdir(parents=True, exist_ok=True)
     plot_completion(rows, out / COMPLETION_PNG, include_warmups)
     plot_failures(rows, out / FAILURES_PNG, summary=summary)
-    ratios = {noun: pairwise_ratios(rows, metric, n_boot, seed, include_warmups)
-              for metric, noun in (("pick_failures", "pick failures"), ("place_failures", "place failures"))}
+    fits = failure_models(rows, include_warmups)
 
     present = {c: s for c, s in summary.items() if s["trials"]}
     lines = [f"# {title}", ""]
@@ -728,18 +656,20 @@ def write_report(source: Source, out_dir: str | os.PathLike[str], title: str, co
     if truncated:
         lines += [f"{truncated} trial logs are truncated (the writer stopped before closing them); they "
                   "count up to where they end.", ""]
-    lines += ["## Findings", "", *(f"- {sentence}" for sentence in findings(ratios, present)), ""]
+    lines += ["## Findings", "", *(f"- {sentence}" for sentence in findings(fits, present)), ""]
     header, cells = _condition_cells(summary)
     lines += ["## Per condition", "", _markdown_table(header, cells), ""]
-    km = [f"{label(c)} {fmt(s['km_median_time'] / 60)} min" for c, s in present.items()
-          if s["km_median_time"] is not None]
     lines += ["## Completion over time", "", f"![Completion over time]({COMPLETION_PNG})", "",
-              "Time by which half the trials completed (Kaplan-Meier): "
-              + ("; ".join(km) if km else "not reached in any condition") + ".", ""]
+              *_completion_lines(summary, completion_tests(rows, include_warmups))]
     lines += ["## Failure counts", ""]
-    for noun, r in ratios.items():
-        lines += [f"### {noun.capitalize()} per trial", "",
-                  ratio_table(r) if r else "Only one condition: no ratios.", ""]
+    for metric, noun in FAILURE_METRICS.items():
+        lines.append(f"### {noun.capitalize()} per trial")
+        lines.append("")
+        if metric not in fits:
+            lines += ["Only one condition: no ratios.", ""]
+            continue
+        lines += ["Estimated marginal means:", "", means_table(fits[metric]), "",
+                  "Rate ratios:", "", ratio_table(fits[metric]), ""]
     lines += [f"![Failures per trial]({FAILURES_PNG})", ""]
     error_rows = [r for r in rows if is_error(r)]
     if error_rows:
@@ -749,7 +679,7 @@ def write_report(source: Source, out_dir: str | os.PathLike[str], title: str, co
             message = " ".join(str(r["error"]).split())
             lines.append(f"- {label(condition_of(r))} {name}: {message[:200]}")
         lines.append("")
-    lines += ["## Methods", "", *(f"- {m}" for m in _methods(n_boot, seed, include_warmups)), ""]
+    lines += ["## Methods", "", *(f"- {m}" for m in _methods(n_boot, seed, include_warmups, fits)), ""]
     path = out / "report.md"
     path.write_text("\n".join(lines))
     return path

@@ -1,25 +1,30 @@
 """Survey scores as in the paper (Appendix C): NASA-TLX workload, the assistance composite and
-understanding, and the forced-choice preference counts with pairwise exact binomial tests and
-Holm-Bonferroni correction.
+understanding with linear mixed models by condition, and the forced-choice preference counts with a
+multinomial test against even preferences and pairwise exact binomial tests with Holm-Bonferroni
+correction (the tests: `teleop_drake.study.analysis.models`).
 
 - Workload (per participant and condition) = mean of Q1-Q6 on the 7-point scale, with Q4
   ("How successful were you...", anchored 1 = Failure .. 7 = Perfect) reversed as
   ``(SCALE_MIN + SCALE_MAX) - value = 8 - value``, the TLX convention that high = more workload.
 - Assistance composite = mean of Q7, Q8, Q10; understanding = Q9 alone (the paper's EFA found
   Q9 of low communality).
+- Workload and composite by condition: score ~ condition + (1 | participant), statsmodels MixedLM
+  (REML), estimated means and pairwise differences with Wald 95% intervals and Holm-adjusted p
+  (`models.condition_lmm`; the paper's Kenward-Roger degrees of freedom are not in statsmodels).
 - Preferences: for each of EQ0-EQ4, counts per condition (each participant's choice of a system
-  mapped back to the condition it stood for); for each pair (A, B) a two-sided exact binomial test
-  of C_A out of C_A + C_B against 1/2, with Holm-Bonferroni adjustment over the three pairs of
-  that question, and a Clopper-Pearson 95% interval of C_A / (C_A + C_B).
-
-Plain means across participants are reported; the paper's LMM estimates are not reproduced.
+  mapped back to the condition it stood for); an exact multinomial test of even preferences
+  (`models.multinomial_test`); for each pair (A, B) a two-sided exact binomial test of C_A out of
+  C_A + C_B against 1/2, with Holm-Bonferroni adjustment over the three pairs of that question, and
+  a Clopper-Pearson 95% interval of C_A / (C_A + C_B) (`models.pairwise_preferences`).
 """
 
 from __future__ import annotations
 
 import math
+import statistics
 from collections.abc import Iterable
 
+from teleop_drake.study.analysis import models
 from teleop_drake.study.questionnaires.items import (
     AFTER_CONDITION,
     END_OF_SESSION,
@@ -33,6 +38,7 @@ from teleop_drake.study.questionnaires.items import (
 CONDITIONS = ("exp", "imp", "con")
 # The pairs in the order of the paper's preference tables.
 PAIRS = (("exp", "con"), ("exp", "imp"), ("con", "imp"))
+LMM_PAIRS = (("exp", "imp"), ("exp", "con"), ("imp", "con"))  # as the paper's workload table
 COMPOSITE_CODES = ("Q7", "Q8", "Q10")
 UNDERSTANDING_CODE = "Q9"
 REVERSED_TLX = ("Q4",)
@@ -65,19 +71,33 @@ def _condition_values(answers: Answers, condition: str) -> dict[str, float]:
     return out
 
 
-def per_condition_scores(answer_sets: Iterable[Answers]) -> dict[str, dict[str, list[float]]]:
-    """{condition: {"workload": [...], "composite": [...], "understanding": [...]}} over participants
-    (a participant counts for a score only if all its items were answered)."""
-    scores = {c: {"workload": [], "composite": [], "understanding": []} for c in CONDITIONS}
+SCORES = ("workload", "composite", "understanding")
+
+
+def score_observations(answer_sets: Iterable[Answers]) -> dict[str, list[tuple[str, str, float]]]:
+    """{score: [(participant, condition, value)]} for workload, composite and understanding (a
+    participant counts for a score only if all its items were answered)."""
+    out: dict[str, list[tuple[str, str, float]]] = {score: [] for score in SCORES}
     for answers in answer_sets:
         for condition in CONDITIONS:
             values = _condition_values(answers, condition)
-            if all(c in values for c in TLX_CODES):
-                scores[condition]["workload"].append(tlx_workload(values))
-            if all(c in values for c in COMPOSITE_CODES):
-                scores[condition]["composite"].append(assistance_composite(values))
-            if UNDERSTANDING_CODE in values:
-                scores[condition]["understanding"].append(values[UNDERSTANDING_CODE])
+            scores = {"workload": tlx_workload(values) if all(c in values for c in TLX_CODES) else None,
+                      "composite": (assistance_composite(values)
+                                    if all(c in values for c in COMPOSITE_CODES) else None),
+                      "understanding": values.get(UNDERSTANDING_CODE)}
+            for score, value in scores.items():
+                if value is not None:
+                    out[score].append((str(answers.participant), condition, value))
+    return out
+
+
+def per_condition_scores(answer_sets: Iterable[Answers]) -> dict[str, dict[str, list[float]]]:
+    """{condition: {"workload": [...], "composite": [...], "understanding": [...]}} over participants
+    (`score_observations` by condition)."""
+    scores = {c: {score: [] for score in SCORES} for c in CONDITIONS}
+    for score, observations in score_observations(answer_sets).items():
+        for _, condition, value in observations:
+            scores[condition][score].append(value)
     return scores
 
 
@@ -96,109 +116,73 @@ def preference_counts(answer_sets: Iterable[Answers], code: str) -> dict[str, in
     return counts
 
 
-def binom_pmf(k: int, n: int, p: float) -> float:
-    return math.comb(n, k) * p**k * (1 - p) ** (n - k)
-
-
-def binom_test(k: int, n: int, p: float = 0.5) -> float:
-    """Two-sided exact binomial test (as R's binom.test): the total probability of outcomes no more
-    likely than k, with R's relative tolerance 1 + 1e-7."""
-    if not 0 <= k <= n:
-        raise ValueError(f"need 0 <= k <= n, got k={k}, n={n}")
-    if n == 0:
-        return 1.0
-    observed = binom_pmf(k, n, p)
-    total = sum(q for q in (binom_pmf(i, n, p) for i in range(n + 1)) if q <= observed * (1 + 1e-7))
-    return min(1.0, total)
-
-
-def clopper_pearson(k: int, n: int, alpha: float = 0.05) -> tuple[float, float]:
-    """Exact (Clopper-Pearson) confidence interval of k/n, by bisection on the binomial tails."""
-    if n == 0:
-        return (0.0, 1.0)
-
-    def upper_tail(p):  # P(X >= k)
-        return sum(binom_pmf(i, n, p) for i in range(k, n + 1))
-
-    def lower_tail(p):  # P(X <= k)
-        return sum(binom_pmf(i, n, p) for i in range(0, k + 1))
-
-    def solve(f, target, increasing):
-        lo, hi = 0.0, 1.0
-        for _ in range(60):
-            mid = (lo + hi) / 2
-            if (f(mid) < target) == increasing:
-                lo = mid
-            else:
-                hi = mid
-        return (lo + hi) / 2
-
-    low = 0.0 if k == 0 else solve(upper_tail, alpha / 2, increasing=True)
-    high = 1.0 if k == n else solve(lower_tail, alpha / 2, increasing=False)
-    return (low, high)
-
-
-def holm(pvalues: list[float]) -> list[float]:
-    """Holm-Bonferroni adjusted p-values, in the input order: the i-th smallest (0-based) is
-    multiplied by m - i, capped at 1, and made non-decreasing in that order."""
-    m = len(pvalues)
-    order = sorted(range(m), key=lambda i: pvalues[i])
-    adjusted = [0.0] * m
-    running = 0.0
-    for rank, i in enumerate(order):
-        running = max(running, min(1.0, (m - rank) * pvalues[i]))
-        adjusted[i] = running
-    return adjusted
-
-
 def pairwise_preferences(counts: dict[str, int], pairs=PAIRS) -> list[dict]:
-    """One row per pair: a, b, count_a, count_b, percent, ci, p (raw), p_holm."""
-    rows = []
-    for a, b in pairs:
-        ca, cb = counts[a], counts[b]
-        n = ca + cb
-        rows.append({"a": a, "b": b, "count_a": ca, "count_b": cb,
-                     "percent": 100.0 * ca / n if n else float("nan"),
-                     "ci": clopper_pearson(ca, n), "p": binom_test(ca, n)})
-    for row, adjusted in zip(rows, holm([r["p"] for r in rows])):
-        row["p_holm"] = adjusted
-    return rows
+    """`models.pairwise_preferences` in the paper's pair order: one row per pair with a, b, count_a,
+    count_b, percent, ci, p (raw), p_holm."""
+    return models.pairwise_preferences(counts, pairs)
 
 
-def _mean(xs: list[float]) -> float:
-    return sum(xs) / len(xs) if xs else float("nan")
+def _cell(xs: list[float]) -> str:
+    """M (SD) of a score's values; SD '-' for one value, '-' for none."""
+    if not xs:
+        return "-"
+    return f"{statistics.mean(xs):.2f} ({statistics.stdev(xs):.2f})" if len(xs) > 1 else f"{xs[0]:.2f} (-)"
 
 
-def _sd(xs: list[float]) -> float:
-    if len(xs) < 2:
-        return float("nan")
-    m = _mean(xs)
-    return math.sqrt(sum((x - m) ** 2 for x in xs) / (len(xs) - 1))
+def _lmm_lines(observations: dict[str, list[tuple[str, str, float]]]) -> list[str]:
+    """The mixed models of workload and composite (`models.condition_lmm`) as a table."""
+    lines = ["| score | condition | estimate (SE) | 95% CI |", "|---|---|---|---|"]
+    diffs = ["| score | A - B | difference [95% CI] | p (Holm) | p (raw) |", "|---|---|---|---|---|"]
+    notes = []
+    for score in ("workload", "composite"):
+        fit = models.condition_lmm(observations[score], score, CONDITIONS, LMM_PAIRS)
+        if fit is None:
+            notes.append(f"{score}: no model (too few participants, conditions or answers)")
+            continue
+        for condition, (mean, se, (low, high)) in fit.means.items():
+            lines.append(f"| {score} | {condition.upper()} | {mean:.2f} ({se:.2f}) | "
+                         f"[{low:.2f}, {high:.2f}] |")
+        for (a, b), (diff, (low, high), p, q) in fit.differences.items():
+            diffs.append(f"| {score} | {a.upper()} - {b.upper()} | {diff:.2f} [{low:.2f}, {high:.2f}] | "
+                         f"{q:.3f} | {p:.3f} |")
+        notes += [f"{score}: {note}" for note in fit.notes]
+    if len(lines) == 2:
+        return ["Mixed models: none fitted.", *(f"- {n}" for n in notes), ""]
+    return ["Linear mixed models, score ~ condition + (1 | participant) (statsmodels MixedLM, REML; Wald "
+            "intervals, p Holm-adjusted over the pairs):", "", *lines, "", *diffs, "",
+            *(f"- {n}" for n in notes), *([""] if notes else [])]
 
 
 def survey_report(answers: Answers | Iterable[Answers]) -> str:
-    """Markdown: per-condition workload / composite / understanding, then the preference tests."""
+    """Markdown: per-condition workload / composite / understanding (plain M (SD), then the mixed
+    models), then the preference tests."""
     answer_sets = [answers] if isinstance(answers, Answers) else list(answers)
+    observations = score_observations(answer_sets)
     scores = per_condition_scores(answer_sets)
     lines = [f"Survey: {len(answer_sets)} participant(s).", "",
              "| condition | n | workload M (SD) | composite M (SD) | understanding M (SD) |",
              "|---|---|---|---|---|"]
     for condition in CONDITIONS:
         s = scores[condition]
-
-        def cell(xs):
-            return f"{_mean(xs):.2f} ({_sd(xs):.2f})" if xs else "-"
-
-        lines.append(f"| {condition.upper()} | {len(s['workload'])} | {cell(s['workload'])} | "
-                     f"{cell(s['composite'])} | {cell(s['understanding'])} |")
+        lines.append(f"| {condition.upper()} | {len(s['workload'])} | {_cell(s['workload'])} | "
+                     f"{_cell(s['composite'])} | {_cell(s['understanding'])} |")
     lines += ["", "Workload: mean of TLX Q1-Q6 (1-7), Q4 reversed as 8 - value. Composite: mean of "
-              "Q7, Q8, Q10; understanding: Q9.", "",
-              "| question | A | B | C_A | C_B | C_A/(C_A+C_B) % | CI | p (Holm) | p (raw) |",
+              "Q7, Q8, Q10; understanding: Q9.", "", *_lmm_lines(observations),
+              "Preferences: an exact multinomial test of even preferences per question (every outcome "
+              "enumerated, scipy), then pairwise exact binomial tests, Holm-adjusted over the question's "
+              "three pairs, with Clopper-Pearson 95% intervals.", "",
+              "| question | n | p (even preferences) |", "|---|---|---|"]
+    counts = {code: preference_counts(answer_sets, code) for code in PREFERENCE_CODES}
+    for code, c in counts.items():
+        p, method = models.multinomial_test([c[k] for k in CONDITIONS])
+        lines.append(f"| {code} | {sum(c.values())} | {p:.3f}{'' if method == 'exact' else f' ({method})'} |")
+    lines += ["", "| question | A | B | C_A | C_B | C_A/(C_A+C_B) % | CI | p (Holm) | p (raw) |",
               "|---|---|---|---|---|---|---|---|---|"]
-    for code in PREFERENCE_CODES:
-        for row in pairwise_preferences(preference_counts(answer_sets, code)):
+    for code, c in counts.items():
+        for row in pairwise_preferences(c):
             low, high = row["ci"]
+            percent = "-" if math.isnan(row["percent"]) else f"{row['percent']:.0f}"
             lines.append(f"| {code} | {row['a'].upper()} | {row['b'].upper()} | {row['count_a']} | "
-                         f"{row['count_b']} | {row['percent']:.0f} | ({100 * low:.0f}, {100 * high:.0f}) | "
+                         f"{row['count_b']} | {percent} | ({100 * low:.0f}, {100 * high:.0f}) | "
                          f"{row['p_holm']:.3f} | {row['p']:.3f} |")
     return "\n".join(lines) + "\n"
