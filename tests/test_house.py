@@ -139,7 +139,8 @@ def test_the_algorithms_import_without_drake():
 
     modules = ["teleop_drake.messages", "teleop_drake.assist.grasp", "teleop_drake.assist.place",
                "teleop_drake.assist.implicit", "teleop_drake.assist.collision.warp_filter",
-               "teleop_drake.assist.collision.reference", "teleop_drake.robot.model"]
+               "teleop_drake.assist.collision.reference", "teleop_drake.robot.model",
+               "teleop_drake.operators.person"]
     code = "import sys; sys.modules['pydrake'] = None\n" + "".join(f"import {m}\n" for m in modules)
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert result.returncode == 0, result.stderr[-2000:]

@@ -1,7 +1,9 @@
-"""The synthetic operator: its geometry helpers, its state copies, and short trials in the real
-simulation through the same ports a person uses."""
+"""The synthetic operator: the person model (skill, the one decision rule), its state copies, its
+phases with the scene inputs fixed, and short trials in the real simulation through the same ports
+a person uses."""
 
 import copy
+import dataclasses
 from types import SimpleNamespace
 
 import numpy as np
@@ -10,18 +12,24 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
+import teleop_drake.operators.synthetic as synthetic
 from teleop_drake.messages import NO_SUGGESTION, NUM_BUTTONS, Button, Suggestion
 from teleop_drake.operators.base import OperatorSource, scene_inputs
-from teleop_drake.operators.synthetic import (
+from teleop_drake.operators.person import (
     GRASP_DEPTH,
-    HOVER,
     SKILLS,
-    Mind,
-    SyntheticOperator,
+    Decision,
+    Skill,
+    Slips,
     block_yaw,
+    decide,
+    grasp_error,
     isolation,
     nearest_yaw,
+    parse_skill,
+    place_error,
 )
+from teleop_drake.operators.synthetic import HOVER, Mind, SyntheticOperator, make_synthetic_factory
 from teleop_drake.study.runtime.events import TaskSpec
 
 
@@ -52,25 +60,85 @@ def test_a_copied_mind_leaves_the_original_as_it_was():
     new.todo.pop()
     new.stacked["blue"].append(1)
     new.attempts[1] = 1
-    new.aim[0] = 1.0
+    new.bias[0] = 1.0
     assert mind.todo == [("blue", 1), ("blue", 2)] and mind.stacked == {"blue": []}
-    assert mind.attempts == {} and mind.aim[0] == 0.0
+    assert mind.attempts == {} and mind.bias[0] == 0.0
     assert new.step == 1 and new.rng is not None
-    # The same (seed, step) draws the same numbers: runs are reproducible.
     assert copy.deepcopy(mind).next().rng.normal() == mind.next().rng.normal()
 
 
+# The person model ---------------------------------------------------------------------------------
 def test_skills_are_ordered_from_novice_to_expert():
     novice, expert = SKILLS["novice"], SKILLS["expert"]
     assert novice.delay > expert.delay and novice.velocity_noise > expert.velocity_noise
-    assert novice.pointing_noise > expert.pointing_noise and novice.speed < expert.speed
+    assert novice.perception_noise > expert.perception_noise and novice.speed < expert.speed
+    assert all(getattr(novice, e) >= getattr(expert, e) for e in Skill.ERRORS)
+
+
+def test_the_noise_free_skill_has_no_errors_at_all():
+    assert all(getattr(SKILLS["noise_free"], e) == 0.0 for e in Skill.ERRORS)
+
+
+def test_a_skill_spec_names_a_skill_and_overrides_its_fields():
+    skill = parse_skill("expert, patience=1.5,perception_noise=0.004")
+    assert skill.patience == 1.5 and skill.perception_noise == 0.004
+    assert skill.delay == SKILLS["expert"].delay
+    for bad, words in (("wizard", "unknown synthetic skill"), ("expert,speeed=1", "FIELD=VALUE"),
+                       ("expert,speed=fast", "not a number"), ("expert,delay=-1", ">= 0"),
+                       ("expert,delay=nan", ">= 0")):
+        with pytest.raises(ValueError, match=words):
+            parse_skill(bad)
+
+
+def test_practice_shrinks_every_error_and_nothing_else():
+    skill = SKILLS["novice"]
+    later = skill.practised(2)
+    factor = (1 - skill.learning) ** 2
+    for f in dataclasses.fields(Skill):
+        expected = getattr(skill, f.name) * (factor if f.name in Skill.ERRORS else 1.0)
+        assert getattr(later, f.name) == pytest.approx(expected), f.name
+    assert skill.practised(0) == skill
+
+
+def test_a_grasp_error_is_zero_at_the_aimed_grasp_from_any_side():
+    extent = np.array([0.032, 0.032, 0.064])  # a 1x1x2 block, grasped along its long axis
+    on_axis = np.array([0.0, 0.0, extent[2] / 2 - GRASP_DEPTH])  # its near face GRASP_DEPTH behind G
+    np.testing.assert_allclose(grasp_error(on_axis, extent), 0.0, atol=1e-12)
+    np.testing.assert_allclose(grasp_error(on_axis + [0.003, -0.002, 0.0], extent), [0.003, -0.002, 0])
+    assert grasp_error(on_axis + [0, 0, 0.01], extent)[2] == pytest.approx(-0.01)  # too shallow
+    assert grasp_error(on_axis - [0, 0, 0.01], extent)[2] == 0.0  # deeper, still on the block
+    assert grasp_error(on_axis - [0, 0, 0.05], extent)[2] > 0  # past its far face
+
+
+def test_a_place_error_is_zero_from_touching_up_to_the_clearance():
+    support = np.array([0.4, 0.1, 0.064])
+    for gap in (0.0, 0.003, 0.005):
+        np.testing.assert_allclose(place_error(support + [0, 0, 0.016 + gap], support[2] + gap, support,
+                                               0.005), 0.0, atol=1e-12)
+    assert place_error(support + [0.01, 0, 0.03], support[2] + 0.014, support, 0.005)[0] == \
+        pytest.approx(0.01)
+    assert place_error(support, support[2] + 0.014, support, 0.005)[2] == pytest.approx(0.009)
+
+
+@pytest.mark.parametrize(("error", "still", "waited", "slips", "expected"), [
+    ([0.002, 0.0, 0.0], 0.5, 0.0, Slips(), Decision.ACT),  # aligned and settled
+    ([0.002, 0.0, 0.0], 0.1, 0.0, Slips(), Decision.WAIT),  # aligned, still moving
+    ([0.002, 0.0, 0.0], 0.0, 0.0, Slips(early_close=True), Decision.ACT),  # a hasty person
+    ([0.010, 0.0, 0.0], 0.0, 0.0, Slips(early_close=True), Decision.ACT),  # ... takes 2 tolerances
+    ([0.010, 0.0, 0.0], 0.5, 0.0, Slips(), Decision.ADJUST),  # still but off: corrects
+    ([0.010, 0.0, 0.0], 0.1, 3.0, Slips(), Decision.ACT),  # out of patience, nearly there
+    ([0.050, 0.0, 0.0], 0.1, 3.0, Slips(), Decision.GIVE_UP),  # out of patience, far off
+    ([0.0, 0.0, -0.03], 0.1, 3.0, Slips(), Decision.GIVE_UP),  # ... or the fingers above the block
+])
+def test_the_decision_rule(error, still, waited, slips, expected):
+    skill = Skill(grasp_tolerance=0.006, settle=0.3, patience=3.0)
+    assert decide(np.array(error), still, waited, skill, slips) == expected
 
 
 def _trial(scenario, blocks, condition, time_limit, tmp_path, seed=1):
-    from teleop_drake.operators.synthetic import make_synthetic_factory
     from teleop_drake.study.runtime.trial import TrialSpec, run_trial
 
-    scenario = scenario.with_assist(device="cpu")
+    scenario = scenario.with_assist(device="cpu", condition=condition)
     spec = TrialSpec(condition, "1", trial="synthetic", task=TaskSpec(("blue", "pink"), 3),
                      time_limit=time_limit)
     return run_trial(scenario, spec, make_synthetic_factory(blocks, condition, "intermediate", seed),
@@ -79,8 +147,7 @@ def _trial(scenario, blocks, condition, time_limit, tmp_path, seed=1):
 
 @pytest.mark.slow
 @pytest.mark.integration
-def test_in_exp_it_points_takes_the_ghost_and_stacks_a_block(scenario, settled_blocks_config1,
-                                                             tmp_path):
+def test_in_exp_it_takes_the_ghost_and_stacks_a_block(scenario, settled_blocks_config1, tmp_path):
     result = _trial(scenario, settled_blocks_config1, "exp", 25.0, tmp_path)
     codes = [e["code"] for e in result.events]
     assert "assist_on" in codes and "pickt" in codes, codes
@@ -107,13 +174,14 @@ P_WB = [np.array([0.3, 0.3, 0.025]), np.array([0.5, -0.1, 0.025]), np.array([0.5
 R_DOWN = RotationMatrix(np.diag([1.0, -1.0, -1.0]))
 X_FAR = RigidTransform(R_DOWN, [0.4, 0.0, 0.4])
 X_ABOVE_1 = RigidTransform(R_DOWN, P_WB[1] + [0, 0, SIZE[2] / 2 + HOVER])  # where it lines up
-GHOST_ON_1 = Suggestion(kind="grasp", R_WG=R_DOWN.matrix(), p_WG=P_WB[1] + [0, 0, 0.01])
+X_GRASP_1 = RigidTransform(R_DOWN, P_WB[1] + [0, 0, SIZE[2] / 2 - GRASP_DEPTH])  # the aimed grasp
+GHOST_ON_1 = Suggestion(kind="grasp", R_WG=R_DOWN.matrix(), p_WG=X_GRASP_1.translation())
 
 
-def operator_alone(condition="exp"):
+def operator_alone(condition="exp", skill=SKILLS["noise_free"]):
     builder = DiagramBuilder()
-    operator = builder.AddSystem(SyntheticOperator(BLOCKS, condition, SKILLS["intermediate"],
-                                                   RotationMatrix(), seed=3, period=0.01))
+    operator = builder.AddSystem(SyntheticOperator(BLOCKS, skill, RotationMatrix(),
+                                                   expects_offers=condition != "con", seed=3))
     for name, port in scene_inputs(operator).items():
         builder.ExportInput(port, name)
     return builder.Build(), operator
@@ -162,28 +230,29 @@ class Run:
         return self.root.get_time()
 
 
-def test_in_exp_it_lines_up_points_takes_the_ghost_closes_and_lifts():
+def test_in_exp_it_lines_up_takes_the_ghost_lets_go_of_assist_closes_and_lifts():
     run = Run("exp")
     assert run.phase() == "choose"
     run.until("to_block", 0.05)
     run.simulator.AdvanceTo(0.1)
     assert np.linalg.norm(run.output("twist")) > 0 and not np.any(run.output("buttons"))
     run.fix(X_WG=X_ABOVE_1)  # lined up above block 1, no ghost yet
-    run.until("point_grasp", 0.05)
+    run.until("hover", 0.05)
     run.simulator.AdvanceTo(1.0)
-    assert run.phase() == "point_grasp"  # it waits (its patience is 3 s)
+    assert run.phase() == "hover"  # it waits for a ghost (its patience is 3 s)
     run.fix(X_WG=X_ABOVE_1, suggestion=GHOST_ON_1)
-    t = run.until("assist_grasp", 0.05)  # it has pointed for longer than its delay
+    t = run.until("assist_grasp", 0.1)  # once it has seen the ghost for its reaction delay
     run.simulator.AdvanceTo(t + 0.02)  # it holds assist from the next update on
     assert run.output("buttons")[Button.ASSIST] == 1.0 and not np.any(run.output("twist"))
-    X_at_ghost = RigidTransform(R_DOWN, GHOST_ON_1.p_WG)
-    run.fix(X_WG=X_at_ghost, suggestion=GHOST_ON_1)  # assist took it there
-    t_close = run.until("closing", 2.0)
-    assert t_close - t > 1.5  # it holds assist until the arm has surely stopped
+    run.fix(X_WG=X_GRASP_1, suggestion=GHOST_ON_1)  # assist took it there, and it stays
+    t_grasp = run.until("grasp", 2.0)  # the arm has stopped: it lets go of assist ...
+    assert t_grasp - t > 0.5
+    t_close = run.until("closing", 1.0)  # ... and closes, by its own judgement of the alignment
+    assert t_close - t_grasp >= SKILLS["noise_free"].settle - 0.011
     buttons = run.output("buttons")
     assert buttons[Button.ASSIST] == 0.0 and buttons[Button.GRIPPER] == 1.0
-    in_hand = [RigidTransform(P_WB[0]), RigidTransform(GHOST_ON_1.p_WG), RigidTransform(P_WB[2])]
-    run.fix(X_WG=X_at_ghost, poses=in_hand, closed=True)
+    in_hand = [RigidTransform(P_WB[0]), RigidTransform(X_GRASP_1.translation()), RigidTransform(P_WB[2])]
+    run.fix(X_WG=X_GRASP_1, poses=in_hand, closed=True)
     run.until("lift", 1.1)
     assert run.output("twist")[5] > 0 and run.output("buttons")[Button.GRIPPER] == 0.0  # up: +z
     run.until("to_tower", 1.6)  # the block came up with the gripper
@@ -193,22 +262,68 @@ def test_in_exp_it_lines_up_points_takes_the_ghost_closes_and_lifts():
 def test_in_con_a_lift_without_the_block_opens_and_counts_a_failure():
     run = Run("con")
     run.fix(X_WG=X_ABOVE_1)
-    run.until("descend", 0.1)  # nobody offers anything in con: it goes down by itself
-    # At the grasp: the gripper centre GRASP_DEPTH below the block's top.
-    X_grasp = RigidTransform(R_DOWN, P_WB[1] + [0, 0, SIZE[2] / 2 - GRASP_DEPTH])
-    run.fix(X_WG=X_grasp)
-    run.until("closing", 8.1)  # arrived, or out of time on its pointing error: it closes anyway
+    run.until("grasp", 0.1)  # nobody offers anything in con: it goes down by itself
+    run.fix(X_WG=X_GRASP_1)
+    run.until("closing", 1.0)  # aligned and settled: it closes
     assert run.output("buttons")[Button.GRIPPER] == 1.0
     run.until("lift", 1.1)
-    run.fix(X_WG=RigidTransform(R_DOWN, X_grasp.translation() + [0, 0, HOVER]), closed=True)
+    run.fix(X_WG=RigidTransform(R_DOWN, X_GRASP_1.translation() + [0, 0, HOVER]), closed=True)
     run.until("nudge_above", 1.6)  # lifted, but the block stayed: the first failure nudges it
     assert run.output("buttons")[Button.GRIPPER] == 1.0  # opening again, in the same press
+
+
+def test_it_corrects_a_misaligned_grasp_by_itself_before_closing():
+    run = Run("con")
+    run.fix(X_WG=X_ABOVE_1)
+    run.until("grasp", 0.1)
+    off = RigidTransform(R_DOWN, X_GRASP_1.translation() + [0.012, 0.0, 0.0])
+    run.fix(X_WG=off)
+    run.simulator.AdvanceTo(run.root.get_time() + 0.5)  # settled 12 mm off: it corrects
+    assert run.phase() == "grasp"
+    np.testing.assert_allclose(run.operator.GetMyContextFromRoot(run.root).get_abstract_state(0)
+                               .get_value().goal.translation(), X_GRASP_1.translation(), atol=1e-9)
+    assert not run.output("buttons")[Button.GRIPPER]
+
+
+def test_the_same_closing_rule_runs_in_every_condition(monkeypatch):
+    """Given the same perceived alignment, con, imp and exp decide alike: one function decides,
+    and nothing in the operator asks which condition it is in."""
+    calls = {}
+
+    def spy(condition):
+        def recorded(error, still_for, waited, skill, slips):
+            decision = decide(error, still_for, waited, skill, slips)
+            calls[condition].append((tuple(np.round(error, 9)), round(still_for, 6),
+                                     round(waited, 6), decision))
+            return decision
+        return recorded
+
+    for condition in ("con", "imp", "exp"):
+        calls[condition] = []
+        monkeypatch.setattr(synthetic, "decide", spy(condition))
+        run = Run(condition)
+        run.fix(X_WG=X_ABOVE_1)
+        run.until("grasp", 3.5)  # imp and exp wait out their patience for a ghost first
+        run.fix(X_WG=RigidTransform(R_DOWN, X_GRASP_1.translation() + [0.004, 0.0, -0.003]))
+        run.until("closing", 2.0)
+    assert calls["con"] and calls["con"][-1][-1] == Decision.ACT
+    assert calls["con"] == calls["imp"] == calls["exp"]
+
+
+def test_the_operator_reads_the_condition_only_to_know_whether_anything_is_offered():
+    import ast
+    import inspect
+
+    tree = ast.parse(inspect.getsource(synthetic))
+    names = [node for node in ast.walk(tree) if isinstance(node, ast.Constant)
+             and node.value in ("con", "imp", "exp")]
+    assert [n.value for n in names] == ["con"]  # make_synthetic_factory's expects_offers
 
 
 def test_the_operator_state_lives_in_the_context():
     from context_checks import assert_state_lives_in_the_context
 
-    diagram, operator = operator_alone("exp")
+    diagram, operator = operator_alone("exp", SKILLS["novice"])
 
     def prepare(diagram, root):
         fix(diagram, root, X_WG=X_ABOVE_1, suggestion=GHOST_ON_1)
@@ -219,5 +334,5 @@ def test_the_operator_state_lives_in_the_context():
                 operator.GetOutputPort("buttons").Eval(context)]
 
     runs = assert_state_lives_in_the_context(diagram, probe, np.arange(0.05, 1.0, 0.05), prepare)
-    assert [r[0] for r in runs][-1] == "assist_grasp"
+    assert "assist_grasp" in [r[0] for r in runs]
     assert NUM_BUTTONS == len(runs[0][2])

@@ -39,11 +39,13 @@ def choose_input(spec: str, headless: bool) -> InputChoice:
     if spec.startswith("replay:"):
         return InputChoice("replay", replay_path=spec.split(":", 1)[1])
     if spec == "synthetic" or spec.startswith("synthetic:"):
-        from teleop_drake.operators.synthetic import SKILLS
+        from teleop_drake.operators.person import parse_skill
 
         skill = spec.split(":", 1)[1] if ":" in spec else "intermediate"
-        if skill not in SKILLS:
-            raise UsageError(f"unknown synthetic skill '{skill}'; use one of {', '.join(SKILLS)}.")
+        try:
+            parse_skill(skill)
+        except ValueError as e:
+            raise UsageError(f"{e}.") from None
         return InputChoice("synthetic", skill=skill)
     if spec in ("scripted", "scripted:stack", "keyboard", "gamepad"):
         if spec in ("keyboard", "gamepad") and headless:
@@ -67,15 +69,15 @@ def choose_input(spec: str, headless: bool) -> InputChoice:
             return InputChoice(fallback)
     raise UsageError(
         f"unknown --input '{spec}'; use auto, spacemouse, keyboard, gamepad, scripted, scripted:stack, "
-        "synthetic[:novice|intermediate|expert] or replay:FILE."
+        "synthetic[:SKILL[,FIELD=VALUE...]] or replay:FILE."
     )
 
 
-def make_source_factory(choice: InputChoice, blocks=None, seed: int = 0):
+def make_source_factory(choice: InputChoice, blocks=None, seed: int = 0, practice: int = 0):
     """The SourceFactory (scenario, meshcat) -> operator source for `choice`. `scripted:stack` and
     `synthetic` work from `blocks` (the settled clutter) and the scenario's condition; `seed` is
-    the synthetic operator's. A replay file is read now, so a bad one fails before anything is
-    built (UsageError)."""
+    the synthetic operator's, `practice` the number of trials it has done before in its session.
+    A replay file is read now, so a bad one fails before anything is built (UsageError)."""
     from teleop_drake.operators.browser_input import BrowserInput
     from teleop_drake.operators.gamepad import DEAD_BAND, GamepadSource
     from teleop_drake.operators.keyboard import KeyboardSource
@@ -97,8 +99,8 @@ def make_source_factory(choice: InputChoice, blocks=None, seed: int = 0):
         if choice.kind == "synthetic":
             from teleop_drake.operators.synthetic import make_synthetic_factory
 
-            return make_synthetic_factory(blocks, scenario.assist.condition, choice.skill, seed)(
-                scenario, meshcat)
+            return make_synthetic_factory(blocks, scenario.assist.condition, choice.skill, seed,
+                                          practice)(scenario, meshcat)
         if choice.kind == "scripted:stack":
             from teleop_drake.operators.scripted_stack import stack_script
 

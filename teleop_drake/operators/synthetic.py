@@ -3,26 +3,27 @@
 It sees what a person sees: the blocks' poses, the gripper and the ghost on offer (its pose, kind,
 and for placements the ghost block), never the planner's internals. It drives like a person with
 a device: a servo on a pose it has in mind, with reaction delay (it acts on what it saw `delay`
-seconds ago, so a high gain overshoots), velocity noise (a slowly varying multiplicative error per
-axis), pointing noise (each attempt aims at a slightly wrong spot and yaw) and limited patience.
+seconds ago, so a high gain overshoots) and velocity noise, and it misjudges where things are
+(`operators/person.py` holds its skill, perception and decisions).
 
-Per condition it uses what the condition offers:
-- con: it aligns over the block, goes down, closes, lifts; carries the block over the tower, goes
-  down until the block is just above it, opens. Its failures come from its noise and the clutter.
-- exp: it hovers above the block pointing at it, waits for a ghost on that block, holds assist
-  until the gripper has arrived, closes, lifts; placing likewise, pointing at the tower's top, and
-  letting go when the block is down on its ghost.
-- imp: it heads toward the block; once the ghost sits on that block it holds assist; if it is
-  nearly there without one, it finishes by itself as in con.
+One operator in every condition. The only thing it knows of the condition is whether anything is
+ever offered (`expects_offers`: false in con), so that it does not wait for ghosts in con. In every
+condition it lines up above its target; when a ghost is on the target (or, a slip, on another
+block) it holds assist, and lets go once the arm has stopped (or, a slip, early); where nothing is
+offered within its patience it does the job by hand. Whether to close the gripper, or to open it
+over the tower, is decided by `person.decide` on its own noisy estimate of the alignment, never by
+"the ghost has been reached": assist only moves the arm.
 
 The plan: for each tower colour, the most isolated block of that colour is the base, the others
 are brought to it one by one, most isolated first. A failed pick is retried, a block that fell is
-picked again from where it lies, and a block is given up after three failed attempts.
+picked again from where it lies, a block is nudged out of its neighbours' way after every second
+failure, and given up (for this round) after `MAX_ATTEMPTS`.
 """
 
 from __future__ import annotations
 
 import copy
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -31,38 +32,40 @@ from pydrake.math import RigidTransform, RotationMatrix
 
 from teleop_drake.messages import NO_SUGGESTION, NUM_BUTTONS, Button
 from teleop_drake.operators.base import OperatorSource
+from teleop_drake.operators.person import (
+    GRASP_DEPTH,
+    STILL_SPEED,
+    Decision,
+    Skill,
+    Slips,
+    away_from_neighbour,
+    block_top,
+    block_yaw,
+    decide,
+    grasp_error,
+    isolation,
+    nearest_yaw,
+    parse_skill,
+    place_error,
+)
 from teleop_drake.se3 import rotation_log, workspace_device_rotation
 
 R_DOWN = np.diag([1.0, -1.0, -1.0])  # gripper approach axis pointing down, fingers along y
-
-
-@dataclass(frozen=True)
-class Skill:
-    speed: float  # fraction of full deflection it uses
-    gain: float  # deflection per metre of error (and per radian)
-    delay: float  # s between seeing and acting
-    velocity_noise: float  # relative, per axis, slowly varying
-    pointing_noise: float  # m, per attempt, horizontal
-    yaw_noise: float  # rad, per attempt
-    patience: float  # s it waits for a ghost on its target before going on alone
-    place_clearance: float  # m above the tower it opens the gripper at (con)
-
-
-SKILLS = {
-    "novice": Skill(0.6, 10.0, 0.35, 0.35, 0.006, np.deg2rad(8), 4.0, 0.008),
-    "intermediate": Skill(0.75, 8.0, 0.25, 0.2, 0.0035, np.deg2rad(5), 3.0, 0.005),
-    "expert": Skill(0.9, 7.0, 0.18, 0.1, 0.002, np.deg2rad(3), 2.5, 0.003),
-}
 HOVER = 0.15  # m above the target's top while lining up
-GRASP_DEPTH = 0.015  # m the gripper centre goes below a block's top
-ARRIVED = 0.006  # m: close enough to a pose the operator had in mind
-ARRIVED_ANGLE = np.deg2rad(4)
-ON_GHOST = 0.01  # m between a held block and its ghost when the operator lets go of it
-HOVER_ANGLE = np.deg2rad(15)  # lining up above a target: the yaw is fixed on the way down
+LINED_UP = 0.02  # m (and HOVER_ANGLE): close enough to the hover pose to look for a ghost
+HOVER_ANGLE = np.deg2rad(15)
+GHOST_ON_BLOCK = 0.025  # m, horizontally: a grasp ghost this near a block is on it
+GHOST_ON_TOWER = 0.015  # m, horizontally: a placement ghost this near the tower's top is on it
+TOUCHING = 0.002  # m: a held block this near its support is seen touching it (let go, no settling)
+LOST_TARGET = 0.03  # m: a correction larger than this goes back up and lines up again
+IN_HAND = 0.04  # m between the gripper centre and a held block's centre
+IDLE_PRESS = 0.5  # s an idle assist press lasts
 MAX_ATTEMPTS = 4  # failed attempts on a block before it is given up (for this round)
 ROUNDS = 2  # rounds over the given-up blocks (the clutter changes as others are taken)
 OPEN_FINGER = 0.04  # m from the gripper centre to an open finger, along y_G
 PUSH = 0.04  # m a nudge pushes a block
+TRAVEL = 3.0  # s a move down to a grasp or a placement may take before its patience runs
+PHASE_LIMIT = 12.0  # s in any one phase before it gives that attempt up
 
 
 @dataclass
@@ -92,11 +95,18 @@ class Mind:
     phase_since: float = 0.0
     block: int = -1
     colour: str = ""
-    aim: np.ndarray = field(default_factory=lambda: np.zeros(3))  # pointing error (x, y, yaw)
+    bias: np.ndarray = field(default_factory=lambda: np.zeros(4))  # misjudged (x, y, z, yaw)
+    slips: Slips = field(default_factory=Slips)
+    release_at: float = 0.0  # m from the ghost where an early releaser lets go of assist
     goal: RigidTransform | None = None
     assist: bool = False
     closed: bool = False  # what it has commanded
     press_until: float = -1.0
+    assist_until: float = -1.0  # an idle press of assist
+    idle_pressed: bool = False
+    ghost_since: float | None = None  # since when a ghost it would take has been on offer
+    still_since: float = 0.0  # since when the gripper has seemed still
+    settled_at: float | None = None  # when the gripper first settled in this phase
     history: list = field(default_factory=list)  # (t, X_WG) seen, for the reaction delay
     noise: np.ndarray = field(default_factory=lambda: np.zeros(6))
     rounds: int = 1
@@ -111,7 +121,7 @@ class Mind:
         new.todo, new.history = list(self.todo), list(self.history)
         new.attempts = dict(self.attempts)
         new.stacked = {c: list(v) for c, v in self.stacked.items()}
-        new.aim, new.noise = self.aim.copy(), self.noise.copy()
+        new.bias, new.noise = self.bias.copy(), self.noise.copy()
         new.rng = None
         return new
 
@@ -122,39 +132,6 @@ class Mind:
         new.step = self.step + 1
         new.rng = np.random.default_rng((self.seed, new.step))
         return new
-
-
-def block_top(p_WB, R_WB, size) -> np.ndarray:
-    """The centre of a block's top face (world z up)."""
-    return p_WB + [0.0, 0.0, (np.abs(R_WB) @ size)[2] / 2]
-
-
-def block_yaw(R_WB: np.ndarray) -> float:
-    """The yaw of a block's horizontal face axes (mod 90 degrees)."""
-    up = int(np.argmax(np.abs(R_WB[2, :])))
-    side = R_WB[:, (up + 1) % 3]
-    return float(np.arctan2(side[1], side[0]))
-
-
-def nearest_yaw(target: float, current: float, period: float = np.pi / 2) -> float:
-    return current + (target - current + period / 2) % period - period / 2
-
-
-def nearest_neighbour_offset(p_WB: np.ndarray, k: int) -> np.ndarray:
-    """Block k's horizontal offset (x, y) from the nearest other block."""
-    d = p_WB[k, :2] - np.delete(p_WB[:, :2], k, axis=0)
-    return d[np.argmin(np.linalg.norm(d, axis=1))]
-
-
-def isolation(p_WB: np.ndarray, k: int) -> float:
-    """How far block k is from its nearest neighbour, horizontally."""
-    return float(np.linalg.norm(nearest_neighbour_offset(p_WB, k)))
-
-
-def away_from_neighbour(p_WB: np.ndarray, k: int) -> np.ndarray:
-    """The horizontal unit vector (3,) from block k's nearest neighbour toward block k."""
-    away = nearest_neighbour_offset(p_WB, k)
-    return np.r_[away / max(np.linalg.norm(away), 1e-9), 0.0]
 
 
 class SyntheticOperator(OperatorSource):
@@ -168,13 +145,13 @@ class SyntheticOperator(OperatorSource):
         sample by the base's periodic unrestricted update.
     """
 
-    def __init__(self, blocks, condition: str, skill: Skill, R_WD, seed: int = 0,
+    def __init__(self, blocks, skill: Skill, R_WD, expects_offers: bool, seed: int = 0,
                  period: float = 0.01, colours=("blue", "pink")):
         super().__init__(period, dead_band=0.0)  # its twist is already a clean deflection
         self._blocks = blocks
         self._sizes = np.array([b.size for b in blocks], dtype=float)
-        self._condition = condition
         self._skill = skill
+        self._expects_offers = bool(expects_offers)
         self._R_DW = np.asarray(R_WD.inverse().matrix() if hasattr(R_WD, "inverse") else R_WD.T)
         self._period = period
         self._colours = colours
@@ -189,7 +166,7 @@ class SyntheticOperator(OperatorSource):
         mind = context.get_abstract_state(self._mind).get_value()
         return "choose" if mind is None else mind.phase
 
-    # Perception and planning --------------------------------------------------------------------
+    # Perception -------------------------------------------------------------------------------
     def _look(self, context) -> Seen:
         poses = self.GetInputPort("block_poses").Eval(context)
         port = self.GetInputPort("suggestion")
@@ -203,6 +180,26 @@ class SyntheticOperator(OperatorSource):
                     None if s.p_WO is None else np.asarray(s.p_WO),
                     self.GetInputPort("gripper_closed").Eval(context)[0] > 0.5)
 
+    def _believed(self, mind: Mind, point: np.ndarray) -> np.ndarray:
+        """Where it believes `point` (on its current target) is: its bias of this attempt plus
+        this look's jitter."""
+        return point + mind.bias[:3] + mind.rng.normal(0.0, self._skill.look_noise, 3)
+
+    def _grasp_error(self, mind: Mind, seen: Seen) -> np.ndarray:
+        """Its estimate of how far the gripper is from grasping its target (`person.grasp_error`)."""
+        k = mind.block
+        R_GW = seen.X_WG.rotation().matrix().T
+        p_GB = R_GW @ (self._believed(mind, seen.p_WB[k]) - seen.X_WG.translation())
+        return grasp_error(p_GB, np.abs(R_GW @ seen.R_WB[k]) @ self._sizes[k])
+
+    def _place_error(self, mind: Mind, seen: Seen) -> tuple[np.ndarray, float]:
+        """Its estimate of how far the held block is from where it lets go of it over the tower,
+        and of the gap between the block's bottom and the tower's top."""
+        k = mind.block
+        bottom = seen.p_WB[k][2] - (np.abs(seen.R_WB[k]) @ self._sizes[k])[2] / 2
+        top = self._believed(mind, self._tower_top(mind, seen))
+        return place_error(seen.p_WB[k], bottom, top, self._skill.place_clearance), bottom - top[2]
+
     def _first_mind(self, seen: Seen) -> Mind:
         bases, todo = {}, []
         for colour in self._colours:
@@ -213,21 +210,28 @@ class SyntheticOperator(OperatorSource):
                 todo += [(colour, k) for k in mine[1:]]
         return Mind(self._seed, bases, todo, stacked={c: [] for c in bases})
 
-    def _tower_top(self, mind: Mind, seen: Seen, colour: str) -> np.ndarray:
-        top = [mind.bases[colour], *mind.stacked[colour]][-1]
+    def _tower_top(self, mind: Mind, seen: Seen) -> np.ndarray:
+        top = [mind.bases[mind.colour], *mind.stacked[mind.colour]][-1]
         return block_top(seen.p_WB[top], seen.R_WB[top], self._sizes[top])
 
-    def _new_aim(self, mind: Mind) -> None:
+    def _new_attempt(self, mind: Mind) -> None:
+        """A fresh misjudgement of the target and this attempt's slips."""
         s = self._skill
-        mind.aim = np.r_[mind.rng.normal(0.0, s.pointing_noise, 2), mind.rng.normal(0.0, s.yaw_noise)]
+        mind.bias = np.r_[mind.rng.normal(0.0, s.perception_noise, 2),
+                          mind.rng.normal(0.0, s.perception_noise / 2),
+                          mind.rng.normal(0.0, s.yaw_noise)]
+        mind.slips = Slips.draw(s, mind.rng)
+        mind.release_at = mind.rng.uniform(0.01, 0.04)
+        mind.idle_pressed = False
+        mind.ghost_since = None
 
     def _goal_above(self, mind: Mind, seen: Seen, point: np.ndarray, yaw_of: int, height: float):
-        """A gripper pose pointing down at `point` (+ the aim error), `height` above it, yawed to
-        block `yaw_of`'s faces."""
-        yaw_now = float(np.arctan2(seen.X_WG.rotation().matrix()[1, 0],
-                                   seen.X_WG.rotation().matrix()[0, 0]))
-        yaw = nearest_yaw(block_yaw(seen.R_WB[yaw_of]), yaw_now) + mind.aim[2]
-        p = point + [mind.aim[0], mind.aim[1], height]
+        """A gripper pose pointing down at where it believes `point` is, `height` above it, yawed
+        to block `yaw_of`'s faces (as it judges them)."""
+        R = seen.X_WG.rotation().matrix()
+        yaw_now = float(np.arctan2(R[1, 0], R[0, 0]))
+        yaw = nearest_yaw(block_yaw(seen.R_WB[yaw_of]), yaw_now) + mind.bias[3]
+        p = point + mind.bias[:3] + [0.0, 0.0, height]
         return RigidTransform(RotationMatrix.MakeZRotation(yaw) @ RotationMatrix(R_DOWN), p)
 
     # The update -------------------------------------------------------------------------------
@@ -236,18 +240,26 @@ class SyntheticOperator(OperatorSource):
         seen = self._look(context)
         mind = context.get_abstract_state(self._mind).get_value()
         mind = (self._first_mind(seen) if mind is None else mind).next()
+        # Still: it moved less than STILL_SPEED would over its reaction delay (a jitter in place
+        # counts as still, as it does to a person watching).
+        if mind.history and np.linalg.norm(seen.X_WG.translation() - mind.history[0][1].translation()) \
+                > STILL_SPEED * max(t - mind.history[0][0], self._skill.delay):
+            mind.still_since = t
+        if mind.settled_at is None and self._still_for(mind, t) >= self._skill.settle:
+            mind.settled_at = t
         mind.history.append((t, seen.X_WG))
         while len(mind.history) > 1 and mind.history[1][0] <= t - self._skill.delay:
             mind.history.pop(0)
         self._decide(mind, seen, t)
-        twist = self._servo(mind, seen) if mind.goal is not None and not mind.assist else np.zeros(6)
+        assisted = mind.assist or t < mind.assist_until
+        twist = self._servo(mind) if mind.goal is not None and not assisted else np.zeros(6)
         buttons = np.zeros(NUM_BUTTONS)
-        buttons[Button.ASSIST] = float(mind.assist)
+        buttons[Button.ASSIST] = float(assisted)
         buttons[Button.GRIPPER] = float(t < mind.press_until)
         state.get_mutable_abstract_state(self._mind).set_value(mind)
         return twist, buttons
 
-    def _servo(self, mind: Mind, seen: Seen) -> np.ndarray:
+    def _servo(self, mind: Mind) -> np.ndarray:
         """A proportional move toward the goal from the pose seen `delay` ago, with slowly varying
         multiplicative noise, saturating at the operator's `speed`."""
         s = self._skill
@@ -259,41 +271,59 @@ class SyntheticOperator(OperatorSource):
         twist = np.r_[self._R_DW @ dtheta, self._R_DW @ dp] * s.gain * (1.0 + mind.noise)
         return np.clip(twist, -s.speed, s.speed)
 
-    def _arrived(self, mind: Mind, seen: Seen, tolerance: float = ARRIVED,
-                 angle: float = ARRIVED_ANGLE) -> bool:
+    def _lined_up(self, mind: Mind, seen: Seen) -> bool:
         X = seen.X_WG
-        return (np.linalg.norm(X.translation() - mind.goal.translation()) < tolerance
+        return (np.linalg.norm(X.translation() - mind.goal.translation()) < LINED_UP
                 and np.linalg.norm(rotation_log(mind.goal.rotation() @ X.rotation().inverse()))
-                < angle)
-
-    def _still(self, mind: Mind, seen: Seen) -> bool:
-        """The gripper has (nearly) stopped: under 1 mm of motion over the reaction delay."""
-        return np.linalg.norm(seen.X_WG.translation() - mind.history[0][1].translation()) < 0.001
+                < HOVER_ANGLE)
 
     def _go(self, mind: Mind, phase: str, t: float) -> None:
-        mind.phase, mind.phase_since = phase, t
+        mind.phase, mind.phase_since, mind.settled_at = phase, t, None
 
     def _toggle_gripper(self, mind: Mind, t: float) -> None:
         mind.closed = not mind.closed
         mind.press_until = t + 0.1
 
-    def _ghost_on_block(self, seen: Seen, k: int) -> bool:
+    def _grasp_ghost_block(self, seen: Seen) -> int | None:
+        """The block the grasp ghost on offer is on, if any."""
         if seen.ghost_kind != "grasp" or seen.ghost_p_WG is None:
-            return False
-        d = seen.ghost_p_WG - seen.p_WB[k]
-        return np.linalg.norm(d[:2]) < 0.025 and abs(d[2]) < self._sizes[k].max()
+            return None
+        d = seen.ghost_p_WG - seen.p_WB
+        on = (np.linalg.norm(d[:, :2], axis=1) < GHOST_ON_BLOCK) & (np.abs(d[:, 2]) < self._sizes.max(1))
+        return int(np.argmin(np.linalg.norm(d, axis=1))) if np.any(on) else None
 
     def _ghost_on_tower(self, mind: Mind, seen: Seen) -> bool:
         if seen.ghost_kind != "place" or seen.ghost_p_WO is None:
             return False
-        top = self._tower_top(mind, seen, mind.colour)
-        d = seen.ghost_p_WO - top
-        return np.linalg.norm(d[:2]) < 0.015 and 0.0 < d[2] < self._sizes[mind.block].max()
+        d = seen.ghost_p_WO - self._tower_top(mind, seen)
+        return np.linalg.norm(d[:2]) < GHOST_ON_TOWER and 0.0 < d[2] < self._sizes[mind.block].max()
+
+    def _ghost_taken(self, mind: Mind, offered: bool, t: float) -> bool:
+        """Whether it presses assist now: a ghost it would take has been on offer for longer than
+        its reaction delay."""
+        if not offered:
+            mind.ghost_since = None
+            return False
+        if mind.ghost_since is None:
+            mind.ghost_since = t
+        return t - mind.ghost_since >= self._skill.delay
+
+    def _idle_press(self, mind: Mind, t: float) -> None:
+        """The slip of pressing assist with nothing on offer (once per attempt)."""
+        if mind.slips.idle_assist and not mind.idle_pressed:
+            mind.idle_pressed = True
+            mind.assist_until = t + IDLE_PRESS
+
+    def _still_for(self, mind: Mind, t: float) -> float:
+        return t - max(mind.still_since, mind.phase_since)
 
     def _decide(self, mind: Mind, seen: Seen, t: float) -> None:  # noqa: C901 (a state machine)
-        s = self._skill
-        elapsed = t - mind.phase_since
         k = mind.block
+        elapsed = t - mind.phase_since
+        if mind.phase not in ("choose", "done") and elapsed > PHASE_LIMIT and \
+                not mind.phase.startswith("nudge"):
+            self._fail(mind, t)
+            return
         if mind.phase == "choose":
             mind.assist = False
             todo = [(c, b) for c, b in mind.todo if mind.attempts.get(b, 0) < MAX_ATTEMPTS]
@@ -306,101 +336,93 @@ class SyntheticOperator(OperatorSource):
                 self._go(mind, "done", t)
                 return
             mind.colour, mind.block = todo[0]
-            self._new_aim(mind)
+            self._new_attempt(mind)
             self._go(mind, "to_block", t)
-        elif mind.phase == "to_block":
-            top = block_top(seen.p_WB[k], seen.R_WB[k], self._sizes[k])
-            mind.goal = self._goal_above(mind, seen, top, k, HOVER)
-            if self._condition == "imp" and self._ghost_on_block(seen, k) and elapsed > 0.5:
-                self._go(mind, "assist_grasp", t)
-            elif self._arrived(mind, seen, 0.02, HOVER_ANGLE) or elapsed > 15.0:
-                self._go(mind, "point_grasp" if self._condition == "exp" else "descend", t)
         elif mind.phase.startswith("nudge"):
             self._nudge(mind, seen, t, elapsed)
-        elif mind.phase == "point_grasp":  # exp: pointing at it, waiting for its ghost
-            if self._ghost_on_block(seen, k) and elapsed > s.delay:
+        elif mind.phase in ("to_block", "hover"):  # lining up above it, looking for a ghost
+            top = block_top(seen.p_WB[k], seen.R_WB[k], self._sizes[k])
+            mind.goal = self._goal_above(mind, seen, top, k, HOVER)
+            on = self._grasp_ghost_block(seen)
+            if self._ghost_taken(mind, on == k or (on is not None and mind.slips.wrong_ghost), t):
+                mind.assist = True
                 self._go(mind, "assist_grasp", t)
-            elif elapsed > s.patience and mind.attempts.get(k, 0) % 2 == 0:
-                self._go(mind, "point_side", t)  # nothing from above: try its most open side
-            elif elapsed > s.patience:  # nothing offered there: nudge it, aim again, give up
-                self._fail(mind, t, seen)
-        elif mind.phase == "point_side":
-            mind.goal = self._side_pointing(seen, k)
-            if self._ghost_on_block(seen, k) and elapsed > 1.0:
-                self._go(mind, "assist_grasp", t)
-            elif elapsed > s.patience + 4.0:  # the way there, then waiting
-                self._fail(mind, t, seen)
-        elif mind.phase == "assist_grasp":  # until the robot has stopped at the block
-            mind.assist = True
+            elif mind.phase == "to_block" and self._lined_up(mind, seen):
+                self._go(mind, "hover" if self._expects_offers else "grasp", t)
+            elif mind.phase == "hover":
+                if on is None:
+                    self._idle_press(mind, t)
+                if elapsed > self._skill.patience:  # nothing for it: by hand
+                    self._go(mind, "grasp", t)
+            if mind.phase == "grasp":
+                mind.goal = self._goal_above(mind, seen, top, k, -GRASP_DEPTH)
+        elif mind.phase == "assist_grasp":  # the arm drives; it watches
             to_ghost = (np.inf if seen.ghost_p_WG is None
                         else np.linalg.norm(seen.X_WG.translation() - seen.ghost_p_WG))
-            # There when at the ghost, or stopped next to it (the ghost shifts a little as the
-            # pointing gripper comes closer).
-            if (to_ghost < ARRIVED or (to_ghost < 0.02 and self._still(mind, seen))) \
-                    and elapsed > 1.5:
+            early = mind.slips.early_release and to_ghost < mind.release_at
+            if early or (elapsed > 0.5 and self._still_for(mind, t) >= self._skill.settle):
                 mind.assist = False
+                mind.goal = RigidTransform(seen.X_WG)  # from here on by hand
+                self._go(mind, "grasp", t)
+        elif mind.phase == "grasp":  # by hand, or where assist stopped: close when aligned
+            error = self._grasp_error(mind, seen)
+            decision = decide(error, self._still_for(mind, t), self._waited(mind, t), self._skill,
+                              mind.slips)
+            if decision == Decision.ACT:
                 self._toggle_gripper(mind, t)
+                mind.goal = None
                 self._go(mind, "closing", t)
-            elif elapsed > 12.0:
-                self._fail(mind, t)
-        elif mind.phase == "descend":  # con (and imp without a ghost): down to the grasp itself
-            top = block_top(seen.p_WB[k], seen.R_WB[k], self._sizes[k])
-            mind.goal = self._goal_above(mind, seen, top, k, -GRASP_DEPTH)
-            if self._condition == "imp" and self._ghost_on_block(seen, k):
-                self._go(mind, "assist_grasp", t)
-            elif self._arrived(mind, seen) or elapsed > 8.0:
-                self._toggle_gripper(mind, t)
-                self._go(mind, "closing", t)
+            elif decision == Decision.ADJUST:
+                self._correct(mind, seen, t, np.r_[error[:2], -error[2]], "to_block")
+            elif decision == Decision.GIVE_UP:
+                self._fail(mind, t, seen)
         elif mind.phase == "closing":
-            mind.goal = None
             if elapsed > 1.0:
                 X = seen.X_WG
                 mind.goal = RigidTransform(X.rotation(), X.translation() + [0, 0, HOVER])
                 self._go(mind, "lift", t)
         elif mind.phase == "lift":
             if elapsed > 1.5:
-                in_hand = np.linalg.norm(seen.p_WB[k] - seen.X_WG.translation()) < 0.04
-                if in_hand:
-                    self._new_aim(mind)
+                if self._in_hand(seen, k):
+                    self._new_attempt(mind)
                     self._go(mind, "to_tower", t)
                 else:
-                    self._toggle_gripper(mind, t)  # open again and retry
                     self._fail(mind, t, seen)
-        elif mind.phase == "to_tower":
-            top = self._tower_top(mind, seen, mind.colour)
+        elif mind.phase in ("to_tower", "hover_tower"):
+            if not self._in_hand(seen, k):  # dropped on the way: pick it again
+                self._fail(mind, t)
+                return
+            top = self._tower_top(mind, seen)
             base = mind.bases[mind.colour]
             mind.goal = self._goal_above(mind, seen, top, base, HOVER + self._sizes[k].max())
-            if self._condition == "imp" and self._ghost_on_tower(mind, seen) and elapsed > 0.5:
-                self._go(mind, "assist_place", t)
-            elif self._arrived(mind, seen, 0.02, HOVER_ANGLE) or elapsed > 15.0:
-                self._go(mind, "point_place" if self._condition == "exp" else "lower", t)
-        elif mind.phase == "point_place":
-            if self._ghost_on_tower(mind, seen) and elapsed > s.delay:
-                self._go(mind, "assist_place", t)
-            elif elapsed > s.patience:
-                self._go(mind, "lower", t)  # no ghost there: place it by hand
+            if self._ghost_taken(mind, self._ghost_on_tower(mind, seen), t):
+                if mind.slips.wrong_button:  # meant assist, pressed the gripper: it drops
+                    self._toggle_gripper(mind, t)
+                    mind.slips = dataclasses.replace(mind.slips, wrong_button=False)
+                    mind.ghost_since = None
+                else:
+                    mind.assist = True
+                    self._go(mind, "assist_place", t)
+            elif mind.phase == "to_tower" and self._lined_up(mind, seen):
+                self._go(mind, "hover_tower" if self._expects_offers else "lower", t)
+            elif mind.phase == "hover_tower":
+                if seen.ghost_kind != "place":
+                    self._idle_press(mind, t)
+                if elapsed > self._skill.patience:
+                    self._go(mind, "lower", t)
+            if mind.phase == "lower":
+                mind.goal = self._lowered_goal(mind, seen)
         elif mind.phase == "assist_place":
-            mind.assist = True
-            # It lets go once it sees the block down on its ghost, as a person watching the block
-            # would (waiting for the arm to stop there presses the block onto the tower, which then
-            # slides as the fingers open), or once the arm has stopped short of it.
-            on_ghost = (seen.ghost_p_WO is not None
-                        and np.linalg.norm(seen.p_WB[k] - seen.ghost_p_WO) < ON_GHOST)
-            if (on_ghost and elapsed > s.delay) or (self._still(mind, seen) and elapsed > 1.5) \
-                    or elapsed > 12.0:
+            to_ghost = (np.inf if seen.ghost_p_WO is None
+                        else np.linalg.norm(seen.p_WB[k] - seen.ghost_p_WO))
+            if mind.slips.early_release and to_ghost < mind.release_at:
                 mind.assist = False
-                self._toggle_gripper(mind, t)
-                self._go(mind, "releasing", t)
-        elif mind.phase == "lower":  # carry the block down until it is just above the tower
-            top = self._tower_top(mind, seen, mind.colour)
-            base = mind.bases[mind.colour]
-            bottom_in_G = (seen.p_WB[k] - seen.X_WG.translation())[2] - self._sizes[k].min() / 2
-            mind.goal = self._goal_above(mind, seen, top, base, s.place_clearance - bottom_in_G)
-            if self._condition == "imp" and self._ghost_on_tower(mind, seen):
-                self._go(mind, "assist_place", t)
-            elif self._arrived(mind, seen) or elapsed > 8.0:
-                self._toggle_gripper(mind, t)
-                self._go(mind, "releasing", t)
+                mind.goal = self._lowered_goal(mind, seen)
+                self._go(mind, "lower", t)
+            else:
+                self._place_decision(mind, seen, t, elapsed > 0.5)
+        elif mind.phase == "lower":  # by hand: down until the block is just above the tower
+            self._place_decision(mind, seen, t, True)
         elif mind.phase == "releasing":
             mind.goal = None
             if elapsed > 1.0:
@@ -409,7 +431,7 @@ class SyntheticOperator(OperatorSource):
                 self._go(mind, "check_place", t)
         elif mind.phase == "check_place":
             if elapsed > 1.5:
-                top = self._tower_top(mind, seen, mind.colour)
+                top = self._tower_top(mind, seen)
                 d = seen.p_WB[k] - (top + [0, 0, self._sizes[k].min() / 2])
                 if np.linalg.norm(d[:2]) < 0.015 and abs(d[2]) < 0.006:
                     mind.stacked[mind.colour].append(k)
@@ -417,6 +439,61 @@ class SyntheticOperator(OperatorSource):
                     self._go(mind, "choose", t)
                 else:
                     self._fail(mind, t)
+
+    def _waited(self, mind: Mind, t: float) -> float:
+        """How long it has been trying to get aligned: since the gripper first settled in this
+        phase, or, if it has not, since `TRAVEL` after it began (the way there does not count
+        against its patience; an arm that will not settle does not hold it for ever)."""
+        since = mind.phase_since + TRAVEL if mind.settled_at is None else mind.settled_at
+        return max(t - since, 0.0)
+
+    def _place_decision(self, mind: Mind, seen: Seen, t: float, settling_counts: bool) -> None:
+        """The same `decide` as for a grasp, on the held block over the tower; a block seen touching
+        its support is let go of without waiting for the arm to settle."""
+        error, gap = self._place_error(mind, seen)
+        still_for = self._still_for(mind, t) if settling_counts else 0.0
+        if settling_counts and gap < TOUCHING:
+            still_for = max(still_for, self._skill.settle)
+        decision = decide(error, still_for, self._waited(mind, t), self._skill, mind.slips)
+        if decision == Decision.ACT:
+            mind.assist = False
+            self._toggle_gripper(mind, t)
+            self._go(mind, "releasing", t)
+        elif decision == Decision.ADJUST:
+            mind.assist = False
+            self._correct(mind, seen, t, -error, "to_tower", world=True)
+        elif decision == Decision.GIVE_UP:  # back up and line up over the tower again
+            mind.assist = False
+            self._go(mind, "to_tower", t)
+
+    def _lowered_goal(self, mind: Mind, seen: Seen) -> RigidTransform:
+        """The gripper pose that brings the held block's bottom `place_clearance` above where it
+        believes the tower's top is."""
+        k = mind.block
+        top = self._tower_top(mind, seen)
+        bottom_in_G = (seen.p_WB[k] - seen.X_WG.translation())[2] \
+            - (np.abs(seen.R_WB[k]) @ self._sizes[k])[2] / 2
+        return self._goal_above(mind, seen, top, mind.bases[mind.colour],
+                                self._skill.place_clearance - bottom_in_G)
+
+    def _correct(self, mind: Mind, seen: Seen, t: float, move: np.ndarray, too_far: str,
+                 world: bool = False) -> None:
+        """Still but not aligned: move by `move` (gripper frame, or world), keeping the orientation;
+        a large miss goes back up to line up again (phase `too_far`)."""
+        if np.linalg.norm(move[:2]) > LOST_TARGET:
+            mind.assist = False
+            self._go(mind, too_far, t)
+            return
+        X = seen.X_WG
+        delta = move if world else X.rotation().matrix() @ move
+        mind.goal = RigidTransform(X.rotation(), X.translation() + delta)
+        mind.still_since = t  # it is moving again; its patience runs on
+        by_hand = "grasp" if too_far == "to_block" else "lower"
+        if mind.phase != by_hand:
+            self._go(mind, by_hand, t)
+
+    def _in_hand(self, seen: Seen, k: int) -> bool:
+        return bool(np.linalg.norm(seen.p_WB[k] - seen.X_WG.translation()) < IN_HAND)
 
     def _fail(self, mind: Mind, t: float, seen: Seen | None = None) -> None:
         """This attempt failed: count it; the block stays on the list (picked from where it lies).
@@ -432,17 +509,6 @@ class SyntheticOperator(OperatorSource):
             self._go(mind, "nudge_above", t)
         else:
             self._go(mind, "choose", t)
-
-    def _side_pointing(self, seen: Seen, k: int) -> RigidTransform:
-        """Pointing at block k's side that faces away from its nearest neighbour, from 20 cm out
-        and a little above (the approach tilted 30 degrees down), fingers closing horizontally."""
-        out = away_from_neighbour(seen.p_WB, k)
-        tilt = np.deg2rad(30)
-        z = -np.cos(tilt) * out + np.sin(tilt) * np.array([0.0, 0.0, -1.0])
-        y = np.cross([0.0, 0.0, 1.0], out)
-        R = np.column_stack([np.cross(y, z), y, z])
-        target = seen.p_WB[k] + out * self._sizes[k].min() / 2
-        return RigidTransform(RotationMatrix(R), target - 0.20 * z)
 
     def _plan_nudge(self, mind: Mind, seen: Seen) -> None:
         """Push the block away from its nearest neighbour: a finger leads (y_G along the push)."""
@@ -463,19 +529,22 @@ class SyntheticOperator(OperatorSource):
                  "nudge_up": (low + PUSH * direction + [0, 0, 0.12], "choose")}
         goal, after = steps[mind.phase]
         mind.goal = RigidTransform(R, goal)
-        if self._arrived(mind, seen, 0.01, HOVER_ANGLE) or elapsed > 6.0:
+        if (np.linalg.norm(seen.X_WG.translation() - goal) < 0.01) or elapsed > 6.0:
             self._go(mind, after, t)
 
 
-def make_synthetic_factory(blocks, condition: str, skill: str = "intermediate", seed: int = 0):
-    """A SourceFactory for build_teleop: the synthetic operator for these blocks and condition,
-    driving in the device axes of the workspace view."""
-    if skill not in SKILLS:
-        raise ValueError(f"unknown skill '{skill}'; use one of {', '.join(SKILLS)}")
+def make_synthetic_factory(blocks, condition: str, skill: str | Skill = "intermediate", seed: int = 0,
+                           practice: int = 0):
+    """A SourceFactory for build_teleop: the synthetic operator for these blocks, driving in the
+    device axes of the workspace view. `skill`: a `Skill` or a spec for `person.parse_skill`;
+    `practice`: how many trials this person has done before (its errors shrink with them). Of the
+    condition the operator learns only whether anything is ever offered (not in con)."""
+    skill = (skill if isinstance(skill, Skill) else parse_skill(skill)).practised(practice)
 
     def factory(scenario, meshcat):
         m = scenario.meshcat
         R_WD = workspace_device_rotation(m.workspace_camera_position, m.workspace_camera_target)
-        return SyntheticOperator(blocks, condition, SKILLS[skill], R_WD, seed, scenario.control.period)
+        return SyntheticOperator(blocks, skill, R_WD, expects_offers=condition != "con", seed=seed,
+                                 period=scenario.control.period)
 
     return factory
