@@ -1,0 +1,132 @@
+"""Calibrates the synthetic operator on con alone against the paper's con figures (7-minute trials:
+4.22 pick failures and 1.22 place failures per trial), with a plain grid:
+
+    .venv/bin/python scripts/calibrate_operator.py run OUT [--workers N] [--time-limit 300]
+    .venv/bin/python scripts/calibrate_operator.py fit OUT [--report docs/simstudy/calibration.md]
+
+`run` runs con trials of the `intermediate` person with each (perception_noise, early_close) of
+the grid on configurations 1-3 (the resumable simstudy runner: run it again to finish or extend).
+`fit` fits Poisson GLMs of each trial's pick and place failures, the trial's duration as exposure,
+on the two parameters (statsmodels), and picks the grid point whose fitted 7-minute rates are
+nearest the paper's (squared log ratio, pick and place weighted alike). imp and exp are never run
+here: their predictions come from the study with the chosen skill, unchanged.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from teleop_drake.study.runtime.simstudy import plan_trials, run_study
+
+BASE_SKILL = "intermediate"
+PERCEPTION_NOISE = (0.004, 0.008, 0.012, 0.016)  # m
+EARLY_CLOSE = (0.05, 0.25)
+CONFIGS = ("1", "2", "3")
+TRIAL_S = 420.0  # the paper's trials
+PAPER_CON = {"pick_failures": 4.22, "place_failures": 1.22}  # per 7-minute trial
+
+
+def skill_spec(perception_noise: float, early_close: float) -> str:
+    return f"{BASE_SKILL},perception_noise={perception_noise:g},early_close={early_close:g}"
+
+
+def grid() -> list[str]:
+    return [skill_spec(p, e) for p, e in itertools.product(PERCEPTION_NOISE, EARLY_CLOSE)]
+
+
+def run(out: Path, workers: int, time_limit: float, trials: int, configs=CONFIGS) -> None:
+    plan = plan_trials(trials, conditions=("con",), configs=configs, skills=grid(),
+                       time_limit=time_limit)
+    run_study(plan, out, workers=workers, parameters={"calibration": "con only", "grid": grid()})
+
+
+def _parameters(spec: str) -> dict[str, float]:
+    return {k: float(v) for k, v in (item.split("=") for item in spec.split(",")[1:])}
+
+
+def fit(out: Path) -> dict:
+    import pandas as pd
+    import statsmodels.api as sm
+    import statsmodels.formula.api as smf
+
+    rows = pd.read_csv(out / "summary.csv", dtype={"config": str})
+    rows = rows[rows["error"].isna() & (rows["condition"] == "con")].copy()
+    params = pd.DataFrame([_parameters(s) for s in rows["skill"]], index=rows.index)
+    rows = rows.join(params)
+    candidates = pd.DataFrame([_parameters(s) for s in grid()])
+    fitted, models = {}, {}
+    for metric in PAPER_CON:
+        if rows[metric].sum() == 0:  # no failure at all: nothing to fit (a smoke run)
+            fitted[metric] = pd.Series(np.zeros(len(candidates)))
+            continue
+        model = smf.glm(f"{metric} ~ perception_noise + early_close", rows,
+                        family=sm.families.Poisson(), exposure=rows["duration"]).fit()
+        models[metric] = model
+        fitted[metric] = model.predict(candidates, exposure=np.full(len(candidates), TRIAL_S))
+    loss = sum(np.log(np.maximum(fitted[m], 1e-3) / PAPER_CON[m]) ** 2 for m in PAPER_CON)
+    best = int(np.argmin(loss.to_numpy()))
+    observed = rows.groupby("skill").apply(
+        lambda g: pd.Series({m: g[m].sum() / g["duration"].sum() * TRIAL_S for m in PAPER_CON}
+                            | {"trials": len(g), "minutes": g["duration"].sum() / 60}),
+        include_groups=False)
+    return {"chosen": grid()[best], "trials": int(len(rows)),
+            "grid": [{"skill": s, **{f"fitted_{m}": float(fitted[m].iloc[i]) for m in PAPER_CON},
+                      "loss": float(loss.iloc[i]),
+                      **({f"observed_{k}": float(v) for k, v in observed.loc[s].items()}
+                         if s in observed.index else {})}
+                     for i, s in enumerate(grid())],
+            "models": {m: {k: float(v) for k, v in model.params.items()} for m, model in models.items()}}
+
+
+def report(result: dict, command: str) -> str:
+    lines = ["# Calibration of the synthetic operator on con", "",
+             f"Produced by `{command}` from {result['trials']} con trials.", "",
+             f"Chosen: `{result['chosen']}` (the `calibrated` skill in operators/person.py).", "",
+             "Fitted failures per 7-minute con trial (Poisson GLM on the two parameters, the trial's "
+             "duration as exposure), and what the trials at each grid point showed:", "",
+             "| skill | fitted pick | fitted place | observed pick | observed place | trials | loss |",
+             "| --- | --- | --- | --- | --- | --- | --- |"]
+    for g in result["grid"]:
+        nan = float("nan")
+        lines.append(f"| `{g['skill']}` | {g['fitted_pick_failures']:.2f} | "
+                     f"{g['fitted_place_failures']:.2f} | {g.get('observed_pick_failures', nan):.2f} | "
+                     f"{g.get('observed_place_failures', nan):.2f} | "
+                     f"{g.get('observed_trials', 0):.0f} | {g['loss']:.3f} |")
+    lines += ["", f"The paper's con: {PAPER_CON['pick_failures']} pick and "
+              f"{PAPER_CON['place_failures']} place failures per trial.", ""]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run")
+    r.add_argument("out", type=Path)
+    r.add_argument("--workers", type=int, default=2)
+    r.add_argument("--time-limit", type=float, default=300.0)
+    r.add_argument("--trials", type=int, default=1, help="per (grid point, config)")
+    r.add_argument("--configs", default=",".join(CONFIGS))
+    f = sub.add_parser("fit")
+    f.add_argument("out", type=Path)
+    f.add_argument("--report", type=Path)
+    args = parser.parse_args(argv)
+    if args.command == "run":
+        run(args.out, args.workers, args.time_limit, args.trials, args.configs.split(","))
+        return 0
+    result = fit(args.out)
+    print(json.dumps(result, indent=1))
+    if args.report:
+        args.report.parent.mkdir(parents=True, exist_ok=True)
+        args.report.write_text(report(result, "python " + " ".join(sys.argv)))
+        (args.report.with_suffix(".json")).write_text(json.dumps(result, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
