@@ -595,3 +595,15 @@ def test_the_command_runs_a_simulated_study(tmp_path, fake_synthetic, settled_bl
     with pytest.raises(SystemExit) as exit_info:
         simstudy.main(["--conditions", "con,nofilter,exp", "--out", str(out)])
     assert exit_info.value.code == 2
+
+
+def test_a_participant_draws_a_new_noise_stream_in_each_trial_and_its_control_the_same():
+    from teleop_drake.study.runtime.simstudy import operator_seed, plan_controls, plan_participants
+
+    plan = plan_participants(2)
+    seeds = [operator_seed(t) for t in plan if t.participant == 0]
+    assert len(set(seeds)) == 3 and seeds[0] == plan[0].seed  # position 1: the participant's seed
+    exp = {(t.participant, t.position): operator_seed(t) for t in plan if t.condition == "exp"}
+    for control in plan_controls(plan):
+        if control.condition == "exp-nofilter":
+            assert operator_seed(control) == exp[(control.participant, control.position)]

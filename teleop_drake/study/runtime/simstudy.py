@@ -171,6 +171,13 @@ def participant_seed(base_seed: int, participant: int) -> int:
     return _strided_seed(f"{int(base_seed)}|participant", participant)
 
 
+def operator_seed(trial: SimTrial) -> int:
+    """The seed of the operator's draws in `trial`: the participant's seed, advanced by a stride per
+    earlier trial of its session, so that its three trials do not replay one noise stream, while a
+    control trial (same participant and position) draws what its exp trial drew."""
+    return (trial.seed + (trial.position - 1) * 0x9E3779B1) % 2**31
+
+
 def williams_design(n: int) -> list[tuple[int, ...]]:
     """The orders of a Williams design for n treatments: n orders (n even) or 2n (n odd; for 3,
     all six permutations) in which each treatment is equally often at each position and follows
@@ -300,9 +307,10 @@ def run_sim_trial(trial: SimTrial, out_dir: str | os.PathLike[str], device: str 
     """Runs one trial of the synthetic operator headless and returns its summary row plus wall_s.
 
     The scenario's assist runs under ``CONDITIONS[trial.condition]``; the operator is told the
-    skill spec, the seed and its practice (position - 1 earlier trials in the session). The log is
-    written under ``out_dir/.partial/<name>/`` and moved to ``trial.log_path(out_dir)`` only once
-    the trial has ended normally, so a crash or a kill never leaves a finished-looking log.
+    skill spec, its seed (`operator_seed`) and its practice (position - 1 earlier trials in the
+    session). The log is written under ``out_dir/.partial/<name>/`` and moved to
+    ``trial.log_path(out_dir)`` only once the trial has ended normally, so a crash or a kill never
+    leaves a finished-looking log.
     `device`: where the assist's collision kernels run ("cpu" keeps parallel workers off the GPU)."""
     # Imported here: Drake and Warp load only in the processes that simulate.
     from teleop_drake.diagram import make_blocks
@@ -319,8 +327,8 @@ def run_sim_trial(trial: SimTrial, out_dir: str | os.PathLike[str], device: str 
     scenario = load_scenario(trial.scenario).with_assist(device=device, **assist)
     # The seed only matters for config "random"; the fixed configurations have their own.
     blocks = make_blocks(scenario, trial.config, trial.seed)
-    factory = make_source_factory(InputChoice("synthetic", skill=trial.skill), blocks, trial.seed,
-                                  practice=trial.position - 1)
+    factory = make_source_factory(InputChoice("synthetic", skill=trial.skill), blocks,
+                                  operator_seed(trial), practice=trial.position - 1)
     spec = TrialSpec(assist["condition"], trial.config, seed=trial.seed,
                      participant=trial.participant_label, trial=trial.name, task=STACKING,
                      time_limit=trial.time_limit)
