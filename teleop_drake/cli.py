@@ -1,6 +1,7 @@
 """The `teleop-drake` command line: one subcommand per task, each parsing its options and calling
 the library function that does it (`run.run_teleop`, `study.runtime.study_session.run_session`,
-`demo.run_pick_place`, `study.runtime.simstudy.run`, `study.analysis.report.run`, ...).
+`demo.run_pick_place`, `study.runtime.simstudy.run`, `study.analysis.report.run`,
+`study.analysis.simreport.run`, ...).
 Benchmarks are scripts: `python bench/realtime.py`, `python bench/filter.py`."""
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import numpy as np
 
 from teleop_drake.errors import UsageError
 from teleop_drake.scenario import CLUTTER_CONFIGS, CONDITIONS, load_scenario
-from teleop_drake.study.analysis import report
+from teleop_drake.study.analysis import report, simreport
 from teleop_drake.study.runtime import simstudy
 
 
@@ -135,6 +136,12 @@ def make_parser() -> argparse.ArgumentParser:
                                   help="statistics, plots and a Markdown report of a study")
     report.add_arguments(analyze)
     analyze.set_defaults(func=report.run)
+
+    simrep = commands.add_parser("simreport", description=simreport.DESCRIPTION,
+                                 help="the docs-ready report of a synthetic study: main comparison, "
+                                      "controls, calibration, sensitivity")
+    simreport.add_arguments(simrep)
+    simrep.set_defaults(func=simreport.run)
     return parser
 
 

@@ -17,13 +17,17 @@ selects the rows, formats the tables, draws the plots and writes the report:
   within the condition.
 
 Trials with an ``error`` set are excluded (and counted), as are warm-ups (a ``trial`` name containing
-"warmup": a different task and time limit) unless ``include_warmups``.
+"warmup": a different task and time limit) unless ``include_warmups``. A `RowSelection` keeps a
+study's main comparison apart from what else its directory holds: for a synthetic study
+(`study_selection` of its study.json) the main skill in con, imp and exp, not the controls'
+exp-nofilter trials nor the noise-free operator's.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import json
 import math
 import os
 import shlex
@@ -31,6 +35,7 @@ import sys
 import warnings
 import zlib
 from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
 from itertools import combinations
 from pathlib import Path
 from typing import Any
@@ -41,6 +46,7 @@ from scipy import stats
 from teleop_drake.errors import UsageError, run_script
 from teleop_drake.study.analysis import models
 from teleop_drake.study.data.metrics import metrics_for_logs
+from teleop_drake.study.runtime.simstudy import NEGATIVE_CONTROL, STUDY_JSON
 
 Row = dict[str, Any]
 Source = str | os.PathLike[str] | Iterable[Row]
@@ -117,6 +123,73 @@ def load_rows(source: Source) -> list[Row]:
         summary = path / "summary.csv"
         return read_metrics_csv(summary) if summary.is_file() else metrics_for_logs(path)
     return read_metrics_csv(path) if path.suffix.lower() == ".csv" else metrics_for_logs(path)
+
+
+@dataclass(frozen=True)
+class RowSelection:
+    """The rows of a study's main comparison: skill one of `skills` and condition one of
+    `conditions` (None: any). `origin` says where the choice came from, for the report."""
+
+    skills: tuple[str, ...] | None = None
+    conditions: tuple[str, ...] | None = None
+    origin: str = ""
+
+    def keeps(self, row: Row) -> bool:
+        return ((self.skills is None or row.get("skill") in self.skills)
+                and (self.conditions is None or condition_of(row) in self.conditions))
+
+    def apply(self, rows: Iterable[Row]) -> tuple[list[Row], list[Row]]:
+        """(kept, left out), each in row order."""
+        kept, left = [], []
+        for row in rows:
+            (kept if self.keeps(row) else left).append(row)
+        return kept, left
+
+    def what(self) -> str:
+        """The rows kept, in words: "skill `calibrated` in conditions CON, IMP, EXP"."""
+        what = []
+        if self.skills is not None:
+            what.append("skill " + ", ".join(f"`{s}`" for s in self.skills))
+        if self.conditions is not None:
+            what.append("conditions " + ", ".join(label(c) for c in self.conditions))
+        return " in ".join(what) if what else "all rows of the study"
+
+    def describe(self, left: Sequence[Row] = ()) -> str:
+        """One sentence: which rows are analysed and, by condition and skill, which were left out."""
+        text = "Rows analysed: " + self.what()
+        if self.origin and (self.skills is not None or self.conditions is not None):
+            text += f" ({self.origin})"
+        counts: dict[tuple[str, str], int] = {}
+        for row in left:
+            key = (condition_of(row), str(row.get("skill") or "-"))
+            counts[key] = counts.get(key, 0) + 1
+        if counts:
+            text += "; left out: " + ", ".join(f"{n} {label(c)} (skill `{s}`)"
+                                               for (c, s), n in counts.items())
+        return text + "."
+
+
+def study_selection(directory: str | os.PathLike[str]) -> RowSelection:
+    """The main comparison of a synthetic study directory, from its study.json: the design's skill
+    (or skills) and conditions, which leave out the controls. No study.json: every row. Raises
+    ValueError when study.json cannot be read."""
+    path = Path(directory) / STUDY_JSON
+    if not path.is_file():
+        return RowSelection()
+    try:
+        parameters = json.loads(path.read_text())["parameters"]
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise ValueError(f"cannot read the study's design from {path} ({e}); fix or remove it, or "
+                         f"pass --skill and --conditions") from None
+    design = parameters.get("design") or {}
+    if "skill" in design:
+        skills = [design["skill"]]
+    else:  # the cell design; or a study.json from before the controls, when skills were all main
+        skills = design.get("skills") or parameters.get("skills")
+    conditions = design.get("conditions") or [c for c in parameters.get("conditions") or ()
+                                              if c != NEGATIVE_CONTROL]
+    return RowSelection(tuple(skills) if skills else None, tuple(conditions) if conditions else None,
+                        f"the main study in {path.name}")
 
 
 def _present(value: Any) -> bool:
@@ -626,11 +699,13 @@ def _completion_lines(summary: dict[str, dict[str, Any]], tests: models.LogRank 
     return [*lines, _markdown_table(["pair", "χ²(1)", "p (Holm)", "p (raw)"], cells), ""]
 
 
-def write_report(source: Source, out_dir: str | os.PathLike[str], title: str, command: str | None = None,
-                 n_boot: int = 2000, seed: int = 0, include_warmups: bool = False) -> Path:
-    """Write ``report.md``, ``completion.png`` and ``failures.png`` into out_dir (created); returns the
-    report's path. Raises ValueError when no trial is left to analyse."""
-    rows = load_rows(source)
+def analysis_lines(rows: Sequence[Row], out_dir: str | os.PathLike[str], n_boot: int = 2000, seed: int = 0,
+                   include_warmups: bool = False, depth: int = 2) -> list[str]:
+    """The body of a report of `rows` (Markdown lines, sections at heading `depth`): counts, findings,
+    the per-condition table, completion over time, the failure-count tables beside the paper's,
+    trials with an error, methods. Writes ``completion.png`` and ``failures.png`` into out_dir
+    (created), which the lines link. Raises ValueError when no trial is left to analyse."""
+    h = "#" * depth
     summary = condition_summary(rows, n_boot, seed, include_warmups)
     analysed = sum(s["trials"] for s in summary.values())
     errors = sum(s["errors"] for s in summary.values())
@@ -645,25 +720,22 @@ def write_report(source: Source, out_dir: str | os.PathLike[str], title: str, co
     fits = failure_models(rows, include_warmups)
 
     present = {c: s for c, s in summary.items() if s["trials"]}
-    lines = [f"# {title}", ""]
-    if command:
-        lines += [f"Produced by `{command}`.", ""]
     excluded = [f"{n} {what}" for n, what in ((errors, "with an error"), (warmups, "warm-ups")) if n]
     counts = ", ".join(f"{label(c)}: {s['trials']}" for c, s in present.items())
-    lines += [f"{analysed} trials in {len(present)} condition{'s' if len(present) > 1 else ''} ({counts})"
-              + (f"; excluded: {', '.join(excluded)}" if excluded else "") + ".", ""]
+    lines = [f"{analysed} trials in {len(present)} condition{'s' if len(present) > 1 else ''} ({counts})"
+             + (f"; excluded: {', '.join(excluded)}" if excluded else "") + ".", ""]
     truncated = sum(s["truncated"] for s in present.values())
     if truncated:
         lines += [f"{truncated} trial logs are truncated (the writer stopped before closing them); they "
                   "count up to where they end.", ""]
-    lines += ["## Findings", "", *(f"- {sentence}" for sentence in findings(fits, present)), ""]
+    lines += [f"{h} Findings", "", *(f"- {sentence}" for sentence in findings(fits, present)), ""]
     header, cells = _condition_cells(summary)
-    lines += ["## Per condition", "", _markdown_table(header, cells), ""]
-    lines += ["## Completion over time", "", f"![Completion over time]({COMPLETION_PNG})", "",
+    lines += [f"{h} Per condition", "", _markdown_table(header, cells), ""]
+    lines += [f"{h} Completion over time", "", f"![Completion over time]({COMPLETION_PNG})", "",
               *_completion_lines(summary, completion_tests(rows, include_warmups))]
-    lines += ["## Failure counts", ""]
+    lines += [f"{h} Failure counts", ""]
     for metric, noun in FAILURE_METRICS.items():
-        lines.append(f"### {noun.capitalize()} per trial")
+        lines.append(f"{h}# {noun.capitalize()} per trial")
         lines.append("")
         if metric not in fits:
             lines += ["Only one condition: no ratios.", ""]
@@ -673,14 +745,30 @@ def write_report(source: Source, out_dir: str | os.PathLike[str], title: str, co
     lines += [f"![Failures per trial]({FAILURES_PNG})", ""]
     error_rows = [r for r in rows if is_error(r)]
     if error_rows:
-        lines += ["## Trials with an error", ""]
+        lines += [f"{h} Trials with an error", ""]
         for r in error_rows:
             name = r.get("file") or r.get("trial") or "(unnamed trial)"
             message = " ".join(str(r["error"]).split())
             lines.append(f"- {label(condition_of(r))} {name}: {message[:200]}")
         lines.append("")
-    lines += ["## Methods", "", *(f"- {m}" for m in _methods(n_boot, seed, include_warmups, fits)), ""]
-    path = out / "report.md"
+    lines += [f"{h} Methods", "", *(f"- {m}" for m in _methods(n_boot, seed, include_warmups, fits)), ""]
+    return lines
+
+
+def write_report(source: Source, out_dir: str | os.PathLike[str], title: str, command: str | None = None,
+                 n_boot: int = 2000, seed: int = 0, include_warmups: bool = False,
+                 selection: RowSelection | None = None) -> Path:
+    """Write ``report.md``, ``completion.png`` and ``failures.png`` into out_dir (created); returns the
+    report's path. `selection`: the rows analysed (default all), said in the report. Raises
+    ValueError when no trial is left to analyse."""
+    rows, left = (selection or RowSelection()).apply(load_rows(source))
+    lines = [f"# {title}", ""]
+    if command:
+        lines += [f"Produced by `{command}`.", ""]
+    if selection is not None:
+        lines += [selection.describe(left), ""]
+    lines += analysis_lines(rows, out_dir, n_boot, seed, include_warmups)
+    path = Path(out_dir) / "report.md"
     path.write_text("\n".join(lines))
     return path
 
@@ -700,6 +788,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--n-boot", type=int, default=2000, help="bootstrap resamples (default 2000)")
     parser.add_argument("--seed", type=int, default=0, help="bootstrap seed (default 0)")
     parser.add_argument("--include-warmups", action="store_true", help="analyse warm-up trials too")
+    parser.add_argument("--skill", dest="skills", action="append", default=None, metavar="SPEC",
+                        help="analyse only the rows of this skill spec, repeat for several (default: "
+                        "a simstudy DIR's main skill from its study.json, else every row)")
+    parser.add_argument("--conditions", type=_comma_list, default=None, metavar="A,B,...",
+                        help="analyse only these conditions (default: a simstudy DIR's main conditions "
+                        "from its study.json, so no control rows; else every row)")
+
+
+def _comma_list(text: str) -> list[str]:
+    values = [v.strip() for v in text.split(",") if v.strip()]
+    if not values:
+        raise argparse.ArgumentTypeError("expected a comma-separated list, e.g. con,imp,exp")
+    return values
 
 
 def command_line(args) -> str:
@@ -714,7 +815,35 @@ def command_line(args) -> str:
             words += [option, str(value)]
     if args.include_warmups:
         words.append("--include-warmups")
+    for skill in args.skills or ():
+        words += ["--skill", skill]
+    if args.conditions is not None:
+        words += ["--conditions", ",".join(args.conditions)]
     return shlex.join(words)
+
+
+def selection_from_arguments(args, base: Path, rows: Sequence[Row]) -> RowSelection:
+    """--skill and --conditions, each defaulting to the study.json of `base` (a simstudy directory).
+    Raises UsageError when study.json is unreadable or the selection keeps no row, naming the skills
+    and conditions the rows have."""
+    try:
+        study = study_selection(base) if base.is_dir() else RowSelection()
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    skills = tuple(args.skills) if args.skills else study.skills
+    conditions = tuple(args.conditions) if args.conditions else study.conditions
+    origins = [origin for given, origin in ((args.skills, "--skill"), (args.conditions, "--conditions"))
+               if given]
+    if len(origins) < 2 and study.origin and (study.skills or study.conditions):
+        origins.append(study.origin)
+    selection = RowSelection(skills, conditions, "; ".join(origins))
+    if rows and not selection.apply(rows)[0]:
+        have_skills = sorted({str(r.get("skill")) for r in rows if _present(r.get("skill"))})
+        have_conditions = ordered_conditions(condition_of(r) for r in rows)
+        raise UsageError(f"no row of {base} has {selection.what()}; the "
+                         f"rows have skills {', '.join(have_skills) or '(none)'} and conditions "
+                         f"{', '.join(have_conditions)}: pass --skill and --conditions from those")
+    return selection
 
 
 def run(args) -> int:
@@ -737,11 +866,13 @@ def run(args) -> int:
     base = source if source.is_dir() else source.parent
     out = Path(args.out) if args.out else base / "analysis"
     title = args.title or f"Study analysis: {source.resolve().name}"
+    selection = selection_from_arguments(args, base, rows)
     try:
         report = write_report(rows, out, title, command_line(args), args.n_boot, args.seed,
-                              args.include_warmups)
+                              args.include_warmups, selection)
     except ValueError as e:  # every trial excluded
         raise UsageError(str(e)) from None
+    rows = selection.apply(rows)[0]
     surveys = sorted(base.rglob("*_questionnaires.arrows")) if base.is_dir() else []
     if surveys:  # a session study: the participants' answers join the report
         from teleop_drake.study.analysis.survey import survey_report
