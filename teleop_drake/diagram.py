@@ -1,8 +1,10 @@
 """Wires the teleoperation diagram from a scenario.
 
- operator ──twist, buttons──► TwistIntegrator ──X_WG_goal──► SE3LowPassFilter ──► DiffIK ──q──►
- StateInterpolator ──[q, v]──► PandaDesiredState ──► MultibodyPlant (PD position control)
+ operator ──twist, buttons──► TwistIntegrator ──X_WG_goal──► SE3LowPassFilter ──► DiffIK ──[q, v]──►
+ PandaDesiredState ──► MultibodyPlant (PD position control)
  operator ──buttons──► GripperCommand ──finger [q, v]──┘
+ keyboard ──twist──► StopOnRelease ──stop──► TwistIntegrator, SE3LowPassFilter, DiffIK (stop where
+ the arm comes to rest, DiffIK's X_WG_rest, the tick a key is released)
  MultibodyPlant ──body poses──► GripperPoseSensor ──X_WG──► TwistIntegrator (and the wrist camera)
  home posture (con) or AssistDriver (exp) ──q_nominal──► DiffIK
  MultibodyPlant ──arm_position_measured──► DiffIK (its joint-limit margins count the PD's overshoot)
@@ -32,6 +34,7 @@ from teleop_drake.control.assist_driver import AssistDriver
 from teleop_drake.control.diff_ik import PostureDiffIK
 from teleop_drake.control.gripper import GripperCommand
 from teleop_drake.control.se3_filter import SE3LowPassFilter
+from teleop_drake.control.stop import StopOnRelease
 from teleop_drake.control.twist_integrator import TwistIntegrator
 from teleop_drake.messages import WORKSPACE_VIEW, WRIST_VIEW
 from teleop_drake.operators.base import OperatorSource, scene_inputs
@@ -167,7 +170,8 @@ def build_teleop(
         "pose_filter", SE3LowPassFilter(control.period, control.filter_time_constant, X_WG_home)
     )
     diff_ik = builder.AddNamedSystem(
-        "diff_ik", PostureDiffIK(arm_plant, control.period, q0, control.joint_centering_gain)
+        "diff_ik", PostureDiffIK(arm_plant, control.period, q0, control.joint_centering_gain,
+                                 joint_damping=scenario.robot.kd)
     )
     gripper = builder.AddNamedSystem(
         "gripper",
@@ -187,9 +191,18 @@ def build_teleop(
     builder.Connect(integrator.GetOutputPort("X_WG_goal"), pose_filter.GetInputPort("X_in"))
     builder.Connect(pose_filter.GetOutputPort("X_out"), diff_ik.GetInputPort("X_AE_desired"))
     builder.Connect(S.GetOutputPort("arm_position_measured"), diff_ik.GetInputPort("q_measured"))
-    builder.Connect(diff_ik.GetOutputPort("joint_positions"), S.GetInputPort("arm_position"))
+    builder.Connect(diff_ik.GetOutputPort("desired_state"), S.GetInputPort("arm_desired_state"))
     builder.Connect(gripper.GetOutputPort("finger_desired_state"),
                     S.GetInputPort("finger_desired_state"))
+    stop = None
+    if source.stops_on_release:
+        stop = builder.AddNamedSystem("stop_on_release", StopOnRelease(control.period))
+        builder.Connect(source.GetOutputPort("twist"), stop.GetInputPort("twist"))
+        for system, rest in ((integrator, "X_WG_rest"), (pose_filter, "X_reset")):
+            builder.Connect(diff_ik.GetOutputPort("X_WG_rest"), system.GetInputPort(rest))
+        builder.Connect(stop.GetOutputPort("stop"), integrator.GetInputPort("stop"))
+        builder.Connect(stop.GetOutputPort("stop"), pose_filter.GetInputPort("reset"))
+        builder.Connect(stop.GetOutputPort("stop"), diff_ik.GetInputPort("stop"))
 
     ports = {
         "twist": source.GetOutputPort("twist"),
@@ -210,6 +223,9 @@ def build_teleop(
         assistance, driver = _add_assistance(builder, scenario, station, source, integrator,
                                              gripper, meshcats)
         builder.Connect(driver.GetOutputPort("q_nominal"), diff_ik.GetInputPort("q_nominal"))
+        if stop is not None:  # no stop while assistance drives the arm
+            builder.Connect(driver.GetOutputPort("assist_engaged"),
+                            stop.GetInputPort("assist_engaged"))
         ports["suggestion"] = assistance.GetOutputPort("suggestion")
         ports["assist_engaged"] = driver.GetOutputPort("assist_engaged")
         if "suggestion" in scene_inputs(source):  # the synthetic operator looks at the ghost

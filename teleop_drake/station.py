@@ -2,8 +2,8 @@
 control and its gripper, as one Diagram with exported ports (as the `manipulation` package's
 hardware station), so the teleop diagram composes it through ports alone.
 
- arm_position (7) ──► StateInterpolator ──[q, v]──► PandaDesiredState ──► MultibodyPlant (PD)
- finger_desired_state (2) ────────────────────────────┘                      │
+ arm_desired_state (14) ──[q, v]──► PandaDesiredState ──► MultibodyPlant (PD)
+ finger_desired_state (2) ────────────┘                      │
  outputs: panda_state (18), arm_position_measured (7), X_WG (the gripper frame G), body_poses,
           block_poses (the blocks' alone, in the order of the scene's blocks),
           body_spatial_velocities, query_object (for Meshcat and cameras)
@@ -39,7 +39,7 @@ from pydrake.multibody.plant import (
 )
 from pydrake.multibody.tree import PdControllerGains, SpatialInertia, UnitInertia
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import Demultiplexer, StateInterpolatorWithDiscreteDerivative
+from pydrake.systems.primitives import Demultiplexer
 
 from teleop_drake.clutter import COLORS, BlockSpec
 from teleop_drake.robot.geometry import FINGER_BOX_SIZE, HAND_BOX_SIZE, P_FINGER_BOX, P_HAND_BOX
@@ -247,13 +247,11 @@ class Station:
         return self.scene.plant
 
     def set_arm_positions(self, root_context, q) -> None:
-        """Puts the arm at `q` with the fingers open, and the command interpolator agreeing."""
+        """Puts the arm at `q` with the fingers open."""
         scene = self.scene
         open_width = scene.finger_open
         plant_context = self.plant.GetMyMutableContextFromRoot(root_context)
         self.plant.SetPositions(plant_context, scene.panda, [*q, open_width, open_width])
-        interpolator = self.diagram.GetSubsystemByName("arm_state_interpolator")
-        interpolator.set_initial_position(interpolator.GetMyMutableContextFromRoot(root_context), q)
 
 
 def add_station(builder: DiagramBuilder, scenario: Scenario, blocks: list[BlockSpec]) -> Station:
@@ -261,24 +259,19 @@ def add_station(builder: DiagramBuilder, scenario: Scenario, blocks: list[BlockS
     "station"."""
     inner = DiagramBuilder()
     scene = add_scene(inner, scenario, blocks)
-    plant, period = scene.plant, scenario.control.period
-    interpolator = inner.AddNamedSystem(
-        "arm_state_interpolator",
-        StateInterpolatorWithDiscreteDerivative(7, period, suppress_initial_transient=True),
-    )
+    plant = scene.plant
     desired = inner.AddNamedSystem("panda_desired_state", PandaDesiredState())
     sensor = inner.AddNamedSystem("gripper_pose_sensor", GripperPoseSensor(scene.gripper_frame))
     arm_state = inner.AddNamedSystem("arm_positions", Demultiplexer([7, 11]))  # q_arm | rest
     block_poses = inner.AddNamedSystem(
         "block_poses", BlockPoses([int(b.index()) for b in scene.block_bodies]))
-    inner.Connect(interpolator.get_output_port(), desired.GetInputPort("arm_desired_state"))
     inner.Connect(desired.GetOutputPort("desired_state"),
                   plant.get_desired_state_input_port(scene.panda))
     inner.Connect(plant.get_body_poses_output_port(), sensor.GetInputPort("body_poses"))
     inner.Connect(plant.get_state_output_port(scene.panda), arm_state.get_input_port())
     inner.Connect(plant.get_body_poses_output_port(), block_poses.get_input_port())
 
-    inner.ExportInput(interpolator.get_input_port(), "arm_position")
+    inner.ExportInput(desired.GetInputPort("arm_desired_state"), "arm_desired_state")
     inner.ExportInput(desired.GetInputPort("finger_desired_state"), "finger_desired_state")
     inner.ExportOutput(plant.get_state_output_port(scene.panda), "panda_state")
     inner.ExportOutput(arm_state.get_output_port(0), "arm_position_measured")

@@ -3,6 +3,7 @@ W pressed in the page drives the operator twist (seen in the --record log), and 
 "Condition" buttons switch the assistance within the session."""
 
 import json
+import math
 import os
 import pathlib
 import shutil
@@ -247,19 +248,38 @@ def test_a_key_held_on_the_page_drives_steadily_and_stops_when_released(
     """W held on the operator's page (the one `run` prints) for 1 s, with the OS's auto-repeat
     after 660 ms as X11 sends it, then released: the operator's twist holds through the repeat
     delay (wherever the page was heard), is zero at the first tick after the keyup, and the
-    gripper comes to rest (below 5 mm/s) soon after: the control chain's settling, printed.
+    gripper comes to rest (below 5 mm/s) within 0.1 s of it: the servo's stop on release.
     Then the shortest tap moves the gripper a few millimetres, not Meshcat's 5.8 cm.
     Simulated time throughout: this machine may run the diagram well below real time; the keys
     are sent between simulation steps, at known simulated times."""
     from pydrake.geometry import Meshcat, MeshcatParams
 
     from teleop_drake.diagram import build_teleop
-    from teleop_drake.operators.registry import InputChoice, make_source_factory
+    from teleop_drake.operators.browser_input import BrowserInput
+    from teleop_drake.operators.keyboard import KeyboardSource
 
     blocks = settled_blocks_config1
     meshcat = Meshcat(MeshcatParams(host="localhost"))
-    teleop = build_teleop(scenario, blocks, make_source_factory(InputChoice("keyboard"), blocks),
-                          meshcat)
+    class PageInput(BrowserInput):
+        """The page's input stamped in simulated time, remembering when (wall clock) the page
+        last reported."""
+
+        reported_at = -math.inf
+
+        def report(self, payload):
+            super().report(payload)
+            self.reported_at = time.monotonic()
+
+    # A loaded machine runs the diagram well below real time, and the page is another process:
+    # the page's reports are stamped in simulated time, and each step waits until the page has
+    # reported lately, so the page and the simulation keep pace as they would at real time (on
+    # the wall clock its heartbeat would often count as silence and stop the arm mid-hold; the
+    # silence tests measure that).
+    now = [0.0]
+    page_input = PageInput(clock=lambda: now[0])
+    teleop = build_teleop(scenario, blocks, lambda s, m: KeyboardSource(
+        m, s.control.period, hold_time=s.input.keyboard_hold_time, browser_input=page_input),
+        meshcat)
     source, page = teleop.source, teleop.page
     try:
         simulator = teleop.create_simulator()
@@ -270,8 +290,13 @@ def test_a_key_held_on_the_page_drives_steadily_and_stops_when_released(
 
         def run_until(t_end, each=lambda t: None):
             while context.get_time() < t_end - 1e-9:
+                deadline = time.monotonic() + 30
+                while (page_input.reported_at > -math.inf  # once it has reported at all
+                       and time.monotonic() - page_input.reported_at > 0.05):
+                    assert time.monotonic() < deadline, "the page stopped reporting"
+                    time.sleep(0.005)
                 simulator.AdvanceTo(context.get_time() + PERIOD)
-                t = context.get_time()
+                t = now[0] = context.get_time()
                 rows.append((t, teleop.X_WG(context).translation().copy(),
                              source.GetOutputPort("twist").Eval(source_context).copy(),
                              source.GetOutputPort("input_lost").Eval(source_context)[0]))
@@ -293,6 +318,13 @@ def test_a_key_held_on_the_page_drives_steadily_and_stops_when_released(
             run_until(t_down + 1.0, auto_repeat)
             t_up = context.get_time()
             tab.key_up("KeyW", "w")
+            # The page reports the keyup in a POST from another process: hold the simulation
+            # until it has arrived (at real time, within a tick), so the keyup has its time in
+            # the log.
+            deadline = time.monotonic() + 30
+            while "KeyW" in source.browser_input.drain().keys:
+                assert time.monotonic() < deadline, "the page never reported the keyup"
+                tab.wait(0.005)
             run_until(t_up + 0.8)
             tap_from = teleop.X_WG(context).translation().copy()
             tab.press_key("KeyW", "w")  # the shortest tap: down and up at once
@@ -305,14 +337,20 @@ def test_a_key_held_on_the_page_drives_steadily_and_stops_when_released(
         t_zero = next(t for t, _, twist, _ in rows if t > t_up and not twist.any())
         assert t_zero - t_up <= 0.1, f"the twist went to zero {t_zero - t_up:.3f} s after the keyup"
         speeds = gripper_speeds([row for row in rows if row[0] <= t_up + 0.8])  # before the tap
-        t_moving = max(t for t, v in speeds if v >= 0.005)
+        assert max(v for t, v in speeds if t_down < t <= t_up) > 0.05  # W drove the gripper
+        # The last step at 5 mm/s or more after the keyup (none: the input was lost at the end of
+        # the hold and the arm had stopped already).
+        t_moving = max((t for t, v in speeds if t > t_up and v >= 0.005), default=t_up)
+        settle = t_moving + PERIOD - t_up
         lost_ticks = sum(1 for *_, lost in held if lost)
         print(f"keyup -> twist zero: {t_zero - t_up:.3f} s; keyup -> gripper below 5 mm/s: "
-              f"{t_moving + PERIOD - t_up:.3f} s (simulated); ticks of the hold with the input lost "
+              f"{settle:.3f} s (simulated); ticks of the hold with the input lost "
               f"(the page's heartbeat late): {lost_ticks} of {len(held)}; the shortest tap moved "
               f"{1000 * tap:.1f} mm; "
               f"real-time rate {simulator.get_actual_realtime_rate():.2f}")
-        assert t_moving > t_up and t_moving - t_up <= 0.3
+        # Issue #12: below 5 mm/s within 0.1 s of the keyup (the stop on release: 0.06 s, the
+        # goal's lead and the filter's lag carried it 0.12 to 0.19 s before).
+        assert settle < 0.1, f"the gripper still moved at 5 mm/s {settle:.2f} s after the keyup"
         # Meshcat's bindings: 5.8 cm. The tap's keydown and keyup reach the server as two POSTs, so
         # how many ticks lie between them depends on the page's latency on this machine (1 mm on
         # a quiet machine, 7 mm seen in a loaded full run): the bound keeps it far below 5.8 cm.

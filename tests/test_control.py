@@ -114,7 +114,7 @@ def filter_response(X_in, X_initial, time_constant=0.05, duration=1.0):
     builder = DiagramBuilder()
     f = builder.AddSystem(SE3LowPassFilter(PERIOD, time_constant, X_initial))
     source = builder.AddSystem(ConstantValueSource(AbstractValue.Make(X_in)))
-    builder.Connect(source.get_output_port(), f.get_input_port())
+    builder.Connect(source.get_output_port(), f.GetInputPort("X_in"))
     simulator = Simulator(builder.Build())
     context = f.GetMyContextFromRoot(simulator.get_context())
     history = []

@@ -23,14 +23,17 @@ from teleop_drake.control.diff_ik import (
     bounded_damped_least_squares,
     joint_velocity_bounds,
     next_episode,
+    rest_positions,
     singularity_scale,
 )
+from teleop_drake.control.stop import StopOnRelease, released
 from teleop_drake.control.twist_integrator import (
     MIN_GOAL_HEIGHT,
     P_W_SHOULDER,
     REACH_RADIUS,
     TwistIntegrator,
     clamp_to_workspace,
+    stop_goal,
 )
 from teleop_drake.messages import Button
 from teleop_drake.operators.scripted import ScriptedSource, Segment, segment_script
@@ -353,3 +356,99 @@ def test_the_status_at_a_boundary_is_a_few_lines_not_one_per_step(scenario, capl
     lines = [r for r in caplog.records if r.name == "teleop_drake.control.diff_ik"]
     assert 1 <= len(lines) <= 2, [r.getMessage() for r in lines]
     assert "singularity" in lines[0].getMessage()
+
+
+# Stop on release ---------------------------------------------------------------------------------
+
+def test_a_release_is_a_twist_falling_to_zero_unless_assistance_drives():
+    assert released(np.zeros(6), [0, 0, 0, 0, 0.7, 0])
+    assert not released(np.zeros(6), np.zeros(6))  # still
+    assert not released([0, 0, 0, 0.7, 0, 0], [0, 0, 0, 0, 0.7, 0])  # one key for another
+    assert not released(np.zeros(6), [0, 0, 0, 0, 0.7, 0], engaged=True)
+
+
+def test_the_stop_is_seen_by_the_updates_of_the_release_tick_alone():
+    from pydrake.systems.primitives import ZeroOrderHold
+
+    script = segment_script([Segment(0.1, 0.2, twist=(0, 0, 0, 0, 1, 0))])
+    builder = DiagramBuilder()
+    source = builder.AddSystem(ScriptedSource(script, PERIOD))
+    stop = builder.AddSystem(StopOnRelease(PERIOD))
+    hold = builder.AddSystem(ZeroOrderHold(PERIOD, 1))  # samples the stop as the updates see it
+    builder.Connect(source.GetOutputPort("twist"), stop.GetInputPort("twist"))
+    builder.Connect(stop.GetOutputPort("stop"), hold.get_input_port())
+    simulator = Simulator(builder.Build())
+    root = simulator.get_context()
+    seen = []
+    for k in range(30):
+        simulator.AdvanceTo(k * PERIOD + PERIOD / 2)
+        seen.append(hold.get_output_port().Eval(hold.GetMyContextFromRoot(root))[0])
+        assert stop.GetOutputPort("stop").Eval(stop.GetMyContextFromRoot(root))[0] == 0.0
+    assert [k for k, value in enumerate(seen) if value > 0.5] == [20]  # the first tick at zero
+
+
+def test_the_rest_positions_are_where_damping_alone_stops_the_arm():
+    M = np.diag([2.0, 0.5]) + np.array([[0.0, 0.3], [0.3, 0.0]])
+    q, v, d = np.array([0.1, -0.2]), np.array([0.4, -1.0]), np.array([150.0, 40.0])
+    # M dv/dt = -D v from v to 0 travels D^-1 M v.
+    np.testing.assert_allclose(rest_positions(q, v, M, d), q + (M @ v) / d)
+    np.testing.assert_allclose(rest_positions(q, np.zeros(2), M, d), q)
+
+
+def test_on_release_the_goal_comes_to_the_rest_pose_and_a_tap_still_moves():
+    R = RotationMatrix(np.diag([1.0, -1.0, -1.0]))
+    X_press = RigidTransform(R, [0.45, 0.0, 0.35])
+    tick = (0.0015, 0.008)
+    # Held: the goal led the arm by 8 mm; the rest pose, 10 cm on, is where it stops.
+    X_rest, X_goal = (RigidTransform(R, [0.45, y, 0.35]) for y in (0.100, 0.108))
+    assert stop_goal(X_goal, X_rest, X_press, tick).IsExactlyEqualTo(X_rest)
+    # A tap: the arm had not got going; the goal keeps a tick's worth of the press.
+    X_rest, X_goal = (RigidTransform(R, [0.45, y, 0.35]) for y in (0.0002, 0.002))
+    X = stop_goal(X_goal, X_rest, X_press, tick)
+    np.testing.assert_allclose(X.translation(), [0.45, 0.0015, 0.35], atol=1e-12)
+
+
+def drive_and_release(scenario, stops_on_release: bool, axis: int = 4):
+    """A key's twist (0.7 on `axis`) from 0.5 s to 1.5 s, then released, in the teleop diagram;
+    returns (the gripper speeds after the release [(t, m/s)] every tick, the travel after it, m)."""
+    from teleop_drake.diagram import build_teleop
+
+    class Keys(ScriptedSource):
+        pass
+
+    Keys.stops_on_release = stops_on_release
+    twist = [0.0] * 6
+    twist[axis] = 0.7
+    script = segment_script([Segment(0.5, 1.5, twist=tuple(twist))])
+    teleop = build_teleop(scenario, [], lambda s, m: Keys(script, s.control.period))
+    simulator = teleop.create_simulator()
+    root = simulator.get_context()
+    rows = []
+    for k in range(140, 221):
+        simulator.AdvanceTo(k * PERIOD)
+        rows.append((k * PERIOD, teleop.X_WG(root).translation().copy()))
+    speeds = [(t1, float(np.linalg.norm(p1 - p0)) / PERIOD)
+              for (_, p0), (t1, p1) in zip(rows, rows[1:]) if t1 > 1.5 + 1e-9]
+    travel = float(np.linalg.norm(rows[-1][1] - next(p for t, p in rows if abs(t - 1.5) < 1e-9)))
+    return speeds, travel
+
+
+@pytest.mark.slow
+@pytest.mark.integration
+@pytest.mark.parametrize("axis", [3, 4, 5], ids=["x", "y", "z"])
+def test_a_released_key_stops_the_gripper_within_a_tenth_of_a_second(scenario, axis):
+    """Issue 12: below 5 mm/s within 0.1 s of the release (0.06 s measured), 1 to 2 mm on;
+    without the stop the goal's lead and the filter's lag carried it 0.18 s and 7 mm."""
+    speeds, travel = drive_and_release(scenario, True, axis)
+    moving = [t for t, v in speeds if v >= 0.005]
+    assert moving and max(moving) + PERIOD - 1.5 < 0.1 - 1e-9, speeds
+    assert travel < 0.003, f"{1000 * travel:.1f} mm after the release"
+
+
+@pytest.mark.slow
+@pytest.mark.integration
+def test_a_source_that_passes_through_zero_is_not_stopped(scenario):
+    """The synthetic and scripted operators: the goal's lead is followed out, as before."""
+    speeds, travel = drive_and_release(scenario, False)
+    assert travel > 0.006
+    assert max(t for t, v in speeds if v >= 0.005) - 1.5 > 0.1

@@ -24,7 +24,7 @@ from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from teleop_drake.frames import BETA
 from teleop_drake.robot.model import GRIPPER_FRAME
-from teleop_drake.se3 import rotation_log
+from teleop_drake.se3 import pose_to_vector, rotation_log, vector_to_pose
 
 SOLUTION_FOUND = DifferentialInverseKinematicsStatus.kSolutionFound
 
@@ -157,6 +157,15 @@ def describe(flags: int) -> str:
     return "; ".join(name for flag, name in _FLAG_NAMES if flags & flag)
 
 
+def rest_positions(q, v, M, joint_damping):
+    """The joints where a joint PD controller's damping alone brings an arm at `q`, moving at `v`,
+    to rest once its command stops: q + D^-1 M v, with M the arm's mass matrix at q and D the
+    diagonal of `joint_damping` (braking M dv/dt = -D v travels D^-1 M v). Held there, the PD's
+    position error is zero when the arm stops, so its slow pole (stiffness over damping) has
+    nothing to bring back."""
+    return np.asarray(q, float) + np.linalg.solve(np.diag(joint_damping), np.asarray(M) @ v)
+
+
 def diff_ik_parameters(arm_plant: MultibodyPlant, period: float, q_nominal, v_lower, v_upper,
                        joint_centering_gain: float = 1.0) -> DifferentialInverseKinematicsParameters:
     """Differential IK parameters for the Panda arm: joint velocities within [v_lower, v_upper]
@@ -189,13 +198,30 @@ class PostureDiffIK(LeafSystem):
        ahead along it is smaller than now) is slowed (`singularity_scale`), to none at
        SINGULAR_STOP; a step away is never slowed;
     and integrates the velocity open loop. Joint speeds stay within `velocity_scale` of the
-    Panda's.
+    Panda's. The joint controller gets the command as `desired_state`: the step's velocity, and
+    until the next update the middle of the step, where the arm moving along it at that velocity
+    is on average (so the position error averages zero, and a held command has zero velocity at
+    once; a velocity derived from the positions would lag them a step, and the arm would coast a
+    step past a command that stopped).
+
+    Stop (where the optional `stop` input is connected; `joint_damping` is the joint controller's
+    damping, Nm s/rad, None: stop at the command): on a tick where `stop` is 1 the command jumps
+    to `rest_positions`, the joints where the controller's damping alone brings the moving arm to
+    rest, and holds there with zero velocity, instead of stopping dead where it was and letting
+    the arm overshoot and creep back (the slow pole of the overdamped joint PD, about 20/s).
+    `X_WG_rest` is the gripper pose there, for the stages upstream to stop at the same pose on
+    that tick.
 
     Input ports: X_AE_desired (AbstractValue[RigidTransform]): the gripper goal in the world;
         q_nominal (7): the posture the null space is pulled toward;
-        q_measured (7): the simulated (or real) arm joints.
-    Output ports: joint_positions (7).
-    State (discrete): the commanded positions (7); the status report's episode (6, see
+        q_measured (7): the simulated (or real) arm joints;
+        stop (1): optional.
+    Output ports: joint_positions (7): the latest command;
+        desired_state (14): [q (7), v (7)] for the joint controller, as above;
+        X_WG_rest (AbstractValue[RigidTransform]): the gripper pose at the rest positions of the
+        command now (kept up to date only where `stop` is connected).
+    State (discrete): the commanded positions (7) and the step's velocity (7); the rest positions
+        (7) and the gripper pose there [p (3), wxyz (4)]; the status report's episode (6, see
         `next_episode`): a warning is logged when the IK starts holding the commanded motion back
         and when it stops, at most once per REPORT_INTERVAL.
     Cache: an arm-plant context, scratch space for the kinematics at the commanded positions (as
@@ -203,8 +229,10 @@ class PostureDiffIK(LeafSystem):
     """
 
     def __init__(self, arm_plant: MultibodyPlant, period: float, q_nominal,
-                 joint_centering_gain: float = 1.0, velocity_scale: float = 0.8):
+                 joint_centering_gain: float = 1.0, velocity_scale: float = 0.8,
+                 joint_damping=None):
         super().__init__()
+        self._joint_damping = None if joint_damping is None else np.asarray(joint_damping, float)
         self._plant = arm_plant
         self._frame_E = arm_plant.GetFrameByName(GRIPPER_FRAME)
         self._period = period
@@ -221,14 +249,39 @@ class PostureDiffIK(LeafSystem):
         self.DeclareAbstractInputPort("X_AE_desired", AbstractValue.Make(RigidTransform()))
         self.DeclareVectorInputPort("q_nominal", 7)
         self.DeclareVectorInputPort("q_measured", 7)
+        self.DeclareVectorInputPort("stop", 1)
         self._q = self.DeclareDiscreteState(q_nominal)
+        self._v = self.DeclareDiscreteState(7)
+        self._q_rest = self.DeclareDiscreteState(q_nominal)
+        self._X_rest = self.DeclareDiscreteState(pose_to_vector(self._forward(q_nominal)))
         self._episode = self.DeclareDiscreteState([0.0, 0.0, 0.0, -np.inf, 0.0, 0.0])
         self.DeclareStateOutputPort("joint_positions", self._q)
+        self.DeclareVectorOutputPort("desired_state", 14, self._calc_desired_state,
+                                     prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareAbstractOutputPort(
+            "X_WG_rest", lambda: AbstractValue.Make(RigidTransform()),
+            lambda context, output: output.set_value(
+                vector_to_pose(context.get_discrete_state(self._X_rest).get_value())),
+            prerequisites_of_calc={self.discrete_state_ticket(self._X_rest)})
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._integrate)
+
+    def _forward(self, q) -> RigidTransform:
+        context = self._plant.CreateDefaultContext()
+        self._plant.SetPositions(context, q)
+        return self._plant.CalcRelativeTransform(context, self._plant.world_frame(), self._frame_E)
 
     def SetPositions(self, context, q) -> None:
         """Sets the commanded positions (call before simulating, like the Integrator's)."""
-        context.SetDiscreteState(self._q, np.asarray(q, dtype=float))
+        q = np.asarray(q, dtype=float)
+        context.SetDiscreteState(self._q, q)
+        context.SetDiscreteState(self._v, np.zeros(7))
+        context.SetDiscreteState(self._q_rest, q)
+        context.SetDiscreteState(self._X_rest, pose_to_vector(self._forward(q)))
+
+    def _calc_desired_state(self, context, output):
+        q = context.get_discrete_state(self._q).get_value()
+        v = context.get_discrete_state(self._v).get_value()
+        output.SetFromVector(np.concatenate([q - self._period / 2 * v, v]))
 
     def _jacobian(self, arm_context, q):
         self._plant.SetPositions(arm_context, q)
@@ -240,6 +293,12 @@ class PostureDiffIK(LeafSystem):
         return float(np.linalg.svd(self._jacobian(arm_context, q), compute_uv=False)[-1])
 
     def _integrate(self, context, discrete_state):
+        stop = self.GetInputPort("stop")
+        if stop.HasValue(context) and stop.Eval(context)[0] > 0.5:
+            q_rest = context.get_discrete_state(self._q_rest).get_value()
+            discrete_state.set_value(self._q, q_rest)
+            discrete_state.set_value(self._v, np.zeros(7))
+            return
         q = context.get_discrete_state(self._q).get_value().copy()
         X_WE_desired = self.GetInputPort("X_AE_desired").Eval(context)
         q_nominal = self.GetInputPort("q_nominal").Eval(context)
@@ -280,7 +339,17 @@ class PostureDiffIK(LeafSystem):
                 dq = scale * dq
         if np.any(v_upper <= 0.0) or np.any(v_lower >= 0.0):  # a joint's margin is used up
             flags |= AT_LIMIT
-        discrete_state.set_value(self._q, q + period * dq)
+        q_next = q + period * dq
+        discrete_state.set_value(self._q, q_next)
+        discrete_state.set_value(self._v, dq)
+        if stop.HasValue(context):  # one mass matrix and one pose more, only where it can stop
+            self._plant.SetPositions(arm_context, q_next)
+            q_rest = q_next if self._joint_damping is None else rest_positions(
+                q_next, dq, self._plant.CalcMassMatrix(arm_context), self._joint_damping)
+            self._plant.SetPositions(arm_context, q_rest)
+            discrete_state.set_value(self._q_rest, q_rest)
+            discrete_state.set_value(self._X_rest, pose_to_vector(self._plant.CalcRelativeTransform(
+                arm_context, self._plant.world_frame(), self._frame_E)))
 
         episode, message = next_episode(
             context.get_discrete_state(self._episode).get_value(), context.get_time(), flags)

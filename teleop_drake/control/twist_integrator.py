@@ -43,6 +43,18 @@ def clamp_to_workspace(p_new, p_old, center=P_W_SHOULDER, radius: float = REACH_
     return p
 
 
+def stop_goal(X_WG_goal, X_WG_rest, X_WG_press, tap_step) -> RigidTransform:
+    """The goal when the operator lets go: `X_WG_rest`, where the arm comes to rest, so it stops
+    instead of running on to a goal that led it. A tap, released before the arm got going, still
+    moves the goal from where the press began (`X_WG_press`) toward where the press took it, by up
+    to `tap_step` (m, rad: one control tick at full speed), whichever of the two is farther from the
+    press's start: every press moves the gripper, and no release sends it back."""
+    X_tap = se3.step_toward(X_WG_press, X_WG_goal, *tap_step)
+    if se3.pose_distance(X_tap, X_WG_press) > se3.pose_distance(X_WG_rest, X_WG_press):
+        return X_tap
+    return X_WG_rest
+
+
 def rising(buttons, previous, button: Button) -> bool:
     return buttons[button] > 0.5 and previous[button] <= 0.5
 
@@ -61,17 +73,22 @@ class TwistIntegrator(LeafSystem):
     followed. While `assist_engaged` is 1 the goal glides toward `assist_target` instead
     (at the assist speeds) and the twist is ignored; when it drops, the operator's twist moves the
     goal on from wherever it is, so nothing jumps. Rotations are applied about the gripper origin.
+    On a tick where the optional `stop` input is 1 (the operator let go of a key: `StopOnRelease`)
+    the goal, which leads the arm while it is driven, comes back to `X_WG_rest`, the pose where
+    the arm comes to rest (`PostureDiffIK`), so the arm stops there instead of running on; a tap
+    still moves it a tick's worth (`stop_goal`).
 
     Input ports:
         twist (6), buttons (4): the operator contract.
         X_WG_measured (AbstractValue[RigidTransform]).
         assist_target (AbstractValue[RigidTransform]), assist_engaged (1): optional.
+        stop (1), X_WG_rest (AbstractValue[RigidTransform]): optional.
     Output ports:
         X_WG_goal (AbstractValue[RigidTransform]).
         view (1): 0 workspace view (world frame control), 1 wrist view (gripper frame control).
         homing (1): 1 while gliding home.
-    State (discrete): goal [p_WG (3), quaternion wxyz (4)], modes [view, homing],
-        previous buttons (4).
+    State (discrete): goal [p_WG (3), quaternion wxyz (4)], modes [view, homing, twisting],
+        previous buttons (4), the goal where the twist last became nonzero [p (3), wxyz (4)].
     """
 
     def __init__(
@@ -93,6 +110,7 @@ class TwistIntegrator(LeafSystem):
         self._R_WD_workspace = R_WD_workspace
         self._X_WG_home = X_WG_home
         self._scale = np.array([max_angular_speed] * 3 + [max_linear_speed] * 3)
+        self._tap_step = (max_linear_speed * period, max_angular_speed * period)
         self._max_lead = (max_lead_distance, max_lead_angle)
         self._home_step = (home_speed * period, home_speed / 0.15 * 0.8 * period)
         self._assist_step = (assist_linear_speed * period, assist_angular_speed * period)
@@ -101,9 +119,12 @@ class TwistIntegrator(LeafSystem):
         self.DeclareAbstractInputPort("X_WG_measured", AbstractValue.Make(RigidTransform()))
         self.DeclareAbstractInputPort("assist_target", AbstractValue.Make(RigidTransform()))
         self.DeclareVectorInputPort("assist_engaged", 1)
+        self.DeclareVectorInputPort("stop", 1)
+        self.DeclareAbstractInputPort("X_WG_rest", AbstractValue.Make(RigidTransform()))
         self._goal = self.DeclareDiscreteState(pose_to_vector(X_WG_home))
-        self._modes = self.DeclareDiscreteState([start_view, 0.0])
+        self._modes = self.DeclareDiscreteState([start_view, 0.0, 0.0])
         self._previous = self.DeclareDiscreteState(NUM_BUTTONS)
+        self._press = self.DeclareDiscreteState(pose_to_vector(X_WG_home))
         self.DeclareAbstractOutputPort(
             "X_WG_goal", lambda: AbstractValue.Make(RigidTransform()), self._calc_goal,
             prerequisites_of_calc={self.discrete_state_ticket(self._goal)},
@@ -121,6 +142,7 @@ class TwistIntegrator(LeafSystem):
     def set_goal(self, context, X_WG: RigidTransform):
         """Resets the goal (e.g. to the measured pose at the start of a session)."""
         context.SetDiscreteState(self._goal, pose_to_vector(X_WG))
+        context.SetDiscreteState(self._press, pose_to_vector(X_WG))
 
     def _calc_goal(self, context, output):
         output.set_value(vector_to_pose(context.get_discrete_state(self._goal).get_value()))
@@ -130,8 +152,15 @@ class TwistIntegrator(LeafSystem):
         buttons = self.get_input_port(1).Eval(context)
         X_WG_measured = self.get_input_port(2).Eval(context)
         previous = context.get_discrete_state(self._previous).get_value()
-        view, homing = context.get_discrete_state(self._modes).get_value()
+        view, homing, twisting = context.get_discrete_state(self._modes).get_value()
         X_WG_goal = vector_to_pose(context.get_discrete_state(self._goal).get_value())
+        X_WG_press = vector_to_pose(context.get_discrete_state(self._press).get_value())
+        if np.any(twist != 0) and not twisting:
+            X_WG_press = X_WG_goal
+        stop = self.GetInputPort("stop")
+        if stop.HasValue(context) and stop.Eval(context)[0] > 0.5:
+            X_WG_goal = stop_goal(X_WG_goal, self.GetInputPort("X_WG_rest").Eval(context),
+                                  X_WG_press, self._tap_step)
 
         if rising(buttons, previous, Button.VIEW):
             view = WRIST_VIEW if view == WORKSPACE_VIEW else WORKSPACE_VIEW
@@ -165,6 +194,7 @@ class TwistIntegrator(LeafSystem):
         X_WG_goal = se3.step_toward(X_WG_measured, X_WG_goal, *self._max_lead)
 
         discrete_state.set_value(self._goal, pose_to_vector(X_WG_goal))
-        discrete_state.set_value(self._modes, [view, homing])
+        discrete_state.set_value(self._modes, [view, homing, float(np.any(twist != 0))])
         discrete_state.set_value(self._previous, buttons)
+        discrete_state.set_value(self._press, pose_to_vector(X_WG_press))
 

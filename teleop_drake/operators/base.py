@@ -75,7 +75,13 @@ class OperatorSource(LeafSystem):
     operators), or ``(twist_raw, buttons, age)`` for a device's, `age` being the seconds since the
     device last gave a fresh sample. The result is sanitised (NaN rejected, clipped, dead band),
     zeroed when the input is lost, and stored in discrete state.
+
+    `stops_on_release`: whether the twist falling to zero means the operator let go (a key
+    released), so the diagram stops the arm at once (`control.stop.StopOnRelease`); False for
+    sources that pass through zero on their way.
     """
+
+    stops_on_release = False
 
     def __init__(self, period: float, dead_band: float):
         super().__init__()

@@ -93,7 +93,10 @@ class KeyboardSource(OperatorSource):
     State (discrete, besides the base's): the Meshcat click count last seen per key (len(KEYS));
         until when each key counts as held after its last Meshcat press (len(KEYS), s). The page
         is the device, outside the simulator: each update drains it.
+    A key is on or off, so a twist falling to zero is a release: `stops_on_release`.
     """
+
+    stops_on_release = True
 
     def __init__(self, meshcat, period: float = 0.01, hold_time: float = 0.55, speed: float = 0.7,
                  browser_input: BrowserInput | None = None):
