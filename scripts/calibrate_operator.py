@@ -4,10 +4,10 @@
     .venv/bin/python scripts/calibrate_operator.py run OUT [--workers N] [--time-limit 300]
     .venv/bin/python scripts/calibrate_operator.py fit OUT [--report docs/simstudy/calibration.md]
 
-`run` runs con trials of the `intermediate` person with each (perception_noise, early_close) of
-the grid on configurations 1-3 (the resumable simstudy runner: run it again to finish or extend).
+`run` runs con trials of the `intermediate` person at each point of `GRID` (perception noise; early
+closing held at 0.1) on the configurations (the resumable simstudy runner: run it again to finish or extend).
 `fit` fits Poisson GLMs of each trial's pick and place failures, the trial's duration as exposure,
-on the two parameters (statsmodels), and picks the grid point whose fitted 7-minute rates are
+on the varied parameters (statsmodels), and picks the grid point whose fitted 7-minute rates are
 nearest the paper's (squared log ratio, pick and place weighted alike). imp and exp are never run
 here: their predictions come from the study with the chosen skill, unchanged.
 """
@@ -25,19 +25,20 @@ import numpy as np
 from teleop_drake.study.runtime.simstudy import plan_trials, run_study
 
 BASE_SKILL = "intermediate"
-PERCEPTION_NOISE = (0.004, 0.008, 0.012, 0.016)  # m
-EARLY_CLOSE = (0.05, 0.25)
+# The grid: each parameter's levels (one level: held there). Perception noise drives both kinds
+# of failure; the other parameters stay at the intermediate person's.
+GRID = {"perception_noise": (0.004, 0.008, 0.012, 0.016), "early_close": (0.1,)}
 CONFIGS = ("1", "2", "3")
 TRIAL_S = 420.0  # the paper's trials
 PAPER_CON = {"pick_failures": 4.22, "place_failures": 1.22}  # per 7-minute trial
 
 
-def skill_spec(perception_noise: float, early_close: float) -> str:
-    return f"{BASE_SKILL},perception_noise={perception_noise:g},early_close={early_close:g}"
+def skill_spec(**values: float) -> str:
+    return ",".join([BASE_SKILL, *(f"{name}={value:g}" for name, value in values.items())])
 
 
 def grid() -> list[str]:
-    return [skill_spec(p, e) for p, e in itertools.product(PERCEPTION_NOISE, EARLY_CLOSE)]
+    return [skill_spec(**dict(zip(GRID, values))) for values in itertools.product(*GRID.values())]
 
 
 def run(out: Path, workers: int, time_limit: float, trials: int, configs=CONFIGS) -> None:
@@ -65,7 +66,8 @@ def fit(out: Path) -> dict:
         if rows[metric].sum() == 0:  # no failure at all: nothing to fit (a smoke run)
             fitted[metric] = pd.Series(np.zeros(len(candidates)))
             continue
-        model = smf.glm(f"{metric} ~ perception_noise + early_close", rows,
+        varied = [name for name, levels in GRID.items() if len(levels) > 1]
+        model = smf.glm(f"{metric} ~ {' + '.join(varied)}", rows,
                         family=sm.families.Poisson(), exposure=rows["duration"]).fit()
         models[metric] = model
         fitted[metric] = model.predict(candidates, exposure=np.full(len(candidates), TRIAL_S))
@@ -88,7 +90,7 @@ def report(result: dict, command: str) -> str:
     lines = ["# Calibration of the synthetic operator on con", "",
              f"Produced by `{command}` from {result['trials']} con trials.", "",
              f"Chosen: `{result['chosen']}` (the `calibrated` skill in operators/person.py).", "",
-             "Fitted failures per 7-minute con trial (Poisson GLM on the two parameters, the trial's "
+             "Fitted failures per 7-minute con trial (Poisson GLM on the varied parameters, the trial's "
              "duration as exposure), and what the trials at each grid point showed:", "",
              "| skill | fitted pick | fitted place | observed pick | observed place | trials | loss |",
              "| --- | --- | --- | --- | --- | --- | --- |"]
