@@ -540,7 +540,7 @@ def test_a_simulated_trial_reaches_its_log_path_only_when_it_ends(tmp_path, fake
     row = simstudy.run_sim_trial(nofilter, tmp_path)
     device, condition, collision_filter, spec, _ = seen[2]
     assert (condition, collision_filter, spec.condition, spec.participant) == ("exp", False, "exp", "sim-04")
-    assert fake_synthetic[-1] == (0, "exp", "calibrated,patience=2.0", 77, 2)
+    assert fake_synthetic[-1] == (0, "exp", "calibrated,patience=2.0", simstudy.operator_seed(nofilter), 2)
     assert (row["condition"], row["participant"], row["position"]) == ("exp-nofilter", "sim-04", 3)
     assert is_done(nofilter, tmp_path)
     with pytest.raises(ValueError, match="unknown condition 'nofilter'"):
