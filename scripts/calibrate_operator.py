@@ -4,8 +4,8 @@
     .venv/bin/python scripts/calibrate_operator.py run OUT [--workers N] [--time-limit 300]
     .venv/bin/python scripts/calibrate_operator.py fit OUT [--report docs/simstudy/calibration.md]
 
-`run` runs con trials of the `intermediate` person at each point of `GRID` (perception noise; early
-closing held at 0.1) on the configurations (the resumable simstudy runner: run it again to finish or extend).
+`run` runs con trials of the `intermediate` person at each point of `GRID` (perception noise x
+early closing) on the configurations (the resumable simstudy runner: run it again to finish or extend).
 `fit` fits Poisson GLMs of each trial's pick and place failures, the trial's duration as exposure,
 on the varied parameters (statsmodels), and picks the grid point whose fitted 7-minute rates are
 nearest the paper's (squared log ratio, pick and place weighted alike). imp and exp are never run
@@ -25,9 +25,10 @@ import numpy as np
 from teleop_drake.study.runtime.simstudy import plan_trials, run_study
 
 BASE_SKILL = "intermediate"
-# The grid: each parameter's levels (one level: held there). Perception noise drives both kinds
-# of failure; the other parameters stay at the intermediate person's.
-GRID = {"perception_noise": (0.004, 0.008, 0.012, 0.016), "early_close": (0.1,)}
+# The grid: each parameter's levels (one level: held there). Perception noise misplaces grasps and
+# placements; early closing closes where it is once patience is spent (air grasps in the clutter).
+# The other parameters stay at the intermediate person's.
+GRID = {"perception_noise": (0.006, 0.012), "early_close": (0.1, 0.35, 0.7)}
 CONFIGS = ("1", "2", "3")
 TRIAL_S = 420.0  # the paper's trials
 PAPER_CON = {"pick_failures": 4.22, "place_failures": 1.22}  # per 7-minute trial

@@ -129,6 +129,7 @@ def test_a_place_error_is_zero_from_touching_up_to_the_clearance():
     ([0.010, 0.0, 0.0], 0.1, 3.0, Slips(), Decision.ACT),  # out of patience, nearly there
     ([0.050, 0.0, 0.0], 0.1, 3.0, Slips(), Decision.GIVE_UP),  # out of patience, far off
     ([0.0, 0.0, -0.03], 0.1, 3.0, Slips(), Decision.GIVE_UP),  # ... or the fingers above the block
+    ([0.050, 0.0, 0.0], 0.1, 3.0, Slips(early_close=True), Decision.ACT),  # a hasty one closes
 ])
 def test_the_decision_rule(error, still, waited, slips, expected):
     skill = Skill(grasp_tolerance=0.006, settle=0.3, patience=3.0)

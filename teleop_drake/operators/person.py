@@ -7,7 +7,8 @@ A person's errors come in three kinds, each with its own parameter:
 - perception: each attempt misjudges where the target is by a bias drawn once (`perception_noise`,
   `yaw_noise`), plus a small jitter on every look (`look_noise`);
 - motion: a servo with reaction delay, gain, speed and slowly varying velocity noise;
-- slips, per opportunity: closing before the gripper has settled (`early_close`), letting go of
+- slips, per opportunity: closing early (`early_close`: before the gripper has settled, or out of
+  patience wherever it is), letting go of
   assist before the arm is there (`early_release`), following a ghost on another block
   (`wrong_ghost`), pressing assist with nothing on offer (`idle_assist`), pressing the gripper button
   instead of assist while holding a block (`wrong_button`).
@@ -149,7 +150,8 @@ def decide(error: np.ndarray, still_for: float, waited: float, skill: Skill, sli
     still for `settle` (a hasty person: within twice the tolerance, without waiting); once its
     patience is spent, act anyway if it is nearly there (within `GIVE_UP_FACTOR` tolerances
     sideways, and the fingertips past the block's near face or the held block's bottom within as
-    much of the support), else give up; when the gripper is still but not aligned, correct by itself."""
+    much of the support) or hasty, else give up; when the gripper is still but not aligned, correct
+    by itself."""
     tolerance = skill.grasp_tolerance * (2.0 if slips.early_close else 1.0)
     off = float(np.max(np.abs(error)))
     # Times are sums of update periods: compare them with a margin for their rounding.
@@ -160,7 +162,7 @@ def decide(error: np.ndarray, still_for: float, waited: float, skill: Skill, sli
     if waited >= skill.patience:
         nearly = (np.max(np.abs(error[:2])) <= GIVE_UP_FACTOR * tolerance
                   and abs(error[2]) <= GRASP_DEPTH + FINGERTIP)
-        return Decision.ACT if nearly else Decision.GIVE_UP
+        return Decision.ACT if nearly or slips.early_close else Decision.GIVE_UP
     if still_for >= skill.settle and off > tolerance:
         return Decision.ADJUST
     return Decision.WAIT
