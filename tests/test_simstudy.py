@@ -607,3 +607,20 @@ def test_a_participant_draws_a_new_noise_stream_in_each_trial_and_its_control_th
     for control in plan_controls(plan):
         if control.condition == "exp-nofilter":
             assert operator_seed(control) == exp[(control.participant, control.position)]
+
+
+def test_a_study_records_its_skills_values_and_refuses_to_resume_with_other_ones(tmp_path):
+    import json
+
+    from teleop_drake.study.runtime.simstudy import check_resumable, plan_participants, write_study_json
+
+    plan = plan_participants(1, skill="expert")
+    write_study_json(plan, tmp_path, None)
+    recorded = json.loads((tmp_path / "study.json").read_text())["parameters"]["skill_values"]
+    assert recorded["expert"]["delay"] == pytest.approx(0.18)
+    check_resumable(plan, tmp_path)  # the same person: fine
+    study = json.loads((tmp_path / "study.json").read_text())
+    study["parameters"]["skill_values"]["expert"]["delay"] = 0.3  # as if "expert" had been refitted
+    (tmp_path / "study.json").write_text(json.dumps(study))
+    with pytest.raises(ValueError, match="skill 'expert' has changed.*delay"):
+        check_resumable(plan, tmp_path)

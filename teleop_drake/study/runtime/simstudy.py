@@ -455,9 +455,39 @@ def study_parameters(trials: Sequence[SimTrial]) -> dict[str, Any]:
             "condition_settings": {c: CONDITIONS[c] for c in conditions if c in CONDITIONS},
             "configs": _unique(t.config for t in trials),
             "skills": _unique(t.skill for t in trials),
+            "skill_values": skill_values(t.skill for t in trials),
             "time_limits": _unique(t.time_limit for t in trials),
             "scenarios": _unique(t.scenario for t in trials),
             "participants": participants}
+
+
+def skill_values(specs: Iterable[str]) -> dict[str, dict[str, float]]:
+    """What each skill spec resolves to, so that a study records the person it ran (a named skill
+    such as "calibrated" may be refitted later). A spec the operator would refuse maps to {}."""
+    from teleop_drake.operators.person import parse_skill
+
+    values = {}
+    for spec in _unique(specs):
+        try:
+            values[spec] = {k: float(v) for k, v in asdict(parse_skill(spec)).items()}
+        except ValueError:
+            values[spec] = {}
+    return values
+
+
+def check_resumable(trials: Sequence[SimTrial], out_dir: Path) -> None:
+    """Refuses to resume a study in `out_dir` whose skills resolved to other values when it began:
+    its finished trials ran another person than the one that would run the rest."""
+    try:
+        old = json.loads((out_dir / STUDY_JSON).read_text())["parameters"].get("skill_values", {})
+    except (OSError, ValueError, KeyError, AttributeError):
+        return
+    for spec, values in skill_values(t.skill for t in trials).items():
+        if spec in old and old[spec] and values and old[spec] != values:
+            changed = sorted(k for k in values if old[spec].get(k) != values[k])
+            raise ValueError(
+                f"the skill '{spec}' has changed since the study in {out_dir} began ({', '.join(changed)}); "
+                f"finish it with the old values as a spec, or start a new study with another --out")
 
 
 def write_study_json(trials: Sequence[SimTrial], out_dir: Path, parameters: dict | None) -> None:
@@ -529,6 +559,7 @@ def run_study(trials: Sequence[SimTrial], out_dir: str | os.PathLike[str], worke
     if len(set(names)) != len(names):
         raise ValueError("the plan names some trials twice")
     out_dir.mkdir(parents=True, exist_ok=True)
+    check_resumable(trials, out_dir)
     write_study_json(trials, out_dir, parameters)  # at the start too: an interrupted study keeps its plan
 
     rows: dict[str, dict[str, Any]] = {}
