@@ -17,7 +17,7 @@ import numpy as np
 
 from teleop_drake.assist.candidates import CandidatePattern, PatternConfig, make_pattern
 from teleop_drake.assist.collision.hand import panda_hand_boxes, swept_back
-from teleop_drake.assist.collision.types import Boxes, CandidatePoses
+from teleop_drake.assist.collision.types import Boxes, CandidatePoses, SnapSet
 from teleop_drake.assist.pointing import cast_ray
 from teleop_drake.frames import BETA, nearest_frame_with_z
 from teleop_drake.messages import (
@@ -94,6 +94,14 @@ def _axis_aligned_grasp_frames():
 R_BG_SNAP, SNAP_FACE_AXIS = _axis_aligned_grasp_frames()
 
 
+def snap_grasp(block: int, scene: Boxes, depth: float, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Snap grasp k of `snap_grasps` alone, (R_WG, p_WG)."""
+    R_WB = scene.rotations[block]
+    R_BG = R_BG_SNAP[k]
+    p_BG = -R_BG[:, 2] * (scene.half_extents[block][SNAP_FACE_AXIS[k]] - depth)
+    return R_WB @ R_BG, scene.centers[block] + R_WB @ p_BG
+
+
 def snap_grasps(block: int, scene: Boxes, depth: float) -> CandidatePoses:
     """The 24 axis-aligned grasps of a cuboid: for each face (approach = -its normal), each of the
     two other axes as closing axis, in both signs; `depth` inside the face centre."""
@@ -128,10 +136,17 @@ class GraspPlanner:
     `filter_collisions` False (the study's negative control, `AssistConfig.collision_filter`): the
     filter still runs, so the diagnostics count the free candidates, but its verdicts are ignored:
     the snap pose or the candidate nearest the anchor is offered whether it collides or not, and
-    the reach check solves IK within the limits without the arm's collision check."""
+    the reach check solves IK within the limits without the arm's collision check.
+
+    `fused_selection`: whether the filter's `select_pattern` picks the best free candidate and the
+    snap pose on the device, so that an update reads back three integers instead of the verdicts
+    (None: where the filter offers it and runs on a GPU, since on the CPU numpy selects as fast).
+    Only without `reach` and with `filter_collisions`; the answer is the same either way, up to
+    float32 rounding of the snap distances at `snap_distance` and between equally near snaps."""
 
     def __init__(self, collision_filter, config: GraspConfig | None = None, reach=None,
-                 max_reach_checks: int = 6, filter_collisions: bool = True):
+                 max_reach_checks: int = 6, filter_collisions: bool = True,
+                 fused_selection: bool | None = None):
         self.config = config or GraspConfig()
         self.filter = collision_filter
         self.filter_collisions = filter_collisions
@@ -144,6 +159,13 @@ class GraspPlanner:
         # The hand swept back to the standoff contains the hand itself: one set of three boxes
         # checks both the grasp pose and the straight approach to it.
         self.hand_with_corridor = swept_back(hand, self.config.standoff)
+        offered = hasattr(collision_filter, "select_pattern")
+        if fused_selection is None:
+            fused_selection = offered and getattr(collision_filter, "device", "cpu") != "cpu"
+        elif fused_selection and not offered:
+            raise ValueError(f"fused_selection needs a filter with select_pattern; "
+                             f"{type(collision_filter).__name__} has none: pass fused_selection=False")
+        self.fused_selection = fused_selection and reach is None and filter_collisions
 
     def suggest(self, R_WG, p_WG, scene: Boxes, ignore_ids=(), previous: Suggestion = NO_SUGGESTION,
                 q_seed=None):
@@ -168,14 +190,10 @@ class GraspPlanner:
             return replace(previous, diagnostics=kept)
         self.filter.set_scene(scene)
         R_WA, p_WA = grasp_anchor(hit, R_WG, c.grasp_depth)
-        colliding, n_near = self.filter.collides_pattern(R_WA, p_WA, self.pattern, self.hand_with_corridor,
-                                                         ignore_ids, return_near_count=True)
-        n_free = int(np.count_nonzero(~colliding))
-        free = self.order[~self._verdict(colliding)[self.order]]  # nearest first
-        count = min(len(free), 1 if self.reach is None else self.max_reach_checks)
-        poses = [(R_WA @ self.pattern.rotations[self.pattern.rotation_index[i]],
-                  p_WA + R_WA @ self.pattern.positions[i]) for i in free[:count]]
-        snapped = self._snap(hit.box, scene, ignore_ids, poses[0] if poses else (R_WA, p_WA))
+        if self.fused_selection:
+            poses, snapped, n_free, n_near = self._select_on_device(hit, R_WA, p_WA, scene, ignore_ids)
+        else:
+            poses, snapped, n_free, n_near = self._select(hit, R_WA, p_WA, scene, ignore_ids)
         if snapped is not None:
             poses.insert(0, snapped)
         best, q, checks, ik_calls = (0, None, 0, 0) if poses else (None, None, 0, 0)
@@ -192,6 +210,32 @@ class GraspPlanner:
         return Suggestion(kind=SuggestionKind.GRASP, R_WG=R_WG_best, p_WG=p_WG_best,
                           snapped=snapped is not None and best == 0, target_id=hit.box_id,
                           standoff=c.standoff, q=q, diagnostics=diagnostics)
+
+    def _candidate_pose(self, R_WA, p_WA, i: int):
+        pattern = self.pattern
+        return R_WA @ pattern.rotations[pattern.rotation_index[i]], p_WA + R_WA @ pattern.positions[i]
+
+    def _select(self, hit: RayHit, R_WA, p_WA, scene: Boxes, ignore_ids):
+        """The best free candidates (as many as the reach check may try) and the snap pose, from
+        the filter's verdicts: (poses, snap pose or None, free count, near count)."""
+        colliding, n_near = self.filter.collides_pattern(R_WA, p_WA, self.pattern, self.hand_with_corridor,
+                                                         ignore_ids, return_near_count=True)
+        n_free = int(np.count_nonzero(~colliding))
+        free = self.order[~self._verdict(colliding)[self.order]]  # nearest first
+        count = min(len(free), 1 if self.reach is None else self.max_reach_checks)
+        poses = [self._candidate_pose(R_WA, p_WA, i) for i in free[:count]]
+        snapped = self._snap(hit.box, scene, ignore_ids, poses[0] if poses else (R_WA, p_WA))
+        return poses, snapped, n_free, n_near
+
+    def _select_on_device(self, hit: RayHit, R_WA, p_WA, scene: Boxes, ignore_ids):
+        """`_select` through the filter's `select_pattern` (the best candidate only)."""
+        c = self.config
+        snaps = SnapSet(hit.box, R_BG_SNAP, c.grasp_depth, c.beta, c.snap_distance)
+        chosen = self.filter.select_pattern(R_WA, p_WA, self.pattern, self.order, self.hand_with_corridor,
+                                            ignore_ids, snaps)
+        poses = [] if chosen.best is None else [self._candidate_pose(R_WA, p_WA, chosen.best)]
+        snapped = None if chosen.snap is None else snap_grasp(hit.box, scene, c.grasp_depth, chosen.snap)
+        return poses, snapped, chosen.n_free, chosen.n_near
 
     def _still_sound(self, previous: Suggestion, scene: Boxes, ignore_ids) -> bool:
         """Whether a grasp offered in an earlier update still holds in `scene`: its block has not

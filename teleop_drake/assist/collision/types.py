@@ -42,6 +42,31 @@ class CandidatePoses:
         return len(self.positions)
 
 
+@dataclass(frozen=True)
+class SnapSet:
+    """Poses fixed to scene box `box` (its index in the scene), as `grasp.snap_grasps` builds them:
+    rotations R_BS (s, 3, 3) in the box frame, each `depth` inside the face its z axis enters.
+    One is offered instead of the best candidate when within pose distance `distance` (weight
+    `beta`) of it and free."""
+
+    box: int
+    R_BS: np.ndarray
+    depth: float
+    beta: float
+    distance: float
+
+
+@dataclass(frozen=True)
+class PatternSelection:
+    """What `select_pattern` found: the best free candidate's index (None: none free), the free
+    count, the near count of the broad phase, the chosen snap pose's index (None: none)."""
+
+    best: int | None
+    n_free: int
+    n_near: int
+    snap: int | None
+
+
 def scene_boxes(blocks, table_size, table_center_xy) -> Boxes:
     """Scene boxes from `teleop_drake.station.BlockSpec`s (id = block index) and the table (id -1),
     a box of full extents `table_size` with its top face at z = 0."""

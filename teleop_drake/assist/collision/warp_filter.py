@@ -48,7 +48,7 @@ import warp as wp
 
 from teleop_drake.assist.candidates import CandidatePattern
 from teleop_drake.assist.collision.hand import sweep_of
-from teleop_drake.assist.collision.types import Boxes, CandidatePoses
+from teleop_drake.assist.collision.types import Boxes, CandidatePoses, PatternSelection, SnapSet
 
 TOLERANCE = 1e-5
 PARALLEL_SIN2 = wp.constant(1e-12)  # |a x b|^2 below this: parallel edges (float32 noise is ~1e-14)
@@ -286,6 +286,29 @@ def _prepare_pattern(
     live_slots[k * slots_per_rotation + listed] = slot
 
 
+@wp.func
+def pattern_candidate_hits(i: int, rotation_index: wp.array(dtype=wp.int32), p_AC: wp.array(dtype=wp.vec3),
+                           counts: wp.array(dtype=wp.int32), axes: wp.array(dtype=wp.vec4),
+                           live_count: wp.array(dtype=wp.int32), live_slots: wp.array(dtype=wp.int32),
+                           slots_per_rotation: int) -> bool:
+    """Whether pattern candidate i collides: a listed pair collides unless one of its remaining
+    axes separates it (see `_prepare_pattern`)."""
+    p = p_AC[i]
+    k = rotation_index[i]
+    first = k * slots_per_rotation
+    for listed in range(first, first + live_count[k]):
+        slot = live_slots[listed]
+        hit = wp.int32(1)
+        for a in range(counts[slot]):
+            w = axes[slot * NUM_AXES + a]
+            if wp.abs(w[0] * p[0] + w[1] * p[1] + w[2] * p[2] - w[3]) > 1.0:
+                hit = 0
+                break
+        if hit == 1:
+            return True
+    return False
+
+
 @wp.kernel
 def _collide_pattern(
     rotation_index: wp.array(dtype=wp.int32),
@@ -298,21 +321,93 @@ def _collide_pattern(
     out: wp.array(dtype=wp.uint8),
 ):
     i = wp.tid()
-    p = p_AC[i]
-    k = rotation_index[i]
-    first = k * slots_per_rotation
-    for listed in range(first, first + live_count[k]):
-        slot = live_slots[listed]
-        hit = wp.int32(1)  # a pair collides unless one of its remaining axes separates it
-        for a in range(counts[slot]):
-            w = axes[slot * NUM_AXES + a]
-            if wp.abs(w[0] * p[0] + w[1] * p[1] + w[2] * p[2] - w[3]) > 1.0:
-                hit = 0
-                break
-        if hit == 1:
-            out[i] = wp.uint8(1)
-            return
-    out[i] = wp.uint8(0)
+    hit = pattern_candidate_hits(i, rotation_index, p_AC, counts, axes, live_count, live_slots,
+                                 slots_per_rotation)
+    out[i] = wp.uint8(1) if hit else wp.uint8(0)
+
+
+@wp.kernel
+def _select_pattern(
+    rotation_index: wp.array(dtype=wp.int32),
+    p_AC: wp.array(dtype=wp.vec3),
+    counts: wp.array(dtype=wp.int32),
+    axes: wp.array(dtype=wp.vec4),
+    live_count: wp.array(dtype=wp.int32),
+    live_slots: wp.array(dtype=wp.int32),
+    slots_per_rotation: int,
+    rank: wp.array(dtype=wp.int32),  # candidate i's place in the preference order
+    result: wp.array(dtype=wp.int32),  # [best rank (starts at n), free count (starts at 0), ...]
+):
+    """The pattern test fused with the selection: a free candidate counts itself and offers its
+    rank to an atomic minimum, so the call reads back two integers instead of n verdicts."""
+    i = wp.tid()
+    if not pattern_candidate_hits(i, rotation_index, p_AC, counts, axes, live_count, live_slots,
+                                  slots_per_rotation):
+        wp.atomic_min(result, 0, rank[i])
+        wp.atomic_add(result, 1, 1)
+
+
+@wp.kernel
+def _snap_distances(
+    anchor_R: wp.array(dtype=wp.mat33),
+    anchor_p: wp.array(dtype=wp.vec3),
+    R_AC: wp.array(dtype=wp.mat33),
+    rotation_index: wp.array(dtype=wp.int32),
+    p_AC: wp.array(dtype=wp.vec3),
+    order: wp.array(dtype=wp.int32),  # rank -> candidate
+    result: wp.array(dtype=wp.int32),
+    target: wp.array(dtype=Box),  # [the box the snap poses are fixed to, not grown]
+    R_BS: wp.array(dtype=wp.mat33),  # snap rotations in the box frame
+    depth: float,
+    beta: float,
+    snap_distance: float,
+    hand: wp.array(dtype=Box),
+    n_hand: int,
+    hand_sphere: wp.array(dtype=wp.vec4),
+    hand_sweep: wp.array(dtype=wp.vec3),
+    swept: int,
+    scene: wp.array(dtype=Box),
+    n_near: int,
+    distance: wp.array(dtype=float),
+):
+    """One thread per snap pose s: X_WS = X_WB (R_BS, -z_S (h_a - depth)), as `snap_grasps` builds
+    it (h_a: the box's half extent along the approach axis z_S). Writes d(X_WS, X_ref), the
+    reference being the best free candidate (or the anchor when none is free), where that is below
+    `snap_distance` and the pose is free; +inf otherwise."""
+    s = wp.tid()
+    R_ref = anchor_R[0]
+    p_ref = anchor_p[0]
+    best = result[0]
+    if best < order.shape[0]:
+        i = order[best]
+        p_ref = p_ref + R_ref * p_AC[i]
+        R_ref = R_ref * R_AC[rotation_index[i]]
+    box = target[0]
+    R_WB = wp.transpose(box.Rt)
+    z_S = wp.vec3(R_BS[s][0, 2], R_BS[s][1, 2], R_BS[s][2, 2])
+    R = R_WB * R_BS[s]
+    p = box.c - R_WB * (z_S * (wp.dot(wp.abs(z_S), box.e) - depth))
+    dp = p - p_ref
+    trace = wp.ddot(R, R_ref)
+    d = wp.sqrt(wp.dot(dp, dp) + 2.0 * beta * beta * wp.max(0.0, 1.0 - trace / 3.0))
+    distance[s] = wp.inf
+    if d < snap_distance:
+        if not candidate_collides(R, p, R * hand_sweep[0], swept != 0, hand, n_hand, hand_sphere[0], scene,
+                                  n_near):
+            distance[s] = d
+
+
+@wp.kernel
+def _pick_snap(distance: wp.array(dtype=float), count: int, result: wp.array(dtype=wp.int32)):
+    """One thread: the nearest snap pose of `_snap_distances`, the lower index on ties (as the
+    host's stable sort), or -1 when none is near and free."""
+    chosen = wp.int32(-1)
+    nearest = float(wp.inf)
+    for s in range(count):
+        if distance[s] < nearest:
+            nearest = distance[s]
+            chosen = s
+    result[2] = chosen
 
 
 class _Inputs:
@@ -324,7 +419,7 @@ class _Inputs:
 
     LAYOUT = (
         ("anchor_R", wp.mat33), ("anchor_p", wp.vec3), ("hand_sphere", wp.vec4), ("hand_sweep", wp.vec3),
-        ("hand", Box),
+        ("result", wp.int32), ("target", Box), ("hand", Box),
         ("live_count", wp.int32), ("scene", Box), ("p", wp.vec3), ("R", wp.mat33),
     )  # fmt: skip
     ALIGN = 256
@@ -357,7 +452,7 @@ class _Inputs:
             # Views into self.dev (kept alive by self), and numpy views of the host twin's bytes.
             self.arrays[name] = wp.array(ptr=self.dev.ptr + start, dtype=dtype, shape=n, device=self.device)
             view = raw[start : start + n * self.itemsize[name]]
-            if dtype is wp.int32:
+            if dtype is wp.int32:  # (the sections hold at least 16 elements)
                 self.views[name] = view.view(np.int32)
             else:
                 self.views[name] = view.view(np.float32).reshape(n, self.itemsize[name] // 4)
@@ -369,6 +464,12 @@ class _Inputs:
         a = self.offset[first] + (start * self.itemsize[last] if first == last else 0)
         b = self.offset[last] + count * self.itemsize[last]
         wp.copy(self.dev, self.host, dest_offset=a, src_offset=a, count=b - a)
+
+    def receive(self, name: str, count: int) -> None:
+        """Copies back the first `count` elements of section `name` into the host twin."""
+        if self.host is not self.dev:
+            a = self.offset[name]
+            wp.copy(self.host, self.dev, dest_offset=a, src_offset=a, count=count * self.itemsize[name])
 
 
 class _Staged:
@@ -455,6 +556,7 @@ class WarpCollisionFilter:
         self._scratch_version = self._pattern_version = 0
         self._hand = None
         self._pattern = None
+        self._order = self._snap = None  # (host array, its device copies) of `select_pattern`
         self._pool = None  # threads of the large-n cast, made on first use
         self._host_broad_phase = self._device.is_cpu  # see the module docstring
         self._scene_key = None
@@ -734,3 +836,105 @@ class WarpCollisionFilter:
 
         self._submit(("pattern", n, k, len(hand), len(near)), enqueue)
         return self._out.read(n) != 0, len(near)
+
+    def select_pattern(self, R_WA, p_WA, pattern: CandidatePattern, order: np.ndarray, hand: Boxes,
+                       ignore_ids=(), snap: SnapSet | None = None) -> PatternSelection:
+        """The first free candidate of `pattern` in `order` (candidate indices, most preferred
+        first; a permutation of the pattern) and how many are free, as `collides_pattern` would
+        decide, with the nearest free pose of `snap` if any: the verdicts never leave the device,
+        and one launch sequence (a CUDA graph) and one read-back of three integers serve the call."""
+        n = len(pattern)
+        if len(order) != n:
+            raise ValueError(f"select_pattern: order has {len(order)} entries for {n} candidates; pass "
+                             "a permutation of the pattern's indices")
+        empty = PatternSelection(None, 0, 0, None)
+        if n == 0 or len(hand) == 0:
+            return empty
+        self._use_pattern(pattern)
+        R_AC, group_center, group_half, rotation_index, p_AC = self._pattern_arrays
+        order_dev, rank_dev = self._use_order(order)
+        prepared = self._prepared(hand)
+        R_WA, p_WA = np.asarray(R_WA, dtype=float), np.asarray(p_WA, dtype=float)
+        if self._host_broad_phase:
+            mid, reach = self._pattern_spheres(prepared, pattern)
+            near = self._near(p_WA + mid @ R_WA.T, reach, ignore_ids)
+            n_near = len(near)  # what `collides_pattern` reports
+            if snap is not None:  # the snap poses' hands: within the hand's reach of the box
+                box = snap.box
+                around = self._near(self._scene_centers[box][None],
+                                    np.array([prepared.reach + self._scene_radius[box]]), ignore_ids)
+                near = np.union1d(near, around)
+        else:
+            near = self._near(None, None, ignore_ids)
+            n_near = len(near)
+        k = len(pattern.rotations)
+        n_snap = 0 if snap is None else len(snap.R_BS)
+        inputs = self._inputs
+        inputs.reserve(hand=len(hand), scene=max(len(near), 1), live_count=k)
+        self._fill_common(prepared, near)
+        views = inputs.views
+        views["anchor_R"][0] = R_WA.ravel()
+        views["anchor_p"][0] = p_WA
+        views["live_count"][:k] = 0
+        views["result"][:3] = (n, 0, -1)
+        if snap is not None:
+            views["target"][0] = self._scene_packed[snap.box]
+        slots_per_rotation = len(hand) * len(near)
+        slots = max(k * slots_per_rotation, 1)
+        counts = self._scratch_array("counts", wp.int32, slots)
+        axes = self._scratch_array("axes", wp.vec4, slots * NUM_AXES)
+        live_slots = self._scratch_array("live_slots", wp.int32, slots)
+        distance = self._scratch_array("snap_distance", wp.float32, n_snap)
+        snap_R = None if snap is None else self._use_snap(snap)
+        arrays = inputs.arrays
+
+        def enqueue() -> None:
+            inputs.send("anchor_R", "scene", len(near))
+            if len(near):
+                self._launch(
+                    _prepare_pattern, k * slots_per_rotation,
+                    [arrays["anchor_R"], arrays["anchor_p"], R_AC, group_center, group_half, arrays["hand"],
+                     len(hand), arrays["hand_sweep"], arrays["scene"], len(near), counts, axes,
+                     arrays["live_count"], live_slots],
+                )  # fmt: skip
+            self._launch(
+                _select_pattern, n,
+                [rotation_index, p_AC, counts, axes, arrays["live_count"], live_slots, slots_per_rotation,
+                 rank_dev, arrays["result"]],
+            )  # fmt: skip
+            if snap is not None:
+                self._launch(
+                    _snap_distances, n_snap,
+                    [arrays["anchor_R"], arrays["anchor_p"], R_AC, rotation_index, p_AC, order_dev,
+                     arrays["result"], arrays["target"], snap_R, snap.depth, snap.beta, snap.distance,
+                     arrays["hand"], len(hand), arrays["hand_sphere"], arrays["hand_sweep"],
+                     int(prepared.swept), arrays["scene"], len(near), distance],
+                )  # fmt: skip
+                self._launch(_pick_snap, 1, [distance, n_snap, arrays["result"]])
+            inputs.receive("result", 3)
+
+        self._submit(("select", n, k, len(hand), len(near), n_snap, prepared.swept), enqueue)
+        if inputs.host is not inputs.dev:
+            wp.synchronize_device(self._device)  # the call's only wait for the GPU
+        best, n_free, chosen = (int(v) for v in views["result"][:3])
+        return PatternSelection(int(order[best]) if best < n else None, n_free, n_near,
+                                chosen if chosen >= 0 else None)
+
+    def _use_order(self, order: np.ndarray):
+        """The device copies of a preference order (rank -> candidate) and its inverse, uploaded
+        once per order array (identity is the cache key, like the pattern's)."""
+        if self._order is None or self._order[0] is not order:
+            rank = np.empty(len(order), dtype=np.int32)
+            rank[order] = np.arange(len(order), dtype=np.int32)
+            put = lambda a: wp.array(a, dtype=wp.int32, device=self._device)  # noqa: E731
+            self._order = (order, put(np.asarray(order, dtype=np.int32)), put(rank))
+            self._pattern_version += 1
+        return self._order[1:]
+
+    def _use_snap(self, snap: SnapSet) -> wp.array:
+        """The device copy of a snap set's rotations, uploaded once per array."""
+        if self._snap is None or self._snap[0] is not snap.R_BS:
+            self._snap = (snap.R_BS, wp.array(np.ascontiguousarray(snap.R_BS, dtype=np.float32),
+                                              dtype=wp.mat33, device=self._device))
+            self._pattern_version += 1
+        return self._snap[1]
