@@ -21,10 +21,18 @@ def nearest_frame_with_z(z, R_ref) -> np.ndarray:
     helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
     e1 = helper - (helper @ z) * z
     e1 /= np.linalg.norm(e1)
-    e2 = np.cross(z, e1)
+    e2 = _cross(z, e1)
     R_ref = np.asarray(R_ref, dtype=float)
     rx, ry = R_ref[:, 0], R_ref[:, 1]
     a = np.arctan2(e2 @ rx - e1 @ ry, e1 @ rx + e2 @ ry)
     x = np.cos(a) * e1 + np.sin(a) * e2
-    return np.column_stack([x, np.cross(z, x), z])
+    R = np.empty((3, 3))
+    R[:, 0], R[:, 1], R[:, 2] = x, _cross(z, x), z
+    return R
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b of two 3-vectors: np.cross costs ~25 us on one pair (axis handling), this ~2 us, and
+    the grasp update calls it on every update."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
