@@ -3,11 +3,14 @@ Appendix A figure: time per update against the number of candidates.
 
     .venv/bin/python bench/filter.py [--device cpu|cuda|all] [--json out/filter.json]
         [--png out/filter.png] [--max-n 1000000] [--methods warp,original_trimesh,reference_numpy]
+        [--update-repeats 30] [--stages filter,update,other]
 
 Stages, each on the default scenario's real block layout (configuration 1) with anchors on real
 block faces (see filter_stage.py):
   filter      one `collides` call on N candidate poses (upload, launch, read-back)
-  update      one full `GraspPlanner.suggest`: ray, anchor, N candidates, filter, selection, snap
+  update      one full `GraspPlanner.suggest`: ray, anchor, N candidates, filter, selection, snap;
+              median and p99 (`--update-repeats` updates at 7125 and 9975; on cuda also
+              `warp_verdicts`, the selection from the verdicts read back, for comparison)
   smoothness  sweeping the ray across a block in 0.5 mm steps: the suggestion's jump per mm
 Methods: `warp` (our oriented-box kernels), `original_trimesh` (the paper's method: 36 hand
 triangles against a Warp mesh BVH), `reference_numpy` (float64, single thread). Writes a JSON
@@ -79,42 +82,53 @@ def pointing_poses(anchors, back: float = 0.2):
     return [(R, p - back * R[:, 2]) for R, p in anchors]
 
 
-def time_updates(planner, scene, poses, budget_s: float = 4.0, max_repeats: int = 30):
-    planner.suggest(*poses[0], scene)  # warm-up (kernel load, buffers)
+def time_updates(planner, scene, poses, repeats: int = 30, budget_s: float = 4.0, warm_up: int = 20):
+    """Times `repeats` updates after `warm_up` (kernel load, buffers, CUDA graphs), or fewer (at
+    least 3) once `budget_s` is spent: (median ms, p99 ms, updates timed, suggestions)."""
+    for k in range(warm_up):
+        planner.suggest(*poses[k % len(poses)], scene)
     times, suggestions = [], []
     start = time.perf_counter()
-    while len(times) < max_repeats and (time.perf_counter() - start < budget_s or len(times) < 3):
+    while len(times) < repeats and (time.perf_counter() - start < budget_s or len(times) < 3):
         R, p = poses[len(times) % len(poses)]
         t = time.perf_counter()
         suggestions.append(planner.suggest(R, p, scene))
         times.append(time.perf_counter() - t)
-    return statistics.median(times) * 1000, len(times), suggestions
+    ms = 1000 * np.array(times)
+    return float(np.median(ms)), float(np.percentile(ms, 99)), len(times), suggestions
 
 
-def run_update_benchmarks(methods, devices, max_n, bench_scene):
+def run_update_benchmarks(methods, devices, max_n, bench_scene, repeats: int = 30):
+    """The update per pattern size; at the paper's 7125 (and 9975) `repeats` updates, for a p99.
+    On cuda the warp method runs twice: fused selection (the default there) and from the verdicts."""
     scene = bench_scene.boxes
     poses = pointing_poses(bench_scene.anchors)
     records = []
     for device in devices:
-        for method in methods:
+        variants = [(m, None) for m in methods]
+        if device != "cpu" and "warp" in methods:
+            variants.insert(methods.index("warp") + 1, ("warp_verdicts", False))
+        for method, fused in variants:
             last_ms = 0.0
             for n, pattern in UPDATE_PATTERNS.items():
                 if n > max_n or last_ms * n / 7125 > 20_000:  # would take far too long
                     continue
-                collision_filter = make_filter(method, device)
+                collision_filter = make_filter(method.removesuffix("_verdicts"), device)
                 if collision_filter is None:
                     break
-                planner = GraspPlanner(collision_filter, GraspConfig(pattern=pattern))
-                median_ms, repeats, suggestions = time_updates(planner, scene, poses)
+                planner = GraspPlanner(collision_filter, GraspConfig(pattern=pattern), fused_selection=fused)
+                median_ms, p99_ms, timed, suggestions = time_updates(
+                    planner, scene, poses, repeats if n <= 10_000 else 30, 4.0 if n <= 10_000 else 1.0)
                 last_ms = median_ms
                 records.append({
                     "stage": "update", "method": method, "device": device, "n": len(planner.pattern),
-                    "median_ms": median_ms, "candidates_per_s": len(planner.pattern) / median_ms * 1e3,
-                    "repeats": repeats,
+                    "median_ms": median_ms, "p99_ms": p99_ms,
+                    "candidates_per_s": len(planner.pattern) / median_ms * 1e3,
+                    "repeats": timed, "fused_selection": planner.fused_selection,
                     "offered": sum(s.valid for s in suggestions) / len(suggestions),
                 })
                 print(f"update {method:>16} {device:>4} n={len(planner.pattern):>7} "
-                      f"{median_ms:9.2f} ms", flush=True)
+                      f"{median_ms:9.3f} ms median {p99_ms:9.3f} ms p99 ({timed} updates)", flush=True)
     return records
 
 
@@ -273,6 +287,10 @@ def main(argv=None):
     parser.add_argument("--png", default="out/filter.png")
     parser.add_argument("--max-n", type=int, default=1_000_000)
     parser.add_argument("--methods", default="warp,original_trimesh,reference_numpy")
+    parser.add_argument("--update-repeats", type=int, default=30,
+                        help="updates timed at 7125 and 9975 candidates (the p99 wants >= 1000)")
+    parser.add_argument("--stages", default="filter,update,other",
+                        help="which to run: filter, update, other (smoothness, place, imp, reach)")
     parser.add_argument("--scene", default=None, help="a scene .npz (for machines without Drake)")
     parser.add_argument("--save-scene", default=None, help="write the scene .npz and exit")
     parser.add_argument("--plot", nargs="+", default=None, metavar="JSON",
@@ -291,10 +309,14 @@ def main(argv=None):
     methods = args.methods.split(",")
     info = filter_stage.machine(devices)
     ns = [n for n in (7125, 10_000, 100_000, 1_000_000) if n <= args.max_n]
-    records = filter_stage.run_filter_benchmarks(
-        {m: filter_stage.METHODS[m] for m in methods}, devices, ns, bench_scene)
-    records += run_update_benchmarks(methods, devices, args.max_n, bench_scene)
-    if "warp" in methods:
+    stages = args.stages.split(",")
+    records = []
+    if "filter" in stages:
+        records += filter_stage.run_filter_benchmarks(
+            {m: filter_stage.METHODS[m] for m in methods}, devices, ns, bench_scene)
+    if "update" in stages:
+        records += run_update_benchmarks(methods, devices, args.max_n, bench_scene, args.update_repeats)
+    if "warp" in methods and "other" in stages:
         records += [run_smoothness(d, bench_scene) for d in devices]
         records += run_place_benchmarks(devices, bench_scene)
         records += run_implicit_benchmarks(devices, bench_scene)
@@ -310,8 +332,10 @@ def main(argv=None):
     print(f"{'stage':>10} {'method':>16} {'device':>6} {'n':>8} {'median ms':>10}")
     for r in records:
         if r["stage"] != "smoothness":
+            p99 = f" p99 {r['p99_ms']:.3f}" if "p99_ms" in r else ""
+            rate = f" {r['candidates_per_s']:.3g}/s" if "candidates_per_s" in r else ""
             print(f"{r['stage']:>10} {r['method']:>16} {r['device']:>6} {r['n']:>8} "
-                  f"{r['median_ms']:>10.3f}")
+                  f"{r['median_ms']:>10.3f}{p99}{rate}")
         else:
             print(f"smoothness on {r['block']}: mean {r['mean_jump_per_mm']:.4f}, "
                   f"max {r['max_jump_per_mm']:.4f} (pose distance per mm of cursor motion)")
@@ -322,8 +346,9 @@ def main(argv=None):
             print(f"original_trimesh / warp, filter, {device}, n=7125: {ratio:.1f}x")
     Path(args.json).parent.mkdir(parents=True, exist_ok=True)
     Path(args.json).write_text(json.dumps(records, indent=1))
-    plot(records, Path(args.png))
-    print(f"wrote {args.json} and {args.png}")
+    if args.png:  # (--png "": no plot, where matplotlib is missing)
+        plot(records, Path(args.png))
+    print(f"wrote {args.json}" + (f" and {args.png}" if args.png else ""))
 
 
 if __name__ == "__main__":

@@ -56,7 +56,10 @@ PARALLEL_SIN2 = wp.constant(1e-12)  # |a x b|^2 below this: parallel edges (floa
 # for a swept hand: Warp unrolls constant loops of up to 16 iterations, one of 21 it would not.
 NUM_BOX_AXES = wp.constant(15)
 NUM_AXES = wp.constant(21)
-CAST_CHUNK = 1 << 17  # poses per chunk of the threaded float64 -> float32 cast
+CAST_CHUNK = 1 << 16  # poses per chunk of the threaded float64 -> float32 cast
+# A candidate's rotation travels as its x and y columns (row by row: R00 R01 R10 R11 R20 R21); the
+# kernels rebuild z = x × y. 36 bytes a pose instead of 48: at 10^6 poses the upload is the cost.
+vec6 = wp.types.vector(length=6, dtype=wp.float32)
 GRAPH_MAX_N = 1 << 14  # `collides` on CUDA replays a graph up to this many poses (see above)
 
 
@@ -167,9 +170,18 @@ def candidate_collides(R: wp.mat33, p: wp.vec3, w: wp.vec3, swept: bool, hand: w
     return False
 
 
+@wp.func
+def rotation_from_xy(v: vec6) -> wp.mat33:
+    """The rotation whose x and y columns `v` holds (see vec6), z = x × y."""
+    x = wp.vec3(v[0], v[2], v[4])
+    y = wp.vec3(v[1], v[3], v[5])
+    z = wp.cross(x, y)
+    return wp.mat33(x[0], y[0], z[0], x[1], y[1], z[1], x[2], y[2], z[2])
+
+
 @wp.kernel
 def _collide_candidates(
-    R_WC: wp.array(dtype=wp.mat33),
+    R_WC: wp.array(dtype=vec6),
     p_WC: wp.array(dtype=wp.vec3),
     hand: wp.array(dtype=Box),
     n_hand: int,
@@ -182,14 +194,14 @@ def _collide_candidates(
     """The hand at rest. A kernel of its own: compiled together with the swept test, this one ran
     about a third slower on the CPU backend, though it never takes that branch."""
     i = wp.tid()
-    hit = candidate_collides(R_WC[i], p_WC[i], wp.vec3(0.0), False, hand, n_hand, hand_sphere[0], scene,
-                             n_near)
+    hit = candidate_collides(rotation_from_xy(R_WC[i]), p_WC[i], wp.vec3(0.0), False, hand, n_hand,
+                             hand_sphere[0], scene, n_near)
     out[i] = wp.uint8(1) if hit else wp.uint8(0)
 
 
 @wp.kernel
 def _collide_swept_candidates(
-    R_WC: wp.array(dtype=wp.mat33),
+    R_WC: wp.array(dtype=vec6),
     p_WC: wp.array(dtype=wp.vec3),
     hand: wp.array(dtype=Box),
     n_hand: int,
@@ -201,7 +213,7 @@ def _collide_swept_candidates(
 ):
     """A swept hand (the same arguments as `_collide_candidates`)."""
     i = wp.tid()
-    R = R_WC[i]
+    R = rotation_from_xy(R_WC[i])
     hit = candidate_collides(R, p_WC[i], R * hand_sweep[0], True, hand, n_hand, hand_sphere[0], scene,
                              n_near)
     out[i] = wp.uint8(1) if hit else wp.uint8(0)
@@ -420,7 +432,7 @@ class _Inputs:
     LAYOUT = (
         ("anchor_R", wp.mat33), ("anchor_p", wp.vec3), ("hand_sphere", wp.vec4), ("hand_sweep", wp.vec3),
         ("result", wp.int32), ("target", Box), ("hand", Box),
-        ("live_count", wp.int32), ("scene", Box), ("p", wp.vec3), ("R", wp.mat33),
+        ("live_count", wp.int32), ("scene", Box), ("p", wp.vec3), ("R", vec6),
     )  # fmt: skip
     ALIGN = 256
 
@@ -452,7 +464,7 @@ class _Inputs:
             # Views into self.dev (kept alive by self), and numpy views of the host twin's bytes.
             self.arrays[name] = wp.array(ptr=self.dev.ptr + start, dtype=dtype, shape=n, device=self.device)
             view = raw[start : start + n * self.itemsize[name]]
-            if dtype is wp.int32:  # (the sections hold at least 16 elements)
+            if dtype is wp.int32:
                 self.views[name] = view.view(np.int32)
             else:
                 self.views[name] = view.view(np.float32).reshape(n, self.itemsize[name] // 4)
@@ -689,7 +701,7 @@ class WarpCollisionFilter:
         inputs = self._inputs
         inputs.reserve(hand=len(hand), scene=len(near), p=padded, R=padded)
         self._fill_common(prepared, near)
-        R = np.asarray(candidates.rotations).reshape(n, 9)
+        R = np.asarray(candidates.rotations)[:, :, :2]  # x and y columns (see vec6)
         arrays = inputs.arrays
         out = self._out.reserve(padded)
 
@@ -705,31 +717,31 @@ class WarpCollisionFilter:
             self._out.enqueue_download(padded)
 
         if graph:
-            inputs.views["R"][:n] = R
+            inputs.views["R"][:n].reshape(n, 3, 2)[...] = R
             inputs.views["p"][:n] = p
             self._submit(("poses", padded, len(hand), len(near), prepared.swept), enqueue)  # which kernel
         else:
             self._fill_poses(R, p, n)  # casts and copies, in chunks when large
             enqueue()
-        return self._out.read(n) != 0, len(near)
+        return self._out.read(n).view(bool).copy(), len(near)  # the kernels write 0 or 1
 
     def _fill_poses(self, R: np.ndarray, p: np.ndarray, n: int) -> None:
         """Casts the poses into their host sections and copies everything up to them. Large arrays
         go in chunks cast by a thread pool (numpy releases the GIL), each chunk copied as soon as
-        it is ready, so the casts run in parallel and overlap the transfers."""
+        it is ready, so the casts run in parallel and overlap the transfers. R: (n, 3, 2) columns."""
         inputs = self._inputs
         R_host, p_host = inputs.views["R"], inputs.views["p"]
         if n < 2 * CAST_CHUNK:
-            R_host[:n] = R
+            R_host[:n].reshape(n, 3, 2)[...] = R
             p_host[:n] = p
             inputs.send("anchor_R", "p", n)
             inputs.send("R", "R", n)
             return
         if self._pool is None:
-            self._pool = ThreadPoolExecutor(max_workers=min(8, os.cpu_count() or 1))
+            self._pool = ThreadPoolExecutor(max_workers=min(16, os.cpu_count() or 1))
 
         def cast(a: int, b: int) -> None:
-            R_host[a:b] = R[a:b]
+            R_host[a:b].reshape(b - a, 3, 2)[...] = R[a:b]
             p_host[a:b] = p[a:b]
 
         chunks = [(a, min(a + CAST_CHUNK, n)) for a in range(0, n, CAST_CHUNK)]
@@ -835,7 +847,7 @@ class WarpCollisionFilter:
             self._out.enqueue_download(n)
 
         self._submit(("pattern", n, k, len(hand), len(near)), enqueue)
-        return self._out.read(n) != 0, len(near)
+        return self._out.read(n).view(bool).copy(), len(near)
 
     def select_pattern(self, R_WA, p_WA, pattern: CandidatePattern, order: np.ndarray, hand: Boxes,
                        ignore_ids=(), snap: SnapSet | None = None) -> PatternSelection:
