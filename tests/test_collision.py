@@ -17,7 +17,7 @@ from teleop_drake.assist.collision.reference import (
     obb_overlap,
 )
 from teleop_drake.assist.collision.types import Boxes, CandidatePoses, scene_boxes
-from teleop_drake.assist.collision.warp_filter import TOLERANCE, WarpCollisionFilter
+from teleop_drake.assist.collision.warp_filter import TOLERANCE, WarpCollisionFilter, _Inputs
 
 HAND = panda_hand_boxes(0.04)
 CORRIDOR = swept_back(HAND, 0.15)
@@ -276,6 +276,44 @@ def test_random_poses(cpu_filter):
     for hand in (HAND, panda_hand_boxes(0.01, margin=0.002), CORRIDOR):
         lo, _ = check_filter(cpu_filter.collides(candidates, hand), candidates, hand, scene)
         assert 0.1 < lo.mean() < 0.9  # both outcomes well represented
+
+
+def test_two_column_rotations(cpu_filter):
+    """The CUDA path's layout (each candidate's x and y columns, z rebuilt in the kernel), run on
+    "cpu": against the reference, and equal to the full matrices but where float32 rounding
+    decides."""
+    rng = np.random.default_rng(5)
+    m = 12
+    scene = boxes(rng.uniform(-0.15, 0.15, (m, 3)), rotations(rng, m), rng.uniform(0.005, 0.05, (m, 3)))
+    n = 3000
+    candidates = CandidatePoses(rotations(rng, n), rng.uniform(-0.25, 0.25, (n, 3)))
+    two = WarpCollisionFilter("cpu")
+    two._inputs = _Inputs(two._device, rotation_columns=2)
+    sweep = SweptBoxes(HAND.centers, HAND.rotations, HAND.half_extents, HAND.ids,
+                       sweep=np.array([0.03, 0.0, -0.05]))
+    for f in (cpu_filter, two):
+        f.set_scene(scene)
+    for hand in (HAND, CORRIDOR, sweep):
+        colliding = two.collides(candidates, hand)
+        lo, hi = check_filter(colliding, candidates, hand, scene)
+        assert 0.1 < lo.mean() < 0.9
+        assert np.array_equal(colliding[lo == hi], cpu_filter.collides(candidates, hand)[lo == hi])
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(quaternion, st.lists(st.floats(-0.2, 0.2), min_size=3, max_size=3), st.integers(0, 2**31 - 1))
+def test_two_column_rotations_property(cpu_filter, q, p, seed):
+    """Any pose, any small random scene: the two-column layout answers within the reference's
+    float32 bracket."""
+    rng = np.random.default_rng(seed)
+    m = 6
+    scene = boxes(rng.uniform(-0.1, 0.1, (m, 3)), rotations(rng, m), rng.uniform(0.005, 0.05, (m, 3)))
+    candidates = CandidatePoses(to_rotation(q)[None], np.array([p]))
+    two = WarpCollisionFilter("cpu")
+    two._inputs = _Inputs(two._device, rotation_columns=2)
+    two.set_scene(scene)
+    for hand in (HAND, CORRIDOR):
+        check_filter(two.collides(candidates, hand), candidates, hand, scene)
 
 
 def test_swept_hand_random_poses(cpu_filter):

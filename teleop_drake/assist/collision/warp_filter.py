@@ -42,6 +42,7 @@ from __future__ import annotations
 import os
 import warnings
 from concurrent.futures import ThreadPoolExecutor
+from typing import Any
 
 import numpy as np
 import warp as wp
@@ -57,8 +58,9 @@ PARALLEL_SIN2 = wp.constant(1e-12)  # |a x b|^2 below this: parallel edges (floa
 NUM_BOX_AXES = wp.constant(15)
 NUM_AXES = wp.constant(21)
 CAST_CHUNK = 1 << 16  # poses per chunk of the threaded float64 -> float32 cast
-# A candidate's rotation travels as its x and y columns (row by row: R00 R01 R10 R11 R20 R21); the
-# kernels rebuild z = x × y. 36 bytes a pose instead of 48: at 10^6 poses the upload is the cost.
+# On CUDA a candidate's rotation travels as its x and y columns (row by row: R00 R01 R10 R11 R20
+# R21) and the kernels rebuild z = x × y: 36 bytes a pose instead of 48, since at 10^6 poses the
+# upload is the cost. On "cpu" (no upload) the full matrix, which the kernel reads faster.
 vec6 = wp.types.vector(length=6, dtype=wp.float32)
 GRAPH_MAX_N = 1 << 14  # `collides` on CUDA replays a graph up to this many poses (see above)
 
@@ -171,7 +173,12 @@ def candidate_collides(R: wp.mat33, p: wp.vec3, w: wp.vec3, swept: bool, hand: w
 
 
 @wp.func
-def rotation_from_xy(v: vec6) -> wp.mat33:
+def candidate_rotation(R: wp.mat33) -> wp.mat33:
+    return R
+
+
+@wp.func
+def candidate_rotation(v: vec6) -> wp.mat33:  # noqa: F811  (a Warp overload, by argument type)
     """The rotation whose x and y columns `v` holds (see vec6), z = x × y."""
     x = wp.vec3(v[0], v[2], v[4])
     y = wp.vec3(v[1], v[3], v[5])
@@ -181,7 +188,7 @@ def rotation_from_xy(v: vec6) -> wp.mat33:
 
 @wp.kernel
 def _collide_candidates(
-    R_WC: wp.array(dtype=vec6),
+    R_WC: wp.array(dtype=Any),  # mat33 or vec6 (see vec6)
     p_WC: wp.array(dtype=wp.vec3),
     hand: wp.array(dtype=Box),
     n_hand: int,
@@ -194,14 +201,14 @@ def _collide_candidates(
     """The hand at rest. A kernel of its own: compiled together with the swept test, this one ran
     about a third slower on the CPU backend, though it never takes that branch."""
     i = wp.tid()
-    hit = candidate_collides(rotation_from_xy(R_WC[i]), p_WC[i], wp.vec3(0.0), False, hand, n_hand,
+    hit = candidate_collides(candidate_rotation(R_WC[i]), p_WC[i], wp.vec3(0.0), False, hand, n_hand,
                              hand_sphere[0], scene, n_near)
     out[i] = wp.uint8(1) if hit else wp.uint8(0)
 
 
 @wp.kernel
 def _collide_swept_candidates(
-    R_WC: wp.array(dtype=vec6),
+    R_WC: wp.array(dtype=Any),
     p_WC: wp.array(dtype=wp.vec3),
     hand: wp.array(dtype=Box),
     n_hand: int,
@@ -213,10 +220,15 @@ def _collide_swept_candidates(
 ):
     """A swept hand (the same arguments as `_collide_candidates`)."""
     i = wp.tid()
-    R = rotation_from_xy(R_WC[i])
+    R = candidate_rotation(R_WC[i])
     hit = candidate_collides(R, p_WC[i], R * hand_sweep[0], True, hand, n_hand, hand_sphere[0], scene,
                              n_near)
     out[i] = wp.uint8(1) if hit else wp.uint8(0)
+
+
+for _kernel in (_collide_candidates, _collide_swept_candidates):  # both layouts, built at module load
+    for _rotations in (wp.mat33, vec6):
+        wp.overload(_kernel, {"R_WC": wp.array(dtype=_rotations)})
 
 
 @wp.func
@@ -429,15 +441,18 @@ class _Inputs:
     poses come last, so their unused capacity is never copied. Sections grow (doubling) and never
     shrink; growing replaces the buffers, so callers take `arrays` after `reserve`."""
 
-    LAYOUT = (
-        ("anchor_R", wp.mat33), ("anchor_p", wp.vec3), ("hand_sphere", wp.vec4), ("hand_sweep", wp.vec3),
-        ("result", wp.int32), ("target", Box), ("hand", Box),
-        ("live_count", wp.int32), ("scene", Box), ("p", wp.vec3), ("R", vec6),
-    )  # fmt: skip
     ALIGN = 256
 
-    def __init__(self, device):
+    def __init__(self, device, rotation_columns: int | None = None):
         self.device = device
+        # Of each candidate's R (see vec6); tests choose 2 on "cpu" to run the CUDA layout there.
+        self.rotation_columns = rotation_columns or (3 if device.is_cpu else 2)
+        self.LAYOUT = (
+            ("anchor_R", wp.mat33), ("anchor_p", wp.vec3), ("hand_sphere", wp.vec4), ("hand_sweep", wp.vec3),
+            ("result", wp.int32), ("target", Box), ("hand", Box),
+            ("live_count", wp.int32), ("scene", Box), ("p", wp.vec3),
+            ("R", wp.mat33 if self.rotation_columns == 3 else vec6),
+        )  # fmt: skip
         self.version = 0  # counts buffer replacements (captured graphs hold the old pointers)
         self.capacity = dict.fromkeys((name for name, _ in self.LAYOUT), 0)
         self.itemsize = {name: wp.types.type_size_in_bytes(dtype) for name, dtype in self.LAYOUT}
@@ -701,7 +716,7 @@ class WarpCollisionFilter:
         inputs = self._inputs
         inputs.reserve(hand=len(hand), scene=len(near), p=padded, R=padded)
         self._fill_common(prepared, near)
-        R = np.asarray(candidates.rotations)[:, :, :2]  # x and y columns (see vec6)
+        R = np.asarray(candidates.rotations)[:, :, : inputs.rotation_columns]
         arrays = inputs.arrays
         out = self._out.reserve(padded)
 
@@ -717,7 +732,7 @@ class WarpCollisionFilter:
             self._out.enqueue_download(padded)
 
         if graph:
-            inputs.views["R"][:n].reshape(n, 3, 2)[...] = R
+            inputs.views["R"][:n].reshape(R.shape)[...] = R
             inputs.views["p"][:n] = p
             self._submit(("poses", padded, len(hand), len(near), prepared.swept), enqueue)  # which kernel
         else:
@@ -728,11 +743,11 @@ class WarpCollisionFilter:
     def _fill_poses(self, R: np.ndarray, p: np.ndarray, n: int) -> None:
         """Casts the poses into their host sections and copies everything up to them. Large arrays
         go in chunks cast by a thread pool (numpy releases the GIL), each chunk copied as soon as
-        it is ready, so the casts run in parallel and overlap the transfers. R: (n, 3, 2) columns."""
+        it is ready, so the casts run in parallel and overlap the transfers. R: (n, 3, columns)."""
         inputs = self._inputs
         R_host, p_host = inputs.views["R"], inputs.views["p"]
         if n < 2 * CAST_CHUNK:
-            R_host[:n].reshape(n, 3, 2)[...] = R
+            R_host[:n].reshape(R.shape)[...] = R
             p_host[:n] = p
             inputs.send("anchor_R", "p", n)
             inputs.send("R", "R", n)
@@ -741,7 +756,7 @@ class WarpCollisionFilter:
             self._pool = ThreadPoolExecutor(max_workers=min(16, os.cpu_count() or 1))
 
         def cast(a: int, b: int) -> None:
-            R_host[a:b].reshape(b - a, 3, 2)[...] = R[a:b]
+            R_host[a:b].reshape(R[a:b].shape)[...] = R[a:b]
             p_host[a:b] = p[a:b]
 
         chunks = [(a, min(a + CAST_CHUNK, n)) for a in range(0, n, CAST_CHUNK)]
