@@ -71,11 +71,11 @@ def compare_selections(filters, scene, pattern, hands):
             height = (np.abs(scene.rotations[block]) @ scene.half_extents[block])[2]
             top = scene.centers[block] + [0, 0, height]
             R_WA = np.diag([1.0, -1.0, -1.0])
-            snaps = SnapSet(block, R_BG_SNAP, c.grasp_depth, c.beta, c.snap_distance)
+            snaps = SnapSet(R_BG_SNAP, c.grasp_depth, c.beta, c.snap_distance)
             picks = []
             differ = 0
             for f in filters:
-                chosen = f.select_pattern(R_WA, top, pattern, planner.order, h, (), snaps)
+                chosen = f.select_pattern(R_WA, top, pattern, planner.order, h, (), snaps, block)
                 colliding = f.collides_pattern(R_WA, top, pattern, h, ())
                 free = planner.order[~colliding[planner.order]]
                 differ += (chosen.best, chosen.n_free) != ((int(free[0]) if len(free) else None),

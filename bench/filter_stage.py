@@ -212,7 +212,44 @@ def run_filter_benchmarks(methods: dict, devices, ns, bench_scene: BenchScene | 
                 records.append({"stage": "filter", "method": name, "device": device, "n": n,
                                 "median_ms": 1e3 * median, "candidates_per_s": n / median,
                                 "repeats": repeats, "colliding_fraction": float(np.mean(result))})
+                if name == "warp" and device != "cpu" and n == max(ns):
+                    records[-1].update(upload_breakdown(f, candidates[n]))
     return records
+
+
+def upload_breakdown(f, candidates: CandidatePoses, repeats: int = 10) -> dict:
+    """Where a large `collides` call on a GPU spends its time: the threaded cast and upload of the
+    poses alone (`upload_ms`, the filter's own `_fill_poses`, synchronised), and a bare pinned
+    host-to-device copy of the same bytes (`bare_copy_ms`, the bus's floor). The rest of the call
+    is the kernel, the read-back and Python."""
+    import warp as wp
+
+    n = len(candidates)
+    inputs = f._inputs
+    inputs.reserve(p=n, R=n)
+    R = np.asarray(candidates.rotations)[:, :, : inputs.rotation_columns]
+    p = np.asarray(candidates.positions)
+
+    def timed(work) -> float:
+        times = []
+        for _ in range(repeats):
+            wp.synchronize_device(f.device)
+            start = time.perf_counter()
+            work()
+            wp.synchronize_device(f.device)
+            times.append(time.perf_counter() - start)
+        return 1e3 * statistics.median(times)
+
+    upload = timed(lambda: f._fill_poses(R, p, n))
+    nbytes = n * (inputs.itemsize["p"] + inputs.itemsize["R"])
+
+    def copy() -> None:
+        inputs.send("p", "p", n)
+        inputs.send("R", "R", n)
+
+    bare = timed(copy)
+    return {"upload_ms": upload, "bare_copy_ms": bare, "upload_bytes": int(nbytes),
+            "bare_copy_GBps": nbytes / bare / 1e6}
 
 
 def print_table(records, info) -> None:

@@ -15,7 +15,8 @@ from teleop_drake.assist.candidates import PatternConfig, make_pattern
 from teleop_drake.assist.collision.hand import SweptBoxes, panda_hand_boxes, swept_back
 from teleop_drake.assist.collision.types import Boxes, SnapSet
 from teleop_drake.assist.collision.warp_filter import WarpCollisionFilter
-from teleop_drake.assist.grasp import R_BG_SNAP, GraspPlanner, snap_grasp, snap_grasps
+from teleop_drake.assist.grasp import R_BG_SNAP, GraspPlanner, grasp_anchor, snap_grasp, snap_grasps
+from teleop_drake.assist.pointing import cast_ray
 
 HAND = panda_hand_boxes(0.04)
 CORRIDOR = swept_back(HAND, 0.1)
@@ -105,11 +106,12 @@ def pointing_cases(scene):
 def same_suggestion(a, b):
     if (a.kind, a.snapped, a.target_id) != (b.kind, b.snapped, b.target_id):
         return False
-    if (a.diagnostics.n_free, a.diagnostics.n_near) != (b.diagnostics.n_free, b.diagnostics.n_near):
+    if a.diagnostics.n_free != b.diagnostics.n_free:  # (n_near: the device path has no host broad phase)
         return False
     if a.R_WG is None or b.R_WG is None:
         return a.R_WG is None and b.R_WG is None
-    return np.array_equal(a.R_WG, b.R_WG) and np.array_equal(a.p_WG, b.p_WG)
+    # The device's float64 ray and anchor may round differently from numpy's.
+    return np.allclose(a.R_WG, b.R_WG, rtol=0, atol=1e-12) and np.allclose(a.p_WG, b.p_WG, rtol=0, atol=1e-12)
 
 
 def test_planner_fused_equals_verdicts(cpu_filter, scene):
@@ -134,7 +136,7 @@ def test_bad_order_and_filter_refused(cpu_filter, scene):
         def collides_pattern(self, *args, **kwargs):
             raise AssertionError("not called")
 
-    with pytest.raises(ValueError, match="select_pattern"):
+    with pytest.raises(ValueError, match="point_and_select"):
         GraspPlanner(VerdictsOnly(), fused_selection=True)
     assert not GraspPlanner(VerdictsOnly()).fused_selection
 
@@ -148,9 +150,9 @@ def test_snap_set_of_select_pattern(cpu_filter, scene):
     found = 0
     for block in range(0, 30, 3):
         R_WA, p_WA = R_DOWN, top(scene, block) - [0.0, 0.0, c.grasp_depth]
-        snaps = SnapSet(block, R_BG_SNAP, c.grasp_depth, c.beta, c.snap_distance)
+        snaps = SnapSet(R_BG_SNAP, c.grasp_depth, c.beta, c.snap_distance)
         chosen = cpu_filter.select_pattern(R_WA, p_WA, planner.pattern, planner.order,
-                                           planner.hand_with_corridor, [], snaps)
+                                           planner.hand_with_corridor, [], snaps, block)
         reference = (R_WA, p_WA) if chosen.best is None else planner._candidate_pose(R_WA, p_WA, chosen.best)
         expected = planner._snap(block, scene, [], reference)
         if expected is None:
@@ -171,3 +173,36 @@ def test_cuda_fused_equals_cpu_verdicts(cpu_filter, scene):
     verdicts = GraspPlanner(cpu_filter)
     for R, p in pointing_cases(scene):
         assert same_suggestion(verdicts.suggest(R, p, scene), cuda.suggest(R, p, scene))
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.tuples(st.floats(0.2, 0.8), st.floats(-0.4, 0.4), st.floats(0.005, 0.4)),
+       st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1)),
+       st.booleans())
+def test_device_ray_and_anchor_are_cast_ray_and_grasp_anchor(cpu_filter, scene, p, q, ignore):
+    """point_and_select's ray and anchor against pointing.cast_ray and grasp.grasp_anchor, from
+    any gripper pose over the table (blocks, the table, misses, origins inside a block)."""
+    q = np.array(q)
+    if np.linalg.norm(q) < 0.1:
+        q = np.array([0.0, 1.0, 0.0, 0.0])  # pointing down
+    w, x, y, z = q / np.linalg.norm(q)
+    R_WG = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    p_WG = np.array(p)
+    ignore_ids = [0, 3] if ignore else []
+    planner = GraspPlanner(cpu_filter)
+    c = planner.config
+    cpu_filter.set_scene(scene)
+    pointed = cpu_filter.point_and_select(R_WG, p_WG, c.grasp_depth, c.max_ray_distance, planner.pattern,
+                                          planner.order, planner.hand_with_corridor, ignore_ids)
+    hit = cast_ray(p_WG, R_WG[:, 2], scene, ignore_ids, c.max_ray_distance)
+    assert (pointed is None) == (hit is None)
+    if hit is None:
+        return
+    (t, p_WT, n_W, box), R_WA, p_WA, _ = pointed
+    assert box == hit.box
+    np.testing.assert_allclose([t, *p_WT, *n_W], [hit.distance, *hit.p_WT, *hit.n_W], rtol=0, atol=1e-12)
+    R_expected, p_expected = grasp_anchor(hit, R_WG, c.grasp_depth)
+    np.testing.assert_allclose(R_WA, R_expected, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(p_WA, p_expected, rtol=0, atol=1e-12)

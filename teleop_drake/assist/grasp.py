@@ -138,11 +138,12 @@ class GraspPlanner:
     the snap pose or the candidate nearest the anchor is offered whether it collides or not, and
     the reach check solves IK within the limits without the arm's collision check.
 
-    `fused_selection`: whether the filter's `select_pattern` picks the best free candidate and the
-    snap pose on the device, so that an update reads back three integers instead of the verdicts
-    (None: where the filter offers it and runs on a GPU, since on the CPU numpy selects as fast).
-    Only without `reach` and with `filter_collisions`; the answer is the same either way, up to
-    float32 rounding of the snap distances at `snap_distance` and between equally near snaps."""
+    `fused_selection`: whether the filter's `point_and_select` casts the ray, places the anchor and
+    picks the best free candidate and the snap pose on the device, so that an update is one GPU
+    round trip reading back a few numbers instead of the verdicts (None: where the filter offers
+    it and runs on a GPU; on the CPU numpy does the same as fast). Only without `reach` and with
+    `filter_collisions`. The answer is the same either way, up to float64 rounding of the ray and
+    anchor and float32 rounding of the snap distances at `snap_distance` or between equal ones."""
 
     def __init__(self, collision_filter, config: GraspConfig | None = None, reach=None,
                  max_reach_checks: int = 6, filter_collisions: bool = True,
@@ -159,21 +160,32 @@ class GraspPlanner:
         # The hand swept back to the standoff contains the hand itself: one set of three boxes
         # checks both the grasp pose and the straight approach to it.
         self.hand_with_corridor = swept_back(hand, self.config.standoff)
-        offered = hasattr(collision_filter, "select_pattern")
+        offered = hasattr(collision_filter, "point_and_select")
         if fused_selection is None:
             fused_selection = offered and getattr(collision_filter, "device", "cpu") != "cpu"
         elif fused_selection and not offered:
-            raise ValueError(f"fused_selection needs a filter with select_pattern; "
+            raise ValueError(f"fused_selection needs a filter with point_and_select; "
                              f"{type(collision_filter).__name__} has none: pass fused_selection=False")
         self.fused_selection = fused_selection and reach is None and filter_collisions
+        self._snaps = SnapSet(R_BG_SNAP, self.config.grasp_depth, self.config.beta, self.config.snap_distance)
 
     def suggest(self, R_WG, p_WG, scene: Boxes, ignore_ids=(), previous: Suggestion = NO_SUGGESTION,
                 q_seed=None):
         start = time.perf_counter()
         c = self.config
-        hit = cast_ray(p_WG, R_WG[:, 2], scene, ignore_ids, c.max_ray_distance)
-        if hit is None:
-            return NO_SUGGESTION
+        if self.fused_selection:  # the ray, the anchor and the selection in one GPU round trip
+            self.filter.set_scene(scene)
+            pointed = self.filter.point_and_select(R_WG, p_WG, c.grasp_depth, c.max_ray_distance,
+                                                   self.pattern, self.order, self.hand_with_corridor,
+                                                   ignore_ids, self._snaps)
+            if pointed is None:
+                return NO_SUGGESTION
+            (t, p_WT, n_W, box), R_WA, p_WA, chosen = pointed
+            hit = RayHit(t, p_WT, n_W, box, int(scene.ids[box]))
+        else:
+            hit = cast_ray(p_WG, R_WG[:, 2], scene, ignore_ids, c.max_ray_distance)
+            if hit is None:
+                return NO_SUGGESTION
         if hit.box_id == TABLE_ID:
             # Pointing at the table just past a block's edge keeps the block's suggestion, so the
             # ghost does not flicker off while the operator sweeps the ray across a block.
@@ -188,11 +200,13 @@ class GraspPlanner:
             kept = replace(previous.diagnostics, reach_checks=0, ik_calls=0,
                            compute_ms=(time.perf_counter() - start) * 1000)
             return replace(previous, diagnostics=kept)
-        self.filter.set_scene(scene)
-        R_WA, p_WA = grasp_anchor(hit, R_WG, c.grasp_depth)
         if self.fused_selection:
-            poses, snapped, n_free, n_near = self._select_on_device(hit, R_WA, p_WA, scene, ignore_ids)
+            poses = [] if chosen.best is None else [self._candidate_pose(R_WA, p_WA, chosen.best)]
+            snapped = None if chosen.snap is None else snap_grasp(hit.box, scene, c.grasp_depth, chosen.snap)
+            n_free, n_near = chosen.n_free, chosen.n_near
         else:
+            self.filter.set_scene(scene)
+            R_WA, p_WA = grasp_anchor(hit, R_WG, c.grasp_depth)
             poses, snapped, n_free, n_near = self._select(hit, R_WA, p_WA, scene, ignore_ids)
         if snapped is not None:
             poses.insert(0, snapped)
@@ -226,16 +240,6 @@ class GraspPlanner:
         poses = [self._candidate_pose(R_WA, p_WA, i) for i in free[:count]]
         snapped = self._snap(hit.box, scene, ignore_ids, poses[0] if poses else (R_WA, p_WA))
         return poses, snapped, n_free, n_near
-
-    def _select_on_device(self, hit: RayHit, R_WA, p_WA, scene: Boxes, ignore_ids):
-        """`_select` through the filter's `select_pattern` (the best candidate only)."""
-        c = self.config
-        snaps = SnapSet(hit.box, R_BG_SNAP, c.grasp_depth, c.beta, c.snap_distance)
-        chosen = self.filter.select_pattern(R_WA, p_WA, self.pattern, self.order, self.hand_with_corridor,
-                                            ignore_ids, snaps)
-        poses = [] if chosen.best is None else [self._candidate_pose(R_WA, p_WA, chosen.best)]
-        snapped = None if chosen.snap is None else snap_grasp(hit.box, scene, c.grasp_depth, chosen.snap)
-        return poses, snapped, chosen.n_free, chosen.n_near
 
     def _still_sound(self, previous: Suggestion, scene: Boxes, ignore_ids) -> bool:
         """Whether a grasp offered in an earlier update still holds in `scene`: its block has not

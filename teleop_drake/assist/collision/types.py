@@ -44,12 +44,10 @@ class CandidatePoses:
 
 @dataclass(frozen=True)
 class SnapSet:
-    """Poses fixed to scene box `box` (its index in the scene), as `grasp.snap_grasps` builds them:
-    rotations R_BS (s, 3, 3) in the box frame, each `depth` inside the face its z axis enters.
-    One is offered instead of the best candidate when within pose distance `distance` (weight
-    `beta`) of it and free."""
+    """Poses fixed to a scene box, as `grasp.snap_grasps` builds them: rotations R_BS (s, 3, 3) in
+    the box frame, each `depth` inside the face its z axis enters. One is offered instead of the
+    best candidate when within pose distance `distance` (weight `beta`) of it and free."""
 
-    box: int
     R_BS: np.ndarray
     depth: float
     beta: float

@@ -421,6 +421,119 @@ def _snap_distances(
             distance[s] = d
 
 
+@wp.struct
+class RayBox:
+    c: wp.vec3d  # centre
+    R: wp.mat33d  # columns = the box's axes (as `Boxes.rotations`)
+    e: wp.vec3d  # half extents
+
+
+RAYBOX_DOUBLES = 15
+assert wp.types.type_size_in_bytes(RayBox) == 8 * RAYBOX_DOUBLES
+RAY_OUT = 20  # [t, p_WT (3), n_W (3), R_WA (9), p_WA (3), unused]
+
+
+@wp.kernel
+def _point_and_anchor(
+    ray: wp.array(dtype=wp.float64),  # [R_WG (9, row-major), p_WG (3)]
+    boxes: wp.array(dtype=RayBox),
+    n_boxes: int,
+    max_distance: wp.float64,
+    depth: wp.float64,
+    scene: wp.array(dtype=Box),  # the same boxes, float32
+    anchor_R: wp.array(dtype=wp.mat33),
+    anchor_p: wp.array(dtype=wp.vec3),
+    target: wp.array(dtype=Box),
+    result: wp.array(dtype=wp.int32),  # result[3]: the box hit, or -1
+    out: wp.array(dtype=wp.float64),
+):
+    """One thread, float64: `pointing.cast_ray` from the gripper along its z axis (the slab method,
+    the first face entered, lower index on ties; boxes holding the origin skipped), then
+    `grasp.grasp_anchor` on the face hit (`frames.nearest_frame_with_z`), the anchor written for
+    the pattern kernels in float32 and read back in float64 with the hit."""
+    R_WG = wp.mat33d(ray[0], ray[1], ray[2], ray[3], ray[4], ray[5], ray[6], ray[7], ray[8])
+    o = wp.vec3d(ray[9], ray[10], ray[11])
+    d = wp.normalize(wp.vec3d(R_WG[0, 2], R_WG[1, 2], R_WG[2, 2]))
+    zero = wp.float64(0.0)
+    big = wp.float64(1.0e300)
+    best = int(-1)
+    best_t = big
+    for q in range(n_boxes):
+        b = boxes[q]
+        Rt = wp.transpose(b.R)
+        o_B = Rt * (o - b.c)
+        d_B = Rt * d
+        t_near = -big
+        t_far = big
+        for a in range(3):
+            tn = -big
+            tf = big
+            if wp.abs(d_B[a]) < wp.float64(1.0e-12):
+                if wp.abs(o_B[a]) > b.e[a]:
+                    tn = big
+                    tf = -big
+            else:
+                inv = wp.float64(1.0) / d_B[a]  # as cast_ray rounds it
+                t1 = (-b.e[a] - o_B[a]) * inv
+                t2 = (b.e[a] - o_B[a]) * inv
+                tn = wp.min(t1, t2)
+                tf = wp.max(t1, t2)
+            t_near = wp.max(t_near, tn)
+            t_far = wp.min(t_far, tf)
+        if t_near <= t_far and t_near >= zero and t_near <= max_distance and t_near < best_t:
+            best_t = t_near
+            best = q
+    result[3] = best
+    if best < 0:
+        return
+    b = boxes[best]
+    Rt = wp.transpose(b.R)
+    o_B = Rt * (o - b.c)
+    d_B = Rt * d
+    axis = int(0)  # the axis of the largest slab entry (the first on ties)
+    entry = -big
+    for a in range(3):
+        tn = -big
+        if wp.abs(d_B[a]) < wp.float64(1.0e-12):
+            if wp.abs(o_B[a]) > b.e[a]:
+                tn = big
+        else:
+            inv = wp.float64(1.0) / d_B[a]
+            tn = wp.min((-b.e[a] - o_B[a]) * inv, (b.e[a] - o_B[a]) * inv)
+        if tn > entry:
+            entry = tn
+            axis = a
+    n_B = wp.vec3d(zero, zero, zero)
+    n_B[axis] = -wp.sign(d_B[axis])
+    n_W = b.R * n_B
+    p_WT = o + best_t * d
+    # The anchor: z = -n, the rotation about it nearest the gripper (see nearest_frame_with_z).
+    z = wp.normalize(-n_W)
+    helper = wp.vec3d(zero, wp.float64(1.0), zero)
+    if wp.abs(z[0]) < wp.float64(0.9):
+        helper = wp.vec3d(wp.float64(1.0), zero, zero)
+    e1 = wp.normalize(helper - wp.dot(helper, z) * z)
+    e2 = wp.cross(z, e1)
+    rx = wp.vec3d(R_WG[0, 0], R_WG[1, 0], R_WG[2, 0])
+    ry = wp.vec3d(R_WG[0, 1], R_WG[1, 1], R_WG[2, 1])
+    angle = wp.atan2(wp.dot(e2, rx) - wp.dot(e1, ry), wp.dot(e1, rx) + wp.dot(e2, ry))
+    x = wp.cos(angle) * e1 + wp.sin(angle) * e2
+    y = wp.cross(z, x)
+    p_WA = p_WT + depth * z
+    out[0] = best_t
+    for i in range(3):
+        out[1 + i] = p_WT[i]
+        out[4 + i] = n_W[i]
+        out[7 + 3 * i] = x[i]
+        out[8 + 3 * i] = y[i]
+        out[9 + 3 * i] = z[i]
+        out[16 + i] = p_WA[i]
+    anchor_R[0] = wp.mat33(float(x[0]), float(y[0]), float(z[0]), float(x[1]), float(y[1]), float(z[1]),
+                           float(x[2]), float(y[2]), float(z[2]))
+    anchor_p[0] = wp.vec3(float(p_WA[0]), float(p_WA[1]), float(p_WA[2]))
+    target[0] = scene[best]
+
+
 @wp.kernel
 def _pick_snap(distance: wp.array(dtype=float), count: int, result: wp.array(dtype=wp.int32)):
     """One thread: the nearest snap pose of `_snap_distances`, the lower index on ties (as the
@@ -449,8 +562,8 @@ class _Inputs:
         self.rotation_columns = rotation_columns or (3 if device.is_cpu else 2)
         self.LAYOUT = (
             ("anchor_R", wp.mat33), ("anchor_p", wp.vec3), ("hand_sphere", wp.vec4), ("hand_sweep", wp.vec3),
-            ("result", wp.int32), ("target", Box), ("hand", Box),
-            ("live_count", wp.int32), ("scene", Box), ("p", wp.vec3),
+            ("result", wp.int32), ("target", Box), ("ray", wp.float64), ("ray_out", wp.float64),
+            ("hand", Box), ("live_count", wp.int32), ("ray_scene", RayBox), ("scene", Box), ("p", wp.vec3),
             ("R", wp.mat33 if self.rotation_columns == 3 else vec6),
         )  # fmt: skip
         self.version = 0  # counts buffer replacements (captured graphs hold the old pointers)
@@ -481,6 +594,10 @@ class _Inputs:
             view = raw[start : start + n * self.itemsize[name]]
             if dtype is wp.int32:
                 self.views[name] = view.view(np.int32)
+            elif dtype is wp.float64:
+                self.views[name] = view.view(np.float64)
+            elif dtype is RayBox:
+                self.views[name] = view.view(np.float64).reshape(n, RAYBOX_DOUBLES)
             else:
                 self.views[name] = view.view(np.float32).reshape(n, self.itemsize[name] // 4)
 
@@ -492,11 +609,12 @@ class _Inputs:
         b = self.offset[last] + count * self.itemsize[last]
         wp.copy(self.dev, self.host, dest_offset=a, src_offset=a, count=b - a)
 
-    def receive(self, name: str, count: int) -> None:
-        """Copies back the first `count` elements of section `name` into the host twin."""
+    def receive(self, first: str, last: str, count: int) -> None:
+        """Copies back from section `first` through the first `count` elements of section `last`
+        into the host twin."""
         if self.host is not self.dev:
-            a = self.offset[name]
-            wp.copy(self.host, self.dev, dest_offset=a, src_offset=a, count=count * self.itemsize[name])
+            a, b = self.offset[first], self.offset[last] + count * self.itemsize[last]
+            wp.copy(self.host, self.dev, dest_offset=a, src_offset=a, count=b - a)
 
 
 class _Staged:
@@ -606,6 +724,8 @@ class WarpCollisionFilter:
         self._scene_radius = np.linalg.norm(scene.half_extents, axis=1)
         self._scene_ids = np.asarray(scene.ids)
         self._scene_packed = pack_boxes(self._scene_centers, scene.rotations, scene.half_extents)
+        self._scene_doubles = np.hstack([self._scene_centers, np.reshape(scene.rotations, (-1, 9)),
+                                         scene.half_extents])  # rows laid out as RayBox
 
     def _near(self, centers: np.ndarray, radii: np.ndarray | None, ignore_ids) -> np.ndarray:
         """Broad phase: indices of the scene boxes whose bounding sphere meets one of the spheres
@@ -865,47 +985,68 @@ class WarpCollisionFilter:
         return self._out.read(n).view(bool).copy(), len(near)
 
     def select_pattern(self, R_WA, p_WA, pattern: CandidatePattern, order: np.ndarray, hand: Boxes,
-                       ignore_ids=(), snap: SnapSet | None = None) -> PatternSelection:
+                       ignore_ids=(), snap: SnapSet | None = None, snap_box: int | None = None
+                       ) -> PatternSelection:
         """The first free candidate of `pattern` in `order` (candidate indices, most preferred
         first; a permutation of the pattern) and how many are free, as `collides_pattern` would
-        decide, with the nearest free pose of `snap` if any: the verdicts never leave the device,
-        and one launch sequence (a CUDA graph) and one read-back of three integers serve the call."""
+        decide, with the nearest free pose of `snap` on scene box `snap_box` if any: the verdicts
+        never leave the device, and one launch sequence (a CUDA graph) and one read-back of a few
+        integers serve the call."""
+        R_WA, p_WA = np.asarray(R_WA, dtype=float), np.asarray(p_WA, dtype=float)
+        selection, _ = self._selection(pattern, order, hand, ignore_ids, snap, (R_WA, p_WA, snap_box))
+        return selection
+
+    def point_and_select(self, R_WG, p_WG, depth: float, max_distance: float, pattern: CandidatePattern,
+                         order: np.ndarray, hand: Boxes, ignore_ids=(), snap: SnapSet | None = None):
+        """`select_pattern` with the anchor found on the device too: the ray from p_WG along R_WG's
+        z axis (as `pointing.cast_ray`, over the boxes not ignored) and the anchor on the face hit
+        (as `grasp.grasp_anchor` at `depth`), the snap poses on the box hit. Returns None where the
+        ray hits nothing, else (hit as (t, p_WT, n_W, box index), R_WA, p_WA, selection), float64."""
+        ray = np.concatenate([np.asarray(R_WG, dtype=float).ravel(), np.asarray(p_WG, dtype=float)])
+        return self._selection(pattern, order, hand, ignore_ids, snap, None, (ray, depth, max_distance))[1]
+
+    def _selection(self, pattern, order, hand, ignore_ids, snap, anchor, ray=None):
+        """select_pattern (`anchor` = (R_WA, p_WA, snap box)) or point_and_select (`ray` = (R_WG and
+        p_WG as 12 floats, depth, max distance)): (selection, pointed)."""
         n = len(pattern)
         if len(order) != n:
             raise ValueError(f"select_pattern: order has {len(order)} entries for {n} candidates; pass "
                              "a permutation of the pattern's indices")
-        empty = PatternSelection(None, 0, 0, None)
         if n == 0 or len(hand) == 0:
-            return empty
+            raise ValueError("select_pattern: an empty pattern or hand; pass at least one candidate and box")
         self._use_pattern(pattern)
         R_AC, group_center, group_half, rotation_index, p_AC = self._pattern_arrays
         order_dev, rank_dev = self._use_order(order)
         prepared = self._prepared(hand)
-        R_WA, p_WA = np.asarray(R_WA, dtype=float), np.asarray(p_WA, dtype=float)
-        if self._host_broad_phase:
+        R_WA, p_WA, box = anchor if ray is None else (None, None, None)
+        if self._host_broad_phase and ray is None:
             mid, reach = self._pattern_spheres(prepared, pattern)
             near = self._near(p_WA + mid @ R_WA.T, reach, ignore_ids)
             n_near = len(near)  # what `collides_pattern` reports
             if snap is not None:  # the snap poses' hands: within the hand's reach of the box
-                box = snap.box
                 around = self._near(self._scene_centers[box][None],
                                     np.array([prepared.reach + self._scene_radius[box]]), ignore_ids)
                 near = np.union1d(near, around)
-        else:
+        else:  # (the ray must see every box not ignored)
             near = self._near(None, None, ignore_ids)
             n_near = len(near)
         k = len(pattern.rotations)
         n_snap = 0 if snap is None else len(snap.R_BS)
         inputs = self._inputs
-        inputs.reserve(hand=len(hand), scene=max(len(near), 1), live_count=k)
+        inputs.reserve(hand=len(hand), scene=max(len(near), 1), ray_scene=max(len(near), 1), live_count=k,
+                       ray=12, ray_out=RAY_OUT)
         self._fill_common(prepared, near)
         views = inputs.views
-        views["anchor_R"][0] = R_WA.ravel()
-        views["anchor_p"][0] = p_WA
         views["live_count"][:k] = 0
-        views["result"][:3] = (n, 0, -1)
-        if snap is not None:
-            views["target"][0] = self._scene_packed[snap.box]
+        views["result"][:4] = (n, 0, -1, -1)
+        if ray is None:
+            views["anchor_R"][0] = R_WA.ravel()
+            views["anchor_p"][0] = p_WA
+            if snap is not None:
+                views["target"][0] = self._scene_packed[box]
+        else:
+            views["ray"][:12] = ray[0]
+            views["ray_scene"][: len(near)] = self._scene_doubles[near]
         slots_per_rotation = len(hand) * len(near)
         slots = max(k * slots_per_rotation, 1)
         counts = self._scratch_array("counts", wp.int32, slots)
@@ -917,6 +1058,13 @@ class WarpCollisionFilter:
 
         def enqueue() -> None:
             inputs.send("anchor_R", "scene", len(near))
+            if ray is not None:
+                self._launch(
+                    _point_and_anchor, 1,
+                    [arrays["ray"], arrays["ray_scene"], len(near), float(ray[2]), float(ray[1]),
+                     arrays["scene"], arrays["anchor_R"], arrays["anchor_p"], arrays["target"],
+                     arrays["result"], arrays["ray_out"]],
+                )  # fmt: skip
             if len(near):
                 self._launch(
                     _prepare_pattern, k * slots_per_rotation,
@@ -938,14 +1086,22 @@ class WarpCollisionFilter:
                      int(prepared.swept), arrays["scene"], len(near), distance],
                 )  # fmt: skip
                 self._launch(_pick_snap, 1, [distance, n_snap, arrays["result"]])
-            inputs.receive("result", 3)
+            if ray is None:
+                inputs.receive("result", "result", 4)
+            else:
+                inputs.receive("result", "ray_out", RAY_OUT)
 
-        self._submit(("select", n, k, len(hand), len(near), n_snap, prepared.swept), enqueue)
+        self._submit(("select", n, k, len(hand), len(near), n_snap, prepared.swept, ray is not None), enqueue)
         if inputs.host is not inputs.dev:
             wp.synchronize_device(self._device)  # the call's only wait for the GPU
-        best, n_free, chosen = (int(v) for v in views["result"][:3])
-        return PatternSelection(int(order[best]) if best < n else None, n_free, n_near,
-                                chosen if chosen >= 0 else None)
+        best, n_free, chosen, hit = (int(v) for v in views["result"][:4])
+        selection = PatternSelection(int(order[best]) if best < n else None, n_free, n_near,
+                                     chosen if chosen >= 0 else None)
+        if ray is None or hit < 0:
+            return selection, None
+        out = views["ray_out"][:RAY_OUT].copy()
+        return selection, ((float(out[0]), out[1:4], out[4:7], int(near[hit])), out[7:16].reshape(3, 3),
+                           out[16:19], selection)
 
     def _use_order(self, order: np.ndarray):
         """The device copies of a preference order (rank -> candidate) and its inverse, uploaded
