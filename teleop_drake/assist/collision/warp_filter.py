@@ -34,7 +34,14 @@ On CUDA a small call is bound by host overhead, not by the GPU (an empty launch 
   graphs serve every count; the padding's results are never read);
 - otherwise launches are recorded once (`wp.launch(record_cmd=True)`) and replayed with new
   scalars, and large pose arrays are cast to float32 by a thread pool, chunk by chunk, each
-  chunk's copy starting as soon as it is cast; device arrays are reused and only grow.
+  chunk's copy starting as soon as it is cast; device arrays are reused and only grow. A pose's
+  rotation travels as two columns (36 bytes a pose, not 48; see vec6);
+- the grasp update's whole pipeline can stay on the device: `select_pattern` fuses the pattern
+  test with the selection (an atomic minimum over the free candidates' ranks, an atomic count)
+  and the snap check, and `point_and_select` also casts the pointing ray and places the anchor
+  (one thread, float64). One graph launch and one read-back of a few numbers per update, where
+  the verdicts' path reads back n bytes, selects in numpy and makes a second round trip for the
+  snap poses.
 """
 
 from __future__ import annotations
@@ -1091,7 +1098,9 @@ class WarpCollisionFilter:
             else:
                 inputs.receive("result", "ray_out", RAY_OUT)
 
-        self._submit(("select", n, k, len(hand), len(near), n_snap, prepared.swept, ray is not None), enqueue)
+        scalars = (None if snap is None else (snap.depth, snap.beta, snap.distance),
+                   None if ray is None else ray[1:])  # captured in the graph with the launches
+        self._submit(("select", n, k, len(hand), len(near), n_snap, prepared.swept, scalars), enqueue)
         if inputs.host is not inputs.dev:
             wp.synchronize_device(self._device)  # the call's only wait for the GPU
         best, n_free, chosen, hit = (int(v) for v in views["result"][:4])
