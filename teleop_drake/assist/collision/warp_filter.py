@@ -34,7 +34,14 @@ On CUDA a small call is bound by host overhead, not by the GPU (an empty launch 
   graphs serve every count; the padding's results are never read);
 - otherwise launches are recorded once (`wp.launch(record_cmd=True)`) and replayed with new
   scalars, and large pose arrays are cast to float32 by a thread pool, chunk by chunk, each
-  chunk's copy starting as soon as it is cast; device arrays are reused and only grow.
+  chunk's copy starting as soon as it is cast; device arrays are reused and only grow. A pose's
+  rotation travels as two columns (36 bytes a pose, not 48; see vec6);
+- the grasp update's whole pipeline can stay on the device: `select_pattern` fuses the pattern
+  test with the selection (an atomic minimum over the free candidates' ranks, an atomic count)
+  and the snap check, and `point_and_select` also casts the pointing ray and places the anchor
+  (one thread, float64). One graph launch and one read-back of a few numbers per update, where
+  the verdicts' path reads back n bytes, selects in numpy and makes a second round trip for the
+  snap poses.
 """
 
 from __future__ import annotations
@@ -42,13 +49,14 @@ from __future__ import annotations
 import os
 import warnings
 from concurrent.futures import ThreadPoolExecutor
+from typing import Any
 
 import numpy as np
 import warp as wp
 
 from teleop_drake.assist.candidates import CandidatePattern
 from teleop_drake.assist.collision.hand import sweep_of
-from teleop_drake.assist.collision.types import Boxes, CandidatePoses
+from teleop_drake.assist.collision.types import Boxes, CandidatePoses, PatternSelection, SnapSet
 
 TOLERANCE = 1e-5
 PARALLEL_SIN2 = wp.constant(1e-12)  # |a x b|^2 below this: parallel edges (float32 noise is ~1e-14)
@@ -56,7 +64,11 @@ PARALLEL_SIN2 = wp.constant(1e-12)  # |a x b|^2 below this: parallel edges (floa
 # for a swept hand: Warp unrolls constant loops of up to 16 iterations, one of 21 it would not.
 NUM_BOX_AXES = wp.constant(15)
 NUM_AXES = wp.constant(21)
-CAST_CHUNK = 1 << 17  # poses per chunk of the threaded float64 -> float32 cast
+CAST_CHUNK = 1 << 16  # poses per chunk of the threaded float64 -> float32 cast
+# On CUDA a candidate's rotation travels as its x and y columns (row by row: R00 R01 R10 R11 R20
+# R21) and the kernels rebuild z = x × y: 36 bytes a pose instead of 48, since at 10^6 poses the
+# upload is the cost. On "cpu" (no upload) the full matrix, which the kernel reads faster.
+vec6 = wp.types.vector(length=6, dtype=wp.float32)
 GRAPH_MAX_N = 1 << 14  # `collides` on CUDA replays a graph up to this many poses (see above)
 
 
@@ -167,9 +179,23 @@ def candidate_collides(R: wp.mat33, p: wp.vec3, w: wp.vec3, swept: bool, hand: w
     return False
 
 
+@wp.func
+def candidate_rotation(R: wp.mat33) -> wp.mat33:
+    return R
+
+
+@wp.func
+def candidate_rotation(v: vec6) -> wp.mat33:  # noqa: F811  (a Warp overload, by argument type)
+    """The rotation whose x and y columns `v` holds (see vec6), z = x × y."""
+    x = wp.vec3(v[0], v[2], v[4])
+    y = wp.vec3(v[1], v[3], v[5])
+    z = wp.cross(x, y)
+    return wp.mat33(x[0], y[0], z[0], x[1], y[1], z[1], x[2], y[2], z[2])
+
+
 @wp.kernel
 def _collide_candidates(
-    R_WC: wp.array(dtype=wp.mat33),
+    R_WC: wp.array(dtype=Any),  # mat33 or vec6 (see vec6)
     p_WC: wp.array(dtype=wp.vec3),
     hand: wp.array(dtype=Box),
     n_hand: int,
@@ -182,14 +208,14 @@ def _collide_candidates(
     """The hand at rest. A kernel of its own: compiled together with the swept test, this one ran
     about a third slower on the CPU backend, though it never takes that branch."""
     i = wp.tid()
-    hit = candidate_collides(R_WC[i], p_WC[i], wp.vec3(0.0), False, hand, n_hand, hand_sphere[0], scene,
-                             n_near)
+    hit = candidate_collides(candidate_rotation(R_WC[i]), p_WC[i], wp.vec3(0.0), False, hand, n_hand,
+                             hand_sphere[0], scene, n_near)
     out[i] = wp.uint8(1) if hit else wp.uint8(0)
 
 
 @wp.kernel
 def _collide_swept_candidates(
-    R_WC: wp.array(dtype=wp.mat33),
+    R_WC: wp.array(dtype=Any),
     p_WC: wp.array(dtype=wp.vec3),
     hand: wp.array(dtype=Box),
     n_hand: int,
@@ -201,10 +227,15 @@ def _collide_swept_candidates(
 ):
     """A swept hand (the same arguments as `_collide_candidates`)."""
     i = wp.tid()
-    R = R_WC[i]
+    R = candidate_rotation(R_WC[i])
     hit = candidate_collides(R, p_WC[i], R * hand_sweep[0], True, hand, n_hand, hand_sphere[0], scene,
                              n_near)
     out[i] = wp.uint8(1) if hit else wp.uint8(0)
+
+
+for _kernel in (_collide_candidates, _collide_swept_candidates):  # both layouts, built at module load
+    for _rotations in (wp.mat33, vec6):
+        wp.overload(_kernel, {"R_WC": wp.array(dtype=_rotations)})
 
 
 @wp.func
@@ -286,6 +317,29 @@ def _prepare_pattern(
     live_slots[k * slots_per_rotation + listed] = slot
 
 
+@wp.func
+def pattern_candidate_hits(i: int, rotation_index: wp.array(dtype=wp.int32), p_AC: wp.array(dtype=wp.vec3),
+                           counts: wp.array(dtype=wp.int32), axes: wp.array(dtype=wp.vec4),
+                           live_count: wp.array(dtype=wp.int32), live_slots: wp.array(dtype=wp.int32),
+                           slots_per_rotation: int) -> bool:
+    """Whether pattern candidate i collides: a listed pair collides unless one of its remaining
+    axes separates it (see `_prepare_pattern`)."""
+    p = p_AC[i]
+    k = rotation_index[i]
+    first = k * slots_per_rotation
+    for listed in range(first, first + live_count[k]):
+        slot = live_slots[listed]
+        hit = wp.int32(1)
+        for a in range(counts[slot]):
+            w = axes[slot * NUM_AXES + a]
+            if wp.abs(w[0] * p[0] + w[1] * p[1] + w[2] * p[2] - w[3]) > 1.0:
+                hit = 0
+                break
+        if hit == 1:
+            return True
+    return False
+
+
 @wp.kernel
 def _collide_pattern(
     rotation_index: wp.array(dtype=wp.int32),
@@ -298,21 +352,206 @@ def _collide_pattern(
     out: wp.array(dtype=wp.uint8),
 ):
     i = wp.tid()
-    p = p_AC[i]
-    k = rotation_index[i]
-    first = k * slots_per_rotation
-    for listed in range(first, first + live_count[k]):
-        slot = live_slots[listed]
-        hit = wp.int32(1)  # a pair collides unless one of its remaining axes separates it
-        for a in range(counts[slot]):
-            w = axes[slot * NUM_AXES + a]
-            if wp.abs(w[0] * p[0] + w[1] * p[1] + w[2] * p[2] - w[3]) > 1.0:
-                hit = 0
-                break
-        if hit == 1:
-            out[i] = wp.uint8(1)
-            return
-    out[i] = wp.uint8(0)
+    hit = pattern_candidate_hits(i, rotation_index, p_AC, counts, axes, live_count, live_slots,
+                                 slots_per_rotation)
+    out[i] = wp.uint8(1) if hit else wp.uint8(0)
+
+
+@wp.kernel
+def _select_pattern(
+    rotation_index: wp.array(dtype=wp.int32),
+    p_AC: wp.array(dtype=wp.vec3),
+    counts: wp.array(dtype=wp.int32),
+    axes: wp.array(dtype=wp.vec4),
+    live_count: wp.array(dtype=wp.int32),
+    live_slots: wp.array(dtype=wp.int32),
+    slots_per_rotation: int,
+    rank: wp.array(dtype=wp.int32),  # candidate i's place in the preference order
+    result: wp.array(dtype=wp.int32),  # [best rank (starts at n), free count (starts at 0), ...]
+):
+    """The pattern test fused with the selection: a free candidate counts itself and offers its
+    rank to an atomic minimum, so the call reads back two integers instead of n verdicts."""
+    i = wp.tid()
+    if not pattern_candidate_hits(i, rotation_index, p_AC, counts, axes, live_count, live_slots,
+                                  slots_per_rotation):
+        wp.atomic_min(result, 0, rank[i])
+        wp.atomic_add(result, 1, 1)
+
+
+@wp.kernel
+def _snap_distances(
+    anchor_R: wp.array(dtype=wp.mat33),
+    anchor_p: wp.array(dtype=wp.vec3),
+    R_AC: wp.array(dtype=wp.mat33),
+    rotation_index: wp.array(dtype=wp.int32),
+    p_AC: wp.array(dtype=wp.vec3),
+    order: wp.array(dtype=wp.int32),  # rank -> candidate
+    result: wp.array(dtype=wp.int32),
+    target: wp.array(dtype=Box),  # [the box the snap poses are fixed to, not grown]
+    R_BS: wp.array(dtype=wp.mat33),  # snap rotations in the box frame
+    depth: float,
+    beta: float,
+    snap_distance: float,
+    hand: wp.array(dtype=Box),
+    n_hand: int,
+    hand_sphere: wp.array(dtype=wp.vec4),
+    hand_sweep: wp.array(dtype=wp.vec3),
+    swept: int,
+    scene: wp.array(dtype=Box),
+    n_near: int,
+    distance: wp.array(dtype=float),
+):
+    """One thread per snap pose s: X_WS = X_WB (R_BS, -z_S (h_a - depth)), as `snap_grasps` builds
+    it (h_a: the box's half extent along the approach axis z_S). Writes d(X_WS, X_ref), the
+    reference being the best free candidate (or the anchor when none is free), where that is below
+    `snap_distance` and the pose is free; +inf otherwise."""
+    s = wp.tid()
+    R_ref = anchor_R[0]
+    p_ref = anchor_p[0]
+    best = result[0]
+    if best < order.shape[0]:
+        i = order[best]
+        p_ref = p_ref + R_ref * p_AC[i]
+        R_ref = R_ref * R_AC[rotation_index[i]]
+    box = target[0]
+    R_WB = wp.transpose(box.Rt)
+    z_S = wp.vec3(R_BS[s][0, 2], R_BS[s][1, 2], R_BS[s][2, 2])
+    R = R_WB * R_BS[s]
+    p = box.c - R_WB * (z_S * (wp.dot(wp.abs(z_S), box.e) - depth))
+    dp = p - p_ref
+    trace = wp.ddot(R, R_ref)
+    d = wp.sqrt(wp.dot(dp, dp) + 2.0 * beta * beta * wp.max(0.0, 1.0 - trace / 3.0))
+    distance[s] = wp.inf
+    if d < snap_distance:
+        if not candidate_collides(R, p, R * hand_sweep[0], swept != 0, hand, n_hand, hand_sphere[0], scene,
+                                  n_near):
+            distance[s] = d
+
+
+@wp.struct
+class RayBox:
+    c: wp.vec3d  # centre
+    R: wp.mat33d  # columns = the box's axes (as `Boxes.rotations`)
+    e: wp.vec3d  # half extents
+
+
+RAYBOX_DOUBLES = 15
+assert wp.types.type_size_in_bytes(RayBox) == 8 * RAYBOX_DOUBLES
+RAY_OUT = 20  # [t, p_WT (3), n_W (3), R_WA (9), p_WA (3), unused]
+
+
+@wp.kernel
+def _point_and_anchor(
+    ray: wp.array(dtype=wp.float64),  # [R_WG (9, row-major), p_WG (3)]
+    boxes: wp.array(dtype=RayBox),
+    n_boxes: int,
+    max_distance: wp.float64,
+    depth: wp.float64,
+    scene: wp.array(dtype=Box),  # the same boxes, float32
+    anchor_R: wp.array(dtype=wp.mat33),
+    anchor_p: wp.array(dtype=wp.vec3),
+    target: wp.array(dtype=Box),
+    result: wp.array(dtype=wp.int32),  # result[3]: the box hit, or -1
+    out: wp.array(dtype=wp.float64),
+):
+    """One thread, float64: `pointing.cast_ray` from the gripper along its z axis (the slab method,
+    the first face entered, lower index on ties; boxes holding the origin skipped), then
+    `grasp.grasp_anchor` on the face hit (`frames.nearest_frame_with_z`), the anchor written for
+    the pattern kernels in float32 and read back in float64 with the hit."""
+    R_WG = wp.mat33d(ray[0], ray[1], ray[2], ray[3], ray[4], ray[5], ray[6], ray[7], ray[8])
+    o = wp.vec3d(ray[9], ray[10], ray[11])
+    d = wp.normalize(wp.vec3d(R_WG[0, 2], R_WG[1, 2], R_WG[2, 2]))
+    zero = wp.float64(0.0)
+    big = wp.float64(1.0e300)
+    best = int(-1)
+    best_t = big
+    for q in range(n_boxes):
+        b = boxes[q]
+        Rt = wp.transpose(b.R)
+        o_B = Rt * (o - b.c)
+        d_B = Rt * d
+        t_near = -big
+        t_far = big
+        for a in range(3):
+            tn = -big
+            tf = big
+            if wp.abs(d_B[a]) < wp.float64(1.0e-12):
+                if wp.abs(o_B[a]) > b.e[a]:
+                    tn = big
+                    tf = -big
+            else:
+                inv = wp.float64(1.0) / d_B[a]  # as cast_ray rounds it
+                t1 = (-b.e[a] - o_B[a]) * inv
+                t2 = (b.e[a] - o_B[a]) * inv
+                tn = wp.min(t1, t2)
+                tf = wp.max(t1, t2)
+            t_near = wp.max(t_near, tn)
+            t_far = wp.min(t_far, tf)
+        if t_near <= t_far and t_near >= zero and t_near <= max_distance and t_near < best_t:
+            best_t = t_near
+            best = q
+    result[3] = best
+    if best < 0:
+        return
+    b = boxes[best]
+    Rt = wp.transpose(b.R)
+    o_B = Rt * (o - b.c)
+    d_B = Rt * d
+    axis = int(0)  # the axis of the largest slab entry (the first on ties)
+    entry = -big
+    for a in range(3):
+        tn = -big
+        if wp.abs(d_B[a]) < wp.float64(1.0e-12):
+            if wp.abs(o_B[a]) > b.e[a]:
+                tn = big
+        else:
+            inv = wp.float64(1.0) / d_B[a]
+            tn = wp.min((-b.e[a] - o_B[a]) * inv, (b.e[a] - o_B[a]) * inv)
+        if tn > entry:
+            entry = tn
+            axis = a
+    n_B = wp.vec3d(zero, zero, zero)
+    n_B[axis] = -wp.sign(d_B[axis])
+    n_W = b.R * n_B
+    p_WT = o + best_t * d
+    # The anchor: z = -n, the rotation about it nearest the gripper (see nearest_frame_with_z).
+    z = wp.normalize(-n_W)
+    helper = wp.vec3d(zero, wp.float64(1.0), zero)
+    if wp.abs(z[0]) < wp.float64(0.9):
+        helper = wp.vec3d(wp.float64(1.0), zero, zero)
+    e1 = wp.normalize(helper - wp.dot(helper, z) * z)
+    e2 = wp.cross(z, e1)
+    rx = wp.vec3d(R_WG[0, 0], R_WG[1, 0], R_WG[2, 0])
+    ry = wp.vec3d(R_WG[0, 1], R_WG[1, 1], R_WG[2, 1])
+    angle = wp.atan2(wp.dot(e2, rx) - wp.dot(e1, ry), wp.dot(e1, rx) + wp.dot(e2, ry))
+    x = wp.cos(angle) * e1 + wp.sin(angle) * e2
+    y = wp.cross(z, x)
+    p_WA = p_WT + depth * z
+    out[0] = best_t
+    for i in range(3):
+        out[1 + i] = p_WT[i]
+        out[4 + i] = n_W[i]
+        out[7 + 3 * i] = x[i]
+        out[8 + 3 * i] = y[i]
+        out[9 + 3 * i] = z[i]
+        out[16 + i] = p_WA[i]
+    anchor_R[0] = wp.mat33(float(x[0]), float(y[0]), float(z[0]), float(x[1]), float(y[1]), float(z[1]),
+                           float(x[2]), float(y[2]), float(z[2]))
+    anchor_p[0] = wp.vec3(float(p_WA[0]), float(p_WA[1]), float(p_WA[2]))
+    target[0] = scene[best]
+
+
+@wp.kernel
+def _pick_snap(distance: wp.array(dtype=float), count: int, result: wp.array(dtype=wp.int32)):
+    """One thread: the nearest snap pose of `_snap_distances`, the lower index on ties (as the
+    host's stable sort), or -1 when none is near and free."""
+    chosen = wp.int32(-1)
+    nearest = float(wp.inf)
+    for s in range(count):
+        if distance[s] < nearest:
+            nearest = distance[s]
+            chosen = s
+    result[2] = chosen
 
 
 class _Inputs:
@@ -322,15 +561,18 @@ class _Inputs:
     poses come last, so their unused capacity is never copied. Sections grow (doubling) and never
     shrink; growing replaces the buffers, so callers take `arrays` after `reserve`."""
 
-    LAYOUT = (
-        ("anchor_R", wp.mat33), ("anchor_p", wp.vec3), ("hand_sphere", wp.vec4), ("hand_sweep", wp.vec3),
-        ("hand", Box),
-        ("live_count", wp.int32), ("scene", Box), ("p", wp.vec3), ("R", wp.mat33),
-    )  # fmt: skip
     ALIGN = 256
 
-    def __init__(self, device):
+    def __init__(self, device, rotation_columns: int | None = None):
         self.device = device
+        # Of each candidate's R (see vec6); tests choose 2 on "cpu" to run the CUDA layout there.
+        self.rotation_columns = rotation_columns or (3 if device.is_cpu else 2)
+        self.LAYOUT = (
+            ("anchor_R", wp.mat33), ("anchor_p", wp.vec3), ("hand_sphere", wp.vec4), ("hand_sweep", wp.vec3),
+            ("result", wp.int32), ("target", Box), ("ray", wp.float64), ("ray_out", wp.float64),
+            ("hand", Box), ("live_count", wp.int32), ("ray_scene", RayBox), ("scene", Box), ("p", wp.vec3),
+            ("R", wp.mat33 if self.rotation_columns == 3 else vec6),
+        )  # fmt: skip
         self.version = 0  # counts buffer replacements (captured graphs hold the old pointers)
         self.capacity = dict.fromkeys((name for name, _ in self.LAYOUT), 0)
         self.itemsize = {name: wp.types.type_size_in_bytes(dtype) for name, dtype in self.LAYOUT}
@@ -359,6 +601,10 @@ class _Inputs:
             view = raw[start : start + n * self.itemsize[name]]
             if dtype is wp.int32:
                 self.views[name] = view.view(np.int32)
+            elif dtype is wp.float64:
+                self.views[name] = view.view(np.float64)
+            elif dtype is RayBox:
+                self.views[name] = view.view(np.float64).reshape(n, RAYBOX_DOUBLES)
             else:
                 self.views[name] = view.view(np.float32).reshape(n, self.itemsize[name] // 4)
 
@@ -369,6 +615,13 @@ class _Inputs:
         a = self.offset[first] + (start * self.itemsize[last] if first == last else 0)
         b = self.offset[last] + count * self.itemsize[last]
         wp.copy(self.dev, self.host, dest_offset=a, src_offset=a, count=b - a)
+
+    def receive(self, first: str, last: str, count: int) -> None:
+        """Copies back from section `first` through the first `count` elements of section `last`
+        into the host twin."""
+        if self.host is not self.dev:
+            a, b = self.offset[first], self.offset[last] + count * self.itemsize[last]
+            wp.copy(self.host, self.dev, dest_offset=a, src_offset=a, count=b - a)
 
 
 class _Staged:
@@ -455,6 +708,7 @@ class WarpCollisionFilter:
         self._scratch_version = self._pattern_version = 0
         self._hand = None
         self._pattern = None
+        self._order = self._snap = None  # (host array, its device copies) of `select_pattern`
         self._pool = None  # threads of the large-n cast, made on first use
         self._host_broad_phase = self._device.is_cpu  # see the module docstring
         self._scene_key = None
@@ -477,6 +731,8 @@ class WarpCollisionFilter:
         self._scene_radius = np.linalg.norm(scene.half_extents, axis=1)
         self._scene_ids = np.asarray(scene.ids)
         self._scene_packed = pack_boxes(self._scene_centers, scene.rotations, scene.half_extents)
+        self._scene_doubles = np.hstack([self._scene_centers, np.reshape(scene.rotations, (-1, 9)),
+                                         scene.half_extents])  # rows laid out as RayBox
 
     def _near(self, centers: np.ndarray, radii: np.ndarray | None, ignore_ids) -> np.ndarray:
         """Broad phase: indices of the scene boxes whose bounding sphere meets one of the spheres
@@ -587,7 +843,7 @@ class WarpCollisionFilter:
         inputs = self._inputs
         inputs.reserve(hand=len(hand), scene=len(near), p=padded, R=padded)
         self._fill_common(prepared, near)
-        R = np.asarray(candidates.rotations).reshape(n, 9)
+        R = np.asarray(candidates.rotations)[:, :, : inputs.rotation_columns]
         arrays = inputs.arrays
         out = self._out.reserve(padded)
 
@@ -603,31 +859,31 @@ class WarpCollisionFilter:
             self._out.enqueue_download(padded)
 
         if graph:
-            inputs.views["R"][:n] = R
+            inputs.views["R"][:n].reshape(R.shape)[...] = R
             inputs.views["p"][:n] = p
             self._submit(("poses", padded, len(hand), len(near), prepared.swept), enqueue)  # which kernel
         else:
             self._fill_poses(R, p, n)  # casts and copies, in chunks when large
             enqueue()
-        return self._out.read(n) != 0, len(near)
+        return self._out.read(n).view(bool).copy(), len(near)  # the kernels write 0 or 1
 
     def _fill_poses(self, R: np.ndarray, p: np.ndarray, n: int) -> None:
         """Casts the poses into their host sections and copies everything up to them. Large arrays
         go in chunks cast by a thread pool (numpy releases the GIL), each chunk copied as soon as
-        it is ready, so the casts run in parallel and overlap the transfers."""
+        it is ready, so the casts run in parallel and overlap the transfers. R: (n, 3, columns)."""
         inputs = self._inputs
         R_host, p_host = inputs.views["R"], inputs.views["p"]
         if n < 2 * CAST_CHUNK:
-            R_host[:n] = R
+            R_host[:n].reshape(R.shape)[...] = R
             p_host[:n] = p
             inputs.send("anchor_R", "p", n)
             inputs.send("R", "R", n)
             return
         if self._pool is None:
-            self._pool = ThreadPoolExecutor(max_workers=min(8, os.cpu_count() or 1))
+            self._pool = ThreadPoolExecutor(max_workers=min(16, os.cpu_count() or 1))
 
         def cast(a: int, b: int) -> None:
-            R_host[a:b] = R[a:b]
+            R_host[a:b].reshape(R[a:b].shape)[...] = R[a:b]
             p_host[a:b] = p[a:b]
 
         chunks = [(a, min(a + CAST_CHUNK, n)) for a in range(0, n, CAST_CHUNK)]
@@ -733,4 +989,144 @@ class WarpCollisionFilter:
             self._out.enqueue_download(n)
 
         self._submit(("pattern", n, k, len(hand), len(near)), enqueue)
-        return self._out.read(n) != 0, len(near)
+        return self._out.read(n).view(bool).copy(), len(near)
+
+    def select_pattern(self, R_WA, p_WA, pattern: CandidatePattern, order: np.ndarray, hand: Boxes,
+                       ignore_ids=(), snap: SnapSet | None = None, snap_box: int | None = None
+                       ) -> PatternSelection:
+        """The first free candidate of `pattern` in `order` (candidate indices, most preferred
+        first; a permutation of the pattern) and how many are free, as `collides_pattern` would
+        decide, with the nearest free pose of `snap` on scene box `snap_box` if any: the verdicts
+        never leave the device, and one launch sequence (a CUDA graph) and one read-back of a few
+        integers serve the call."""
+        R_WA, p_WA = np.asarray(R_WA, dtype=float), np.asarray(p_WA, dtype=float)
+        selection, _ = self._selection(pattern, order, hand, ignore_ids, snap, (R_WA, p_WA, snap_box))
+        return selection
+
+    def point_and_select(self, R_WG, p_WG, depth: float, max_distance: float, pattern: CandidatePattern,
+                         order: np.ndarray, hand: Boxes, ignore_ids=(), snap: SnapSet | None = None):
+        """`select_pattern` with the anchor found on the device too: the ray from p_WG along R_WG's
+        z axis (as `pointing.cast_ray`, over the boxes not ignored) and the anchor on the face hit
+        (as `grasp.grasp_anchor` at `depth`), the snap poses on the box hit. Returns None where the
+        ray hits nothing, else (hit as (t, p_WT, n_W, box index), R_WA, p_WA, selection), float64."""
+        ray = np.concatenate([np.asarray(R_WG, dtype=float).ravel(), np.asarray(p_WG, dtype=float)])
+        return self._selection(pattern, order, hand, ignore_ids, snap, None, (ray, depth, max_distance))[1]
+
+    def _selection(self, pattern, order, hand, ignore_ids, snap, anchor, ray=None):
+        """select_pattern (`anchor` = (R_WA, p_WA, snap box)) or point_and_select (`ray` = (R_WG and
+        p_WG as 12 floats, depth, max distance)): (selection, pointed)."""
+        n = len(pattern)
+        if len(order) != n:
+            raise ValueError(f"select_pattern: order has {len(order)} entries for {n} candidates; pass "
+                             "a permutation of the pattern's indices")
+        if n == 0 or len(hand) == 0:
+            raise ValueError("select_pattern: an empty pattern or hand; pass at least one candidate and box")
+        self._use_pattern(pattern)
+        R_AC, group_center, group_half, rotation_index, p_AC = self._pattern_arrays
+        order_dev, rank_dev = self._use_order(order)
+        prepared = self._prepared(hand)
+        R_WA, p_WA, box = anchor if ray is None else (None, None, None)
+        if self._host_broad_phase and ray is None:
+            mid, reach = self._pattern_spheres(prepared, pattern)
+            near = self._near(p_WA + mid @ R_WA.T, reach, ignore_ids)
+            n_near = len(near)  # what `collides_pattern` reports
+            if snap is not None:  # the snap poses' hands: within the hand's reach of the box
+                around = self._near(self._scene_centers[box][None],
+                                    np.array([prepared.reach + self._scene_radius[box]]), ignore_ids)
+                near = np.union1d(near, around)
+        else:  # (the ray must see every box not ignored)
+            near = self._near(None, None, ignore_ids)
+            n_near = len(near)
+        k = len(pattern.rotations)
+        n_snap = 0 if snap is None else len(snap.R_BS)
+        inputs = self._inputs
+        inputs.reserve(hand=len(hand), scene=max(len(near), 1), ray_scene=max(len(near), 1), live_count=k,
+                       ray=12, ray_out=RAY_OUT)
+        self._fill_common(prepared, near)
+        views = inputs.views
+        views["live_count"][:k] = 0
+        views["result"][:4] = (n, 0, -1, -1)
+        if ray is None:
+            views["anchor_R"][0] = R_WA.ravel()
+            views["anchor_p"][0] = p_WA
+            if snap is not None:
+                views["target"][0] = self._scene_packed[box]
+        else:
+            views["ray"][:12] = ray[0]
+            views["ray_scene"][: len(near)] = self._scene_doubles[near]
+        slots_per_rotation = len(hand) * len(near)
+        slots = max(k * slots_per_rotation, 1)
+        counts = self._scratch_array("counts", wp.int32, slots)
+        axes = self._scratch_array("axes", wp.vec4, slots * NUM_AXES)
+        live_slots = self._scratch_array("live_slots", wp.int32, slots)
+        distance = self._scratch_array("snap_distance", wp.float32, n_snap)
+        snap_R = None if snap is None else self._use_snap(snap)
+        arrays = inputs.arrays
+
+        def enqueue() -> None:
+            inputs.send("anchor_R", "scene", len(near))
+            if ray is not None:
+                self._launch(
+                    _point_and_anchor, 1,
+                    [arrays["ray"], arrays["ray_scene"], len(near), float(ray[2]), float(ray[1]),
+                     arrays["scene"], arrays["anchor_R"], arrays["anchor_p"], arrays["target"],
+                     arrays["result"], arrays["ray_out"]],
+                )  # fmt: skip
+            if len(near):
+                self._launch(
+                    _prepare_pattern, k * slots_per_rotation,
+                    [arrays["anchor_R"], arrays["anchor_p"], R_AC, group_center, group_half, arrays["hand"],
+                     len(hand), arrays["hand_sweep"], arrays["scene"], len(near), counts, axes,
+                     arrays["live_count"], live_slots],
+                )  # fmt: skip
+            self._launch(
+                _select_pattern, n,
+                [rotation_index, p_AC, counts, axes, arrays["live_count"], live_slots, slots_per_rotation,
+                 rank_dev, arrays["result"]],
+            )  # fmt: skip
+            if snap is not None:
+                self._launch(
+                    _snap_distances, n_snap,
+                    [arrays["anchor_R"], arrays["anchor_p"], R_AC, rotation_index, p_AC, order_dev,
+                     arrays["result"], arrays["target"], snap_R, snap.depth, snap.beta, snap.distance,
+                     arrays["hand"], len(hand), arrays["hand_sphere"], arrays["hand_sweep"],
+                     int(prepared.swept), arrays["scene"], len(near), distance],
+                )  # fmt: skip
+                self._launch(_pick_snap, 1, [distance, n_snap, arrays["result"]])
+            if ray is None:
+                inputs.receive("result", "result", 4)
+            else:
+                inputs.receive("result", "ray_out", RAY_OUT)
+
+        scalars = (None if snap is None else (snap.depth, snap.beta, snap.distance),
+                   None if ray is None else ray[1:])  # captured in the graph with the launches
+        self._submit(("select", n, k, len(hand), len(near), n_snap, prepared.swept, scalars), enqueue)
+        if inputs.host is not inputs.dev:
+            wp.synchronize_device(self._device)  # the call's only wait for the GPU
+        best, n_free, chosen, hit = (int(v) for v in views["result"][:4])
+        selection = PatternSelection(int(order[best]) if best < n else None, n_free, n_near,
+                                     chosen if chosen >= 0 else None)
+        if ray is None or hit < 0:
+            return selection, None
+        out = views["ray_out"][:RAY_OUT].copy()
+        return selection, ((float(out[0]), out[1:4], out[4:7], int(near[hit])), out[7:16].reshape(3, 3),
+                           out[16:19], selection)
+
+    def _use_order(self, order: np.ndarray):
+        """The device copies of a preference order (rank -> candidate) and its inverse, uploaded
+        once per order array (identity is the cache key, like the pattern's)."""
+        if self._order is None or self._order[0] is not order:
+            rank = np.empty(len(order), dtype=np.int32)
+            rank[order] = np.arange(len(order), dtype=np.int32)
+            put = lambda a: wp.array(a, dtype=wp.int32, device=self._device)  # noqa: E731
+            self._order = (order, put(np.asarray(order, dtype=np.int32)), put(rank))
+            self._pattern_version += 1
+        return self._order[1:]
+
+    def _use_snap(self, snap: SnapSet) -> wp.array:
+        """The device copy of a snap set's rotations, uploaded once per array."""
+        if self._snap is None or self._snap[0] is not snap.R_BS:
+            self._snap = (snap.R_BS, wp.array(np.ascontiguousarray(snap.R_BS, dtype=np.float32),
+                                              dtype=wp.mat33, device=self._device))
+            self._pattern_version += 1
+        return self._snap[1]
