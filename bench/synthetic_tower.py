@@ -6,7 +6,7 @@ seconds), kept here as an end-to-end check with its figures.
 
 For each seed it prints whether the pink tower stood, when, the trial's pick and place failures and
 the wall time, and writes JSON records with the machine they ran on. Exit status 1 when a seed's
-tower did not stand (on seed 1 it stands at about 201 s).
+tower did not stand (BENCHMARKS.md has the figures, and says which operator they are from).
 """
 
 import argparse
