@@ -21,7 +21,8 @@ def cast_ray(p_WO, direction_W, scene: Boxes, ignore_ids=(), max_distance: float
     o_B = np.einsum("kji,kj->ki", scene.rotations, np.asarray(p_WO, float) - scene.centers)
     d_B = np.einsum("kji,j->ki", scene.rotations, d_W)
     h = scene.half_extents
-    with np.errstate(divide="ignore", invalid="ignore"):
+    # A tiny component overflows 1/d to inf like a zero one; the parallel test below handles both.
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         inv = 1.0 / d_B
         t1, t2 = (-h - o_B) * inv, (h - o_B) * inv
     # Axes parallel to the ray: inside the slab = any t, outside = never.
