@@ -43,7 +43,7 @@ def run_pick_place(scenario: Scenario, config: str, seed: int | None = None) -> 
     teleop = build_teleop(scenario, blocks,
                           lambda s, m: ScriptedSource(script, s.control.period, closed_loop=True))
     simulator = teleop.create_simulator()
-    simulator.AdvanceTo(duration)
+    teleop.advance_to(simulator, duration)
     plant = teleop.plant
     context = plant.GetMyContextFromRoot(simulator.get_context())
     p_A = plant.EvalBodyPoseInWorld(context, teleop.scene.block_bodies[A]).translation()

@@ -39,6 +39,7 @@ from teleop_drake.robot.model import GRIPPER_FRAME
 from teleop_drake.robot.panda import make_arm_plant
 from teleop_drake.scenario import Scenario
 from teleop_drake.se3 import workspace_device_rotation
+from teleop_drake.sleep import BlockSleepPolicy, SleepingStepper, SleepParams, robot_bounding_spheres
 from teleop_drake.station import Scene, Station, add_station
 from teleop_drake.viz.cameras import ViewCamera
 from teleop_drake.viz.ghosts import AssistanceVisualizer
@@ -69,6 +70,14 @@ class Teleop:
     q0: np.ndarray
     assistance: Assistance | None = None
     page: OperatorPage | None = None  # the operator's page (one or two views), with a Meshcat
+    sleep: SleepingStepper | None = None  # with physics.sleep_resting_blocks
+
+    def advance_to(self, simulator: Simulator, t: float):
+        """`simulator.AdvanceTo(t)`; with sleeping blocks, in steps that apply the sleep policy
+        (see teleop_drake/sleep.py). Returns the last SimulatorStatus."""
+        if self.sleep is None:
+            return simulator.AdvanceTo(t)
+        return self.sleep.advance_to(simulator, t)
 
     @property
     def scene(self) -> Scene:
@@ -258,6 +267,10 @@ def build_teleop(
         builder.Connect(source.GetOutputPort("buttons"), recorder.GetInputPort("buttons"))
         builder.Connect(source.GetOutputPort("input_lost"), recorder.GetInputPort("input_lost"))
 
+    sleep = None
+    if scenario.physics.sleep_resting_blocks:
+        sleep = _add_sleep_policy(builder, scenario, station)
+
     for observer in observers:
         observer(builder, scene, ports)
 
@@ -265,8 +278,24 @@ def build_teleop(
     diagram.set_name("teleop")
     return Teleop(
         diagram, scenario, station, source, integrator, pose_filter, diff_ik, gripper, meshcat, q0,
-        assistance, page,
+        assistance, page, sleep,
     )
+
+
+def _add_sleep_policy(builder, scenario, station) -> SleepingStepper:
+    """The BlockSleepPolicy, watching the station's bodies, and the stepper that applies it."""
+    p = scenario.physics
+    scene = station.scene
+    params = SleepParams(period=p.sleep_period, rest_time=p.sleep_rest_time,
+                         wake_distance=p.sleep_wake_distance, drop_geometry=p.sleep_drop_geometry)
+    policy = builder.AddNamedSystem("block_sleep", BlockSleepPolicy(
+        params, [b.index() for b in scene.block_bodies], [np.asarray(b.size) / 2 for b in scene.blocks],
+        robot_bounding_spheres(scene.plant, scene.scene_graph, scene.panda)))
+    S = station.diagram
+    builder.Connect(S.GetOutputPort("body_poses"), policy.GetInputPort("body_poses"))
+    builder.Connect(S.GetOutputPort("body_spatial_velocities"),
+                    policy.GetInputPort("body_spatial_velocities"))
+    return SleepingStepper(policy, scene, p.sleep_period)
 
 
 def _add_assistance(builder, scenario, station, source, integrator, gripper, meshcats):

@@ -60,7 +60,7 @@ def run_headless(scenario: Scenario, blocks, factory, duration: float, record: s
     simulator = teleop.create_simulator()
     try:
         start = time.perf_counter()
-        simulator.AdvanceTo(duration)
+        teleop.advance_to(simulator, duration)
         wall = time.perf_counter() - start
     finally:
         close_source(teleop)
@@ -120,7 +120,7 @@ def run_interactive(teleop, simulator, duration: float | None, input_kind: str) 
     while meshcat.GetButtonClicks("Stop session") == 0 and switch_to is None:
         if duration is not None and context.get_time() >= duration:
             break
-        simulator.AdvanceTo(context.get_time() + 0.1)
+        teleop.advance_to(simulator, context.get_time() + 0.1)
         switch_to = next((c for name, c in switches.items() if meshcat.GetButtonClicks(name)), None)
     rate = simulator.get_actual_realtime_rate()
     print(f"teleop-drake: {'condition' if switch_to else 'session'} ended at "

@@ -174,6 +174,25 @@ class AssistConfig:
 
 
 @dataclass
+class PhysicsConfig:
+    """Simulation shortcuts that leave what the operator sees and can do as it is (see
+    teleop_drake/sleep.py)."""
+
+    # Lock the floating joints of blocks that rest far from the robot and from moving blocks (SAP
+    # then drops them), and take the farthest out of the broad phase; they wake before anything
+    # comes near.
+    sleep_resting_blocks: bool = False
+    # How often the sleep decision is made and applied; the wake distances grow with it.
+    sleep_period: float = field(default=0.02, metadata={"range": "(0, 0.1] s"})
+    # How long a block must rest before it may sleep.
+    sleep_rest_time: float = field(default=0.25, metadata={"range": "(0, 10] s"})
+    # From the robot's geometry, beyond what it can travel before the next decision applies.
+    sleep_wake_distance: float = field(default=0.03, metadata={"range": "(0, 0.5] m"})
+    # False: sleeping blocks keep their contact geometry in the broad phase (slower).
+    sleep_drop_geometry: bool = True
+
+
+@dataclass
 class Scenario:
     name: str = "default"
     time_step: float = field(default=0.003, metadata={"range": "(0, 0.01] s"})
@@ -184,6 +203,7 @@ class Scenario:
     input: InputConfig = field(default_factory=InputConfig)
     meshcat: MeshcatConfig = field(default_factory=MeshcatConfig)
     assist: AssistConfig = field(default_factory=AssistConfig)
+    physics: PhysicsConfig = field(default_factory=PhysicsConfig)
 
     def with_assist(self, **changes) -> "Scenario":
         """A copy with these `assist` fields changed (condition, device, ...). A loaded scenario is
@@ -376,6 +396,10 @@ def validate(s: Scenario) -> list[str]:
     a = s.assist
     need(a.condition in CONDITIONS, f"assist.condition must be one of {', '.join(CONDITIONS)}")
     need(a.device in ("auto", "cpu", "cuda"), "assist.device must be 'auto', 'cpu' or 'cuda'")
+    need(not s.physics.sleep_resting_blocks or s.physics.sleep_period >= s.time_step,
+         f"physics.sleep_period ({s.physics.sleep_period}) must be at least time_step "
+         f"({s.time_step}), since the sleep decision is applied between plant steps; raise "
+         "physics.sleep_period or lower time_step")
     need(a.collision_filter or a.condition == "exp",
          "assist.collision_filter: false applies to the explicit condition only; set assist.condition "
          "to exp or the filter back on")

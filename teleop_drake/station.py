@@ -16,7 +16,7 @@ per geometry pair; a single pad shape would let a held block pivot).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -69,6 +69,10 @@ class Scene:
     block_bodies: list  # RigidBody, in the order of `blocks`
     table_size: np.ndarray
     finger_open: float = 0.04  # m per finger, the open gripper
+    block_geometries: list = field(default_factory=list)  # GeometryIds (proximity) per block
+    block_joints: list = field(default_factory=list)  # the blocks' floating joints
+    # The Panda model's own hand and finger shapes, replaced by fitted ones: they touch nothing.
+    inert_shapes: list = field(default_factory=list)
 
     @property
     def gripper_frame(self):
@@ -109,11 +113,16 @@ def add_scene(builder, scenario: Scenario, blocks: list[BlockSpec]) -> Scene:
     table_size = np.array(scenario.table.size)
     X_WT = RigidTransform([*scenario.table.center_xy, -table_size[2] / 2])
     table_shape = Box(*table_size)
+    # The table is a body welded to the world rather than geometry on the world body: stepping a
+    # plant with a locked joint crashes on contacts with world-body geometry (Drake issue 24773;
+    # see docs/drake_joint_lock_repro.md), and resting blocks are locked (physics.sleep_resting_blocks).
+    table = plant.AddRigidBody("table", plant.AddModelInstance("table"),
+                               SpatialInertia.SolidBoxWithMass(1.0, *table_size))
+    plant.WeldFrames(plant.world_frame(), table.body_frame(), X_WT)
     plant.RegisterCollisionGeometry(
-        plant.world_body(), X_WT, table_shape, "table",
-        _contact_properties(scenario.table.friction),
+        table, RigidTransform(), table_shape, "table", _contact_properties(scenario.table.friction),
     )
-    plant.RegisterVisualGeometry(plant.world_body(), X_WT, table_shape, "table", scenario.table.rgba)
+    plant.RegisterVisualGeometry(table, RigidTransform(), table_shape, "table", scenario.table.rgba)
 
     bodies = []
     for spec in blocks:
@@ -133,7 +142,13 @@ def add_scene(builder, scenario: Scenario, blocks: list[BlockSpec]) -> Scene:
     _filter_robot_collisions(plant, scene_graph, panda, urdf_hand_shapes)
     q0 = np.array(scenario.robot.q0)
     plant.SetDefaultPositions(panda, np.concatenate([q0, [scenario.robot.finger_open] * 2]))
-    return Scene(plant, scene_graph, panda, blocks, bodies, table_size, scenario.robot.finger_open)
+    inspector = scene_graph.model_inspector()
+    block_geometries = [inspector.GetGeometries(plant.GetBodyFrameIdOrThrow(b.index()), Role.kProximity)
+                        for b in bodies]
+    # Drake gives each free body a floating joint at Finalize, named after the body.
+    block_joints = [plant.GetJointByName(b.name(), b.model_instance()) for b in bodies]
+    return Scene(plant, scene_graph, panda, blocks, bodies, table_size, scenario.robot.finger_open,
+                 block_geometries, block_joints, urdf_hand_shapes)
 
 
 # Stiff enough that a 0.4 kg block sinks well under 0.1 mm into the table; SAP is implicit, so
@@ -214,7 +229,7 @@ def _filter_robot_collisions(plant, scene_graph, panda, urdf_hand_shapes) -> Non
 
     robot = geometries([plant.get_body(i) for i in plant.GetBodyIndices(panda)])
     base = geometries([plant.GetBodyByName(n, panda) for n in ("panda_link0", "panda_link1")])
-    world = geometries([plant.world_body()])
+    world = geometries([plant.world_body(), plant.GetBodyByName("table")])
     everything = GeometrySet(inspector.GetAllGeometryIds())
     scene_graph.collision_filter_manager().Apply(
         CollisionFilterDeclaration()

@@ -74,6 +74,10 @@ def test_blocks_start_apart_on_the_table():
         ("time_step: -1\n", "time_step must be in"),
         ("robot:\n  q0: [0, 1]\n", "robot.q0 must be 7 numbers"),
         ("clutter:\n  seeds: {1: 3}\n", "keys must be strings"),
+        ("physics:\n  sleep_resting_blocks: true\n  sleep_period: 0.001\n",
+         r"physics.sleep_period \(0.001\) must be at least time_step \(0.003\)"),
+        ("physics:\n  sleep_resting_blocks: yes please\n",
+         "'physics.sleep_resting_blocks' must be a bool"),
     ],
 )
 def test_bad_yaml_names_the_problem(tmp_path, text, expected):

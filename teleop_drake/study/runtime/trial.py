@@ -134,7 +134,7 @@ def run_trial(scenario: Scenario, spec: TrialSpec, make_source: SourceFactory, l
 
     simulator.set_monitor(monitor)
     try:
-        simulator.AdvanceTo(spec.time_limit + 2 * spec.log_period)
+        teleop.advance_to(simulator, spec.time_limit + 2 * spec.log_period)
         t_end = simulator.get_context().get_time()
     finally:
         writer.close()

@@ -1,0 +1,146 @@
+"""Sleeping blocks (teleop_drake/sleep.py): the policy alone, and in the whole diagram, where a
+sleeping block wakes before the gripper reaches it and is then pushed as it is without sleep."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RotationMatrix
+
+from teleop_drake.clutter import BlockSpec
+from teleop_drake.diagram import build_teleop, workspace_view_rotation
+from teleop_drake.operators.scripted import ScriptedSource, Waypoint, waypoint_script
+from teleop_drake.sleep import (
+    AWAKE,
+    DEEP,
+    LOCKED,
+    SleepParams,
+    applied_sleep_states,
+    block_distance_bounds,
+    decide,
+    point_box_distances,
+)
+
+CUBE = np.full(3, 0.032)
+PARAMS = SleepParams()
+
+
+def scene_of(centers, speeds=None):
+    """Cubes (axis-aligned) at `centers`, with these speeds (m/s)."""
+    centers = np.asarray(centers, dtype=float)
+    n = len(centers)
+    speeds = np.zeros(n) if speeds is None else np.asarray(speeds, dtype=float)
+    return centers, np.repeat(np.eye(3)[None], n, axis=0), np.tile(CUBE / 2, (n, 1)), speeds, np.zeros(n)
+
+
+def step(previous, rest, blocks, spheres=((10.0, 0.0, 0.0),), sphere_speed=0.0, elapsed=0.02):
+    spheres = np.asarray(spheres, dtype=float)
+    return decide(PARAMS, previous, rest, elapsed, *blocks, spheres, np.full(len(spheres), 0.01),
+                  np.full(len(spheres), sphere_speed))
+
+
+def test_point_box_distances_and_block_bounds_are_exact_or_below():
+    centers, rotations, half, _, _ = scene_of([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0]])
+    D = point_box_distances(np.array([[0.0, 0.0, 0.0], [0.05, 0.0, 0.0], [0.0, 0.0, 0.116]]),
+                            centers, rotations, half)
+    np.testing.assert_allclose(D[0], [0.0, 0.034, 0.1])
+    bounds = block_distance_bounds(centers, rotations, half, np.linalg.norm(half, axis=1),
+                                   np.array([1]))
+    true_gap = 0.1 - 0.032
+    assert bounds[1, 0] == np.inf and bounds[0, 0] <= true_gap
+
+
+def test_a_resting_block_sleeps_after_the_rest_time_and_deep_when_far_from_everything():
+    blocks = scene_of([[0.5, 0.0, 0.016]])
+    states, rest = step([AWAKE], [0.0], blocks, elapsed=0.1)
+    assert states[0] == AWAKE and rest[0] == pytest.approx(0.1)
+    states, rest = step(states, rest, blocks, elapsed=0.2)
+    assert states[0] == DEEP  # the only sphere is 10 m away
+
+
+def test_the_robot_coming_near_wakes_a_sleeper_and_a_moving_block_wakes_its_neighbour():
+    blocks = scene_of([[0.5, 0.0, 0.016], [0.6, 0.0, 0.016]])
+    rested = [1.0, 1.0]
+    # The robot's sphere 6 cm above block 0: block 0 gets its geometry back but sleeps on; 2 cm
+    # above: it wakes.
+    states, _ = step([DEEP, DEEP], rested, blocks, spheres=[[0.5, 0.0, 0.102]])
+    assert list(states) == [LOCKED, DEEP]
+    states, _ = step([LOCKED, DEEP], rested, blocks, spheres=[[0.5, 0.0, 0.06]])  # 2 cm
+    assert list(states) == [AWAKE, DEEP]
+    # A faster robot wakes blocks from farther away.
+    states, _ = step([LOCKED, DEEP], rested, blocks, spheres=[[0.5, 0.0, 0.095]], sphere_speed=0.0)
+    assert states[0] == LOCKED
+    states, _ = step([LOCKED, DEEP], rested, blocks, spheres=[[0.5, 0.0, 0.095]], sphere_speed=1.0)
+    assert states[0] == AWAKE
+    # Block 0 awake and sliding toward block 1 (6.8 cm away): block 1 gets its geometry back, and
+    # wakes once block 0 comes within reach.
+    moving = scene_of([[0.5, 0.0, 0.016], [0.6, 0.0, 0.016]], speeds=[0.3, 0.0])
+    states, _ = step([AWAKE, DEEP], [0.0, 1.0], moving)
+    assert list(states) == [AWAKE, LOCKED]
+    near = scene_of([[0.55, 0.0, 0.016], [0.6, 0.0, 0.016]], speeds=[0.3, 0.0])
+    states, _ = step([AWAKE, LOCKED], [0.0, 1.0], near)
+    assert list(states) == [AWAKE, AWAKE]
+
+
+def test_hysteresis_keeps_an_awake_block_awake_a_little_farther_than_a_sleeper_wakes():
+    blocks = scene_of([[0.5, 0.0, 0.016]])
+    sphere = [[0.5, 0.0, 0.032 + 0.01 + PARAMS.wake_distance + PARAMS.speed_headroom
+               * PARAMS.lookahead + 0.005]]  # 5 mm beyond reach
+    assert step([LOCKED], [1.0], blocks, spheres=sphere)[0][0] == LOCKED
+    assert step([AWAKE], [1.0], blocks, spheres=sphere)[0][0] == AWAKE
+
+
+def push_run(sleep: bool, scenario):
+    """Drives the closed gripper beside a cube and pushes it 5 cm sideways; another cube lies far
+    away. Returns (times, G-to-cube distances, cube states, cube positions) every 20 ms, and the
+    far cube's state and position at the end."""
+    blocks = [BlockSpec("blue_0", "blue", CUBE, RigidTransform([0.50, 0.0, 0.0165])),
+              BlockSpec("grey_0", "grey", CUBE, RigidTransform([0.50, 0.35, 0.0165]))]
+    down = RotationMatrix(np.diag([1.0, -1.0, -1.0]))
+    script = waypoint_script(
+        [Waypoint(0.0, RigidTransform(down, [0.50, -0.07, 0.015]), closed=True),
+         Waypoint(3.5, RigidTransform(down, [0.50, 0.03, 0.015]), closed=True)],
+        workspace_view_rotation(scenario))
+    scenario = dataclasses.replace(
+        scenario.with_assist(condition="con"),
+        physics=dataclasses.replace(scenario.physics, sleep_resting_blocks=sleep))
+    teleop = build_teleop(scenario, blocks,
+                          lambda s, m: ScriptedSource(script, s.control.period, closed_loop=True))
+    simulator = teleop.create_simulator()
+    plant = teleop.plant
+    context = plant.GetMyContextFromRoot(simulator.get_context())
+    times, distances, states, positions = [], [], [], []
+    for t in np.arange(0.02, 5.5001, 0.02):
+        teleop.advance_to(simulator, t)
+        X_WB = plant.EvalBodyPoseInWorld(context, teleop.scene.block_bodies[0])
+        p_WG = teleop.X_WG(simulator.get_context()).translation()
+        distances.append(point_box_distances(p_WG[None], X_WB.translation()[None],
+                                             X_WB.rotation().matrix()[None], CUBE[None] / 2)[0, 0])
+        times.append(t)
+        positions.append(X_WB.translation())
+        states.append(applied_sleep_states(teleop.scene, simulator.get_context()))
+    far = plant.EvalBodyPoseInWorld(context, teleop.scene.block_bodies[1]).translation()
+    return (np.array(times), np.array(distances), np.array(states), np.array(positions),
+            states[-1][1], far)
+
+
+@pytest.mark.slow
+@pytest.mark.integration
+def test_a_sleeping_block_wakes_before_the_gripper_reaches_it_and_is_pushed_as_without_sleep(
+        scenario):
+    times, distance, states, positions, far_state, far = push_run(True, scenario)
+    asleep = states[:, 0] != AWAKE
+    assert asleep[(times > 0.5) & (times < 1.5)].all(), "the cube rested but did not sleep"
+    start = positions[0]
+    np.testing.assert_allclose(positions[asleep], np.tile(start, (asleep.sum(), 1)), atol=2e-4)
+    # The cube wakes while the gripper's centre is still well clear of it (the fingers reach
+    # about 1.5 cm from the centre), and stays awake while the gripper is near.
+    first_awake = np.argmax(~asleep & (times > 0.5))
+    assert distance[first_awake] > 0.05
+    assert not asleep[distance < 0.05].any()
+    moved = positions[-1] - start
+    assert moved[1] > 0.04, "the gripper did not push the cube"
+    _, _, _, positions_off, _, far_off = push_run(False, scenario)
+    np.testing.assert_allclose(positions[-1], positions_off[-1], atol=2e-3)
+    assert far_state == DEEP
+    np.testing.assert_allclose(far, far_off, atol=2e-4)
