@@ -90,12 +90,12 @@ def test_hysteresis_keeps_an_awake_block_awake_a_little_farther_than_a_sleeper_w
     assert step([AWAKE], [1.0], blocks, spheres=sphere)[0][0] == AWAKE
 
 
-def push_run(sleep: bool, scenario):
-    """Drives the closed gripper beside a cube and pushes it 5 cm sideways; another cube lies far
-    away. Returns (times, G-to-cube distances, cube states, cube positions) every 20 ms, and the
-    far cube's state and position at the end."""
+def push_run(sleep: bool, scenario, neighbour_y: float = 0.35):
+    """Drives the closed gripper beside a cube and pushes it 5 cm sideways (+y), toward a second
+    cube at y = `neighbour_y`. Returns, every 20 ms: times, G-to-first-cube distances, the cubes'
+    states and positions."""
     blocks = [BlockSpec("blue_0", "blue", CUBE, RigidTransform([0.50, 0.0, 0.0165])),
-              BlockSpec("grey_0", "grey", CUBE, RigidTransform([0.50, 0.35, 0.0165]))]
+              BlockSpec("grey_0", "grey", CUBE, RigidTransform([0.50, neighbour_y, 0.0165]))]
     down = RotationMatrix(np.diag([1.0, -1.0, -1.0]))
     script = waypoint_script(
         [Waypoint(0.0, RigidTransform(down, [0.50, -0.07, 0.015]), closed=True),
@@ -112,35 +112,47 @@ def push_run(sleep: bool, scenario):
     times, distances, states, positions = [], [], [], []
     for t in np.arange(0.02, 5.5001, 0.02):
         teleop.advance_to(simulator, t)
-        X_WB = plant.EvalBodyPoseInWorld(context, teleop.scene.block_bodies[0])
+        X = [plant.EvalBodyPoseInWorld(context, body) for body in teleop.scene.block_bodies]
         p_WG = teleop.X_WG(simulator.get_context()).translation()
-        distances.append(point_box_distances(p_WG[None], X_WB.translation()[None],
-                                             X_WB.rotation().matrix()[None], CUBE[None] / 2)[0, 0])
+        distances.append(point_box_distances(p_WG[None], X[0].translation()[None],
+                                             X[0].rotation().matrix()[None], CUBE[None] / 2)[0, 0])
         times.append(t)
-        positions.append(X_WB.translation())
+        positions.append([x.translation() for x in X])
         states.append(applied_sleep_states(teleop.scene, simulator.get_context()))
-    far = plant.EvalBodyPoseInWorld(context, teleop.scene.block_bodies[1]).translation()
-    return (np.array(times), np.array(distances), np.array(states), np.array(positions),
-            states[-1][1], far)
+    return np.array(times), np.array(distances), np.array(states), np.array(positions)
 
 
 @pytest.mark.slow
 @pytest.mark.integration
 def test_a_sleeping_block_wakes_before_the_gripper_reaches_it_and_is_pushed_as_without_sleep(
         scenario):
-    times, distance, states, positions, far_state, far = push_run(True, scenario)
+    times, distance, states, positions = push_run(True, scenario)
     asleep = states[:, 0] != AWAKE
     assert asleep[(times > 0.5) & (times < 1.5)].all(), "the cube rested but did not sleep"
-    start = positions[0]
-    np.testing.assert_allclose(positions[asleep], np.tile(start, (asleep.sum(), 1)), atol=2e-4)
+    start = positions[0, 0]
+    np.testing.assert_allclose(positions[asleep, 0], np.tile(start, (asleep.sum(), 1)), atol=2e-4)
     # The cube wakes while the gripper's centre is still well clear of it (the fingers reach
     # about 1.5 cm from the centre), and stays awake while the gripper is near.
     first_awake = np.argmax(~asleep & (times > 0.5))
     assert distance[first_awake] > 0.05
     assert not asleep[distance < 0.05].any()
-    moved = positions[-1] - start
-    assert moved[1] > 0.04, "the gripper did not push the cube"
-    _, _, _, positions_off, _, far_off = push_run(False, scenario)
+    assert positions[-1, 0, 1] - start[1] > 0.04, "the gripper did not push the cube"
+    _, _, _, positions_off = push_run(False, scenario)
     np.testing.assert_allclose(positions[-1], positions_off[-1], atol=2e-3)
-    assert far_state == DEEP
-    np.testing.assert_allclose(far, far_off, atol=2e-4)
+    # The far cube slept without its geometry throughout, and stayed put.
+    assert (states[times > 0.5, 1] == DEEP).all()
+    np.testing.assert_allclose(positions[-1, 1], positions_off[-1, 1], atol=2e-4)
+
+
+@pytest.mark.slow
+@pytest.mark.integration
+def test_a_pushed_block_wakes_the_one_it_is_pushed_into(scenario):
+    """The second cube starts 1.3 cm from the first's path: it gets its geometry back and wakes
+    before the first reaches it, and both end where they do without sleep."""
+    times, _, states, positions = push_run(True, scenario, neighbour_y=0.045)
+    assert (states[(times > 0.5) & (times < 1.5), 1] != AWAKE).all()
+    assert positions[-1, 1, 1] - positions[0, 1, 1] > 0.01, "the first cube did not push the second"
+    touching = np.flatnonzero(positions[:, 1, 1] - positions[0, 1, 1] > 1e-4)[0]
+    assert (states[touching - 5:, 1] == AWAKE).all()  # awake 0.1 s before it first moved, and on
+    _, _, _, positions_off = push_run(False, scenario, neighbour_y=0.045)
+    np.testing.assert_allclose(positions[-1], positions_off[-1], atol=2e-3)
