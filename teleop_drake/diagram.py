@@ -288,10 +288,14 @@ def _add_sleep_policy(builder, scenario, station) -> SleepingStepper:
     scene = station.scene
     params = SleepParams(period=p.sleep_period, rest_time=p.sleep_rest_time,
                          wake_distance=p.sleep_wake_distance, drop_geometry=p.sleep_drop_geometry)
+    plant = scene.plant
     policy = builder.AddNamedSystem("block_sleep", BlockSleepPolicy(
-        params, [b.index() for b in scene.block_bodies], [np.asarray(b.size) / 2 for b in scene.blocks],
-        robot_bounding_spheres(scene.plant, scene.scene_graph, scene.panda)))
+        params, plant.num_positions(), plant.num_velocities(),
+        [j.position_start() for j in scene.block_joints], [j.velocity_start() for j in scene.block_joints],
+        [np.asarray(b.size) / 2 for b in scene.blocks],
+        robot_bounding_spheres(plant, scene.scene_graph, scene.panda)))
     S = station.diagram
+    builder.Connect(S.GetOutputPort("plant_state"), policy.GetInputPort("plant_state"))
     builder.Connect(S.GetOutputPort("body_poses"), policy.GetInputPort("body_poses"))
     builder.Connect(S.GetOutputPort("body_spatial_velocities"),
                     policy.GetInputPort("body_spatial_velocities"))

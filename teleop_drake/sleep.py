@@ -1,7 +1,7 @@
 """Resting blocks far from anything moving sleep: their floating joints are locked, so SAP drops
 their degrees of freedom and their contacts, and the farthest leave the proximity engine too.
 
- station ──body_poses, body_spatial_velocities──► BlockSleepPolicy ──sleep_state──► (the stepping loop)
+ station ──state, body_poses, body_spatial_velocities──► BlockSleepPolicy ──sleep_state──► (the stepping loop)
                                                                      apply_sleep_states(...) changes
                                                                      the plant's and SceneGraph's context
 
@@ -151,28 +151,51 @@ def robot_bounding_spheres(plant, scene_graph, model_instance) -> RobotSpheres:
     return RobotSpheres(np.array(bodies), np.array(centers), np.array(radii))
 
 
+def quaternions_to_rotations(q_wxyz) -> np.ndarray:
+    """Rotation matrices (n, 3, 3) of unit quaternions (n, 4), scalar first as Drake keeps them."""
+    w, x, y, z = np.asarray(q_wxyz, dtype=float).T
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=-1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=-1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1),
+    ], axis=1)
+
+
 class BlockSleepPolicy(LeafSystem):
     """Which blocks sleep (see the module docstring): AWAKE, LOCKED or DEEP per block.
 
-    Input ports: body_poses (AbstractValue[list[RigidTransform]]),
-        body_spatial_velocities (AbstractValue[list[SpatialVelocity]]), both the plant's.
+    Input ports: plant_state (nq + nv), the plant's: the blocks' floating joints' [quaternion,
+        position] and [angular, linear velocity] in the world, at `block_q_starts`,
+        `block_v_starts`; body_poses (AbstractValue[list[RigidTransform]]) and
+        body_spatial_velocities (AbstractValue[list[SpatialVelocity]]), the plant's, for the
+        robot's bodies.
     Output ports: sleep_state (N): the states the last update decided.
     State (discrete, 2N + 1): the states, the rest times, and the time of the last update (every
-    `params.period`).
+    `params.period`). The blocks start awake and rested: they are meant to start settled, as
+    `diagram.make_blocks` leaves them.
     """
 
-    def __init__(self, params: SleepParams, block_body_indices, block_half_extents,
-                 robot: RobotSpheres):
+    def __init__(self, params: SleepParams, num_positions: int, num_velocities: int,
+                 block_q_starts, block_v_starts, block_half_extents, robot: RobotSpheres):
         super().__init__()
         self._params = params
-        self._blocks = tuple(int(i) for i in block_body_indices)
+        q = np.asarray(block_q_starts, dtype=int)[:, None]
+        v = num_positions + np.asarray(block_v_starts, dtype=int)[:, None]
+        self._q = q + np.arange(7)  # rows: qw qx qy qz x y z
+        self._v = v + np.arange(6)  # rows: wx wy wz vx vy vz
         self._half = np.asarray(block_half_extents, dtype=float).reshape(-1, 3)
         self._robot = robot
-        self._n = len(self._blocks)
+        # Each robot body once; its spheres index into them.
+        self._robot_bodies, self._sphere_body = np.unique(robot.bodies, return_inverse=True)
+        self._n = len(self._half)
+        self.DeclareVectorInputPort("plant_state", num_positions + num_velocities)
         self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
         self.DeclareAbstractInputPort("body_spatial_velocities",
                                       AbstractValue.Make([SpatialVelocity()]))
-        self._state = self.DeclareDiscreteState(2 * self._n + 1)
+        # The blocks start at rest (the station's clutter is settled before the run), so those far
+        # from the robot may sleep at the first update.
+        self._state = self.DeclareDiscreteState(np.concatenate(
+            [np.zeros(self._n), np.full(self._n, params.rest_time), [0.0]]))
         self.DeclarePeriodicDiscreteUpdateEvent(params.period, 0.0, self._update)
         self.DeclareVectorOutputPort("sleep_state", self._n, self._calc,
                                      prerequisites_of_calc={self.xd_ticket()})
@@ -180,12 +203,12 @@ class BlockSleepPolicy(LeafSystem):
     def _update(self, context, discrete_state):
         x = context.get_discrete_state(self._state).get_value()
         n, r = self._n, self._robot
-        poses = self.get_input_port(0).Eval(context)
-        velocities = self.get_input_port(1).Eval(context)
-        X_blocks = np.array([poses[i].GetAsMatrix34() for i in self._blocks]).reshape(-1, 3, 4)
-        V_blocks = np.array([velocities[i].get_coeffs() for i in self._blocks]).reshape(-1, 6)
-        X_robot = np.array([poses[i].GetAsMatrix34() for i in r.bodies]).reshape(-1, 3, 4)
-        V_robot = np.array([velocities[i].get_coeffs() for i in r.bodies]).reshape(-1, 6)
+        plant_state = self.get_input_port(0).Eval(context)
+        q, v = plant_state[self._q], plant_state[self._v]
+        poses = self.get_input_port(1).Eval(context)
+        velocities = self.get_input_port(2).Eval(context)
+        X_robot = np.array([poses[i].GetAsMatrix34() for i in self._robot_bodies])[self._sphere_body]
+        V_robot = np.array([velocities[i].get_coeffs() for i in self._robot_bodies])[self._sphere_body]
         p_BS_W = (X_robot[:, :, :3] @ r.p_BS[:, :, None])[:, :, 0]
         # A point S of body B moves at |v_B + w_B x p_BS|, at most |v_B| + |w_B| |p_BS|; the
         # sphere's surface at most |w_B| r_S faster.
@@ -193,8 +216,8 @@ class BlockSleepPolicy(LeafSystem):
                   + np.linalg.norm(V_robot[:, :3], axis=1) * (np.linalg.norm(p_BS_W, axis=1) + r.radii))
         states, rest_time = decide(
             self._params, x[:n], x[n:2 * n], context.get_time() - x[2 * n],
-            X_blocks[:, :, 3], X_blocks[:, :, :3], self._half,
-            np.linalg.norm(V_blocks[:, 3:], axis=1), np.linalg.norm(V_blocks[:, :3], axis=1),
+            q[:, 4:], quaternions_to_rotations(q[:, :4]), self._half,
+            np.linalg.norm(v[:, 3:], axis=1), np.linalg.norm(v[:, :3], axis=1),
             X_robot[:, :, 3] + p_BS_W, r.radii, speeds,
         )
         discrete_state.get_mutable_vector(self._state).SetFromVector(

@@ -4,7 +4,8 @@ hardware station), so the teleop diagram composes it through ports alone.
 
  arm_position (7) ──► StateInterpolator ──[q, v]──► PandaDesiredState ──► MultibodyPlant (PD)
  finger_desired_state (2) ────────────────────────────┘                      │
- outputs: panda_state (18), arm_position_measured (7), X_WG (the gripper frame G), body_poses,
+ outputs: panda_state (18), plant_state (the whole plant's q and v), arm_position_measured (7),
+          X_WG (the gripper frame G), body_poses,
           block_poses (the blocks' alone, in the order of the scene's blocks),
           body_spatial_velocities, query_object (for Meshcat and cameras)
 
@@ -296,6 +297,7 @@ def add_station(builder: DiagramBuilder, scenario: Scenario, blocks: list[BlockS
     inner.ExportInput(interpolator.get_input_port(), "arm_position")
     inner.ExportInput(desired.GetInputPort("finger_desired_state"), "finger_desired_state")
     inner.ExportOutput(plant.get_state_output_port(scene.panda), "panda_state")
+    inner.ExportOutput(plant.get_state_output_port(), "plant_state")
     inner.ExportOutput(arm_state.get_output_port(0), "arm_position_measured")
     inner.ExportOutput(sensor.GetOutputPort("X_WG"), "X_WG")
     inner.ExportOutput(plant.get_body_poses_output_port(), "body_poses")

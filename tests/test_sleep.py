@@ -5,6 +5,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RigidTransform, RotationMatrix
 
 from teleop_drake.clutter import BlockSpec
@@ -19,6 +20,7 @@ from teleop_drake.sleep import (
     block_distance_bounds,
     decide,
     point_box_distances,
+    quaternions_to_rotations,
 )
 
 CUBE = np.full(3, 0.032)
@@ -48,6 +50,13 @@ def test_point_box_distances_and_block_bounds_are_exact_or_below():
                                    np.array([1]))
     true_gap = 0.1 - 0.032
     assert bounds[1, 0] == np.inf and bounds[0, 0] <= true_gap
+
+
+def test_quaternions_to_rotations_agrees_with_drake():
+    q = np.random.default_rng(0).normal(size=(5, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    expected = [RotationMatrix(Quaternion(x)).matrix() for x in q]
+    np.testing.assert_allclose(quaternions_to_rotations(q), expected, atol=1e-12)
 
 
 def test_a_resting_block_sleeps_after_the_rest_time_and_deep_when_far_from_everything():
