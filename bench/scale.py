@@ -90,9 +90,9 @@ def update_records(tile_counts, info) -> list[dict]:
 
 
 def scale_scenario(num_blocks: int, sleep: bool):
-    from teleop_drake.scenario import Scenario
+    from teleop_drake.scenario import load_scenario
 
-    s = Scenario().with_assist(condition="exp", device="cpu")
+    s = load_scenario("default").with_assist(condition="exp", device="cpu")
     clutter = dataclasses.replace(s.clutter, num_distractors=num_blocks - 6,
                                   region_min=REGION[0], region_max=REGION[1])
     return dataclasses.replace(s, clutter=clutter, physics=dataclasses.replace(

@@ -43,8 +43,8 @@ class SleepParams:
 
     period: float = 0.02
     rest_time: float = 0.25
-    rest_speed: float = 0.01  # a block slower than this (and rest_angular_speed) rests
-    rest_angular_speed: float = 0.1  # rad/s
+    rest_speed: float = 0.001  # a block slower than this (and rest_angular_speed) rests
+    rest_angular_speed: float = 0.01  # rad/s
     wake_distance: float = 0.03  # from the robot's geometry, beyond what it travels in two periods
     block_wake_distance: float = 0.01  # from a moving block, likewise
     speed_headroom: float = 0.3  # a mover may speed up by this much before the next decision

@@ -33,6 +33,12 @@ def test_default_scenario_loads():
     assert set(s.clutter.seeds) >= {"1", "2", "3"}
 
 
+def test_the_dense_scenario_fits_its_106_blocks_and_sleeps_them():
+    s = load_scenario("dense")
+    assert s.physics.sleep_resting_blocks
+    assert len(generate_blocks(s.clutter, clutter_seed(s.clutter, "1"))) == 106
+
+
 @pytest.mark.parametrize("config", ["1", "2", "3"])
 def test_configuration_is_reproducible(config):
     clutter = load_scenario("default").clutter
