@@ -12,7 +12,8 @@ Stages:
           CPU) with 28, 64 and 100 distractors over a 0.48 x 1.0 m region (x 0.30..0.78, y
           -0.5..0.5): simulated seconds per wall second over `--duration` s, after settling, for
           `physics.sleep_resting_blocks` off and on, taken in turn (off, on, off, on, ...) in one
-          process so that the machine's load falls on both alike; the median of `--repeats`.
+          process so that the machine's load falls on both alike; the median of `--repeats`,
+          against wall time and against this process's CPU time.
 Writes a JSON list of records, each with its machine (CPU, cores, load average when it ran).
 """
 
@@ -99,18 +100,20 @@ def scale_scenario(num_blocks: int, sleep: bool):
         s.physics, sleep_resting_blocks=sleep))
 
 
-def real_time_rate(scenario, blocks, duration: float) -> float:
+def real_time_rate(scenario, blocks, duration: float) -> tuple[float, float]:
     """Simulated over wall seconds of the headless teleop diagram with the scripted drive, as
-    `teleop-drake run --headless --input scripted` times it."""
+    `teleop-drake run --headless --input scripted` times it, and simulated over CPU seconds of
+    this process (the simulation runs on one thread, so on an idle machine the two agree; on a
+    shared one the CPU figure is the one other jobs disturb less)."""
     from teleop_drake.diagram import build_teleop
     from teleop_drake.operators.scripted import ScriptedSource, demo_script
 
     teleop = build_teleop(scenario, blocks,
                           lambda s, m: ScriptedSource(demo_script, s.control.period))
     simulator = teleop.create_simulator()
-    start = time.perf_counter()
+    start, start_cpu = time.perf_counter(), time.process_time()
     teleop.advance_to(simulator, duration)
-    return duration / (time.perf_counter() - start)
+    return duration / (time.perf_counter() - start), duration / (time.process_time() - start_cpu)
 
 
 def rtf_records(block_counts, sleeps, duration, repeats, info) -> list[dict]:
@@ -126,13 +129,15 @@ def rtf_records(block_counts, sleeps, duration, repeats, info) -> list[dict]:
             for sleep in sleeps:
                 rates[sleep].append(real_time_rate(scale_scenario(n, sleep), blocks, duration))
         for sleep in sleeps:
+            wall, cpu = zip(*rates[sleep])
             records.append({"stage": "rtf", "blocks": len(blocks), "condition": "exp",
                             "sleep_resting_blocks": sleep, "duration_s": duration,
-                            "real_time_rate": statistics.median(rates[sleep]),
-                            "runs": rates[sleep], "machine": info})
+                            "real_time_rate": statistics.median(wall), "runs": list(wall),
+                            "cpu_time_rate": statistics.median(cpu), "cpu_runs": list(cpu),
+                            "load_average": [round(x, 2) for x in os.getloadavg()], "machine": info})
             print(f"rtf blocks={len(blocks):4d} sleep={'on ' if sleep else 'off'} "
-                  f"{records[-1]['real_time_rate']:.2f} ({' '.join(f'{r:.2f}' for r in rates[sleep])})",
-                  flush=True)
+                  f"{records[-1]['real_time_rate']:.2f} ({' '.join(f'{r:.2f}' for r in wall)}); "
+                  f"per CPU second {records[-1]['cpu_time_rate']:.2f}", flush=True)
     return records
 
 
@@ -145,7 +150,7 @@ def print_table(records) -> None:
             print(f"{'update':>6} {r['boxes']:>6} {'':>5} {r['median_ms']:>9.3f} ms")
         else:
             print(f"{'rtf':>6} {r['blocks']:>6} {'on' if r['sleep_resting_blocks'] else 'off':>5} "
-                  f"{r['real_time_rate']:>9.2f} x")
+                  f"{r['real_time_rate']:>9.2f} x  (per CPU second {r['cpu_time_rate']:.2f} x)")
 
 
 def main(argv=None):

@@ -114,16 +114,20 @@ def add_scene(builder, scenario: Scenario, blocks: list[BlockSpec]) -> Scene:
     table_size = np.array(scenario.table.size)
     X_WT = RigidTransform([*scenario.table.center_xy, -table_size[2] / 2])
     table_shape = Box(*table_size)
-    # The table is a body welded to the world rather than geometry on the world body: stepping a
-    # plant with a locked joint crashes on contacts with world-body geometry (Drake issue 24773;
-    # see docs/drake_joint_lock_repro.md), and resting blocks are locked (physics.sleep_resting_blocks).
-    table = plant.AddRigidBody("table", plant.AddModelInstance("table"),
-                               SpatialInertia.SolidBoxWithMass(1.0, *table_size))
-    plant.WeldFrames(plant.world_frame(), table.body_frame(), X_WT)
+    table, X_BT = plant.world_body(), X_WT
+    if scenario.physics.sleep_resting_blocks:
+        # Sleeping blocks are locked, and stepping a plant with a locked joint crashes on contacts
+        # with world-body geometry (Drake issue 24773; see docs/drake_joint_lock_repro.md), so the
+        # table is a body welded to the world; only then, so that runs without sleep stay bit for
+        # bit what they were.
+        table = plant.AddRigidBody("table", plant.AddModelInstance("table"),
+                                   SpatialInertia.SolidBoxWithMass(1.0, *table_size))
+        plant.WeldFrames(plant.world_frame(), table.body_frame(), X_WT)
+        X_BT = RigidTransform()
     plant.RegisterCollisionGeometry(
-        table, RigidTransform(), table_shape, "table", _contact_properties(scenario.table.friction),
+        table, X_BT, table_shape, "table", _contact_properties(scenario.table.friction),
     )
-    plant.RegisterVisualGeometry(table, RigidTransform(), table_shape, "table", scenario.table.rgba)
+    plant.RegisterVisualGeometry(table, X_BT, table_shape, "table", scenario.table.rgba)
 
     bodies = []
     for spec in blocks:
@@ -140,7 +144,7 @@ def add_scene(builder, scenario: Scenario, blocks: list[BlockSpec]) -> Scene:
         bodies.append(body)
 
     plant.Finalize()
-    _filter_robot_collisions(plant, scene_graph, panda, urdf_hand_shapes)
+    _filter_robot_collisions(plant, scene_graph, panda, urdf_hand_shapes, table)
     q0 = np.array(scenario.robot.q0)
     plant.SetDefaultPositions(panda, np.concatenate([q0, [scenario.robot.finger_open] * 2]))
     inspector = scene_graph.model_inspector()
@@ -215,7 +219,7 @@ def _add_hand_contact_geometry(plant, scene_graph, panda, pad_friction: float) -
     return urdf_shapes
 
 
-def _filter_robot_collisions(plant, scene_graph, panda, urdf_hand_shapes) -> None:
+def _filter_robot_collisions(plant, scene_graph, panda, urdf_hand_shapes, table) -> None:
     """The arm's links never touch each other in teleoperation (joint limits and differential IK
     keep them apart), and the URDF's avoidance spheres overlap between non-adjacent links and around
     the base; without this filter SAP would push them apart with kilonewtons. The URDF's hand and
@@ -230,7 +234,7 @@ def _filter_robot_collisions(plant, scene_graph, panda, urdf_hand_shapes) -> Non
 
     robot = geometries([plant.get_body(i) for i in plant.GetBodyIndices(panda)])
     base = geometries([plant.GetBodyByName(n, panda) for n in ("panda_link0", "panda_link1")])
-    world = geometries([plant.world_body(), plant.GetBodyByName("table")])
+    world = geometries([plant.world_body(), table])  # the table may be the world body itself
     everything = GeometrySet(inspector.GetAllGeometryIds())
     scene_graph.collision_filter_manager().Apply(
         CollisionFilterDeclaration()
