@@ -540,7 +540,7 @@ def test_a_simulated_trial_reaches_its_log_path_only_when_it_ends(tmp_path, fake
     row = simstudy.run_sim_trial(nofilter, tmp_path)
     device, condition, collision_filter, spec, _ = seen[2]
     assert (condition, collision_filter, spec.condition, spec.participant) == ("exp", False, "exp", "sim-04")
-    assert fake_synthetic[-1] == (0, "exp", "calibrated,patience=2.0", 77, 2)
+    assert fake_synthetic[-1] == (0, "exp", "calibrated,patience=2.0", simstudy.operator_seed(nofilter), 2)
     assert (row["condition"], row["participant"], row["position"]) == ("exp-nofilter", "sim-04", 3)
     assert is_done(nofilter, tmp_path)
     with pytest.raises(ValueError, match="unknown condition 'nofilter'"):
@@ -607,3 +607,20 @@ def test_a_participant_draws_a_new_noise_stream_in_each_trial_and_its_control_th
     for control in plan_controls(plan):
         if control.condition == "exp-nofilter":
             assert operator_seed(control) == exp[(control.participant, control.position)]
+
+
+def test_a_study_records_its_skills_values_and_refuses_to_resume_with_other_ones(tmp_path):
+    import json
+
+    from teleop_drake.study.runtime.simstudy import check_resumable, plan_participants, write_study_json
+
+    plan = plan_participants(1, skill="expert")
+    write_study_json(plan, tmp_path, None)
+    recorded = json.loads((tmp_path / "study.json").read_text())["parameters"]["skill_values"]
+    assert recorded["expert"]["delay"] == pytest.approx(0.18)
+    check_resumable(plan, tmp_path)  # the same person: fine
+    study = json.loads((tmp_path / "study.json").read_text())
+    study["parameters"]["skill_values"]["expert"]["delay"] = 0.3  # as if "expert" had been refitted
+    (tmp_path / "study.json").write_text(json.dumps(study))
+    with pytest.raises(ValueError, match="skill 'expert' has changed.*delay"):
+        check_resumable(plan, tmp_path)
