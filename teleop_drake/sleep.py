@@ -1,9 +1,9 @@
 """Resting blocks far from anything moving sleep: their floating joints are locked, so SAP drops
 their degrees of freedom and their contacts, and the farthest leave the proximity engine too.
 
- station ──state, body_poses, body_spatial_velocities──► BlockSleepPolicy ──sleep_state──► (the stepping loop)
-                                                                     apply_sleep_states(...) changes
-                                                                     the plant's and SceneGraph's context
+ station ──plant_state, body_poses, body_spatial_velocities──► BlockSleepPolicy ──sleep_state──►
+     SleepingStepper (between AdvanceTo steps): apply_sleep_states changes the plant's and
+     SceneGraph's context
 
 Why it is split so. Locking a joint and removing a geometry's proximity role change the plant's
 parameters and SceneGraph's state in the context, which no event of another system may touch; so
