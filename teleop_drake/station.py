@@ -4,7 +4,8 @@ hardware station), so the teleop diagram composes it through ports alone.
 
  arm_desired_state (14) ──[q, v]──► PandaDesiredState ──► MultibodyPlant (PD)
  finger_desired_state (2) ────────────┘                      │
- outputs: panda_state (18), arm_position_measured (7), X_WG (the gripper frame G), body_poses,
+ outputs: panda_state (18), plant_state (the whole plant's q and v), arm_position_measured (7),
+          X_WG (the gripper frame G), body_poses,
           block_poses (the blocks' alone, in the order of the scene's blocks),
           body_spatial_velocities, query_object (for Meshcat and cameras)
 
@@ -16,7 +17,7 @@ per geometry pair; a single pad shape would let a held block pivot).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -69,6 +70,10 @@ class Scene:
     block_bodies: list  # RigidBody, in the order of `blocks`
     table_size: np.ndarray
     finger_open: float = 0.04  # m per finger, the open gripper
+    block_geometries: list = field(default_factory=list)  # GeometryIds (proximity) per block
+    block_joints: list = field(default_factory=list)  # the blocks' floating joints
+    # The Panda model's own hand and finger shapes, replaced by fitted ones: they touch nothing.
+    inert_shapes: list = field(default_factory=list)
 
     @property
     def gripper_frame(self):
@@ -109,11 +114,20 @@ def add_scene(builder, scenario: Scenario, blocks: list[BlockSpec]) -> Scene:
     table_size = np.array(scenario.table.size)
     X_WT = RigidTransform([*scenario.table.center_xy, -table_size[2] / 2])
     table_shape = Box(*table_size)
+    table, X_BT = plant.world_body(), X_WT
+    if scenario.physics.sleep_resting_blocks:
+        # Sleeping blocks are locked, and stepping a plant with a locked joint crashes on contacts
+        # with world-body geometry (Drake issue 24773; see docs/drake_joint_lock_repro.md), so the
+        # table is a body welded to the world; only then, so that runs without sleep stay bit for
+        # bit what they were.
+        table = plant.AddRigidBody("table", plant.AddModelInstance("table"),
+                                   SpatialInertia.SolidBoxWithMass(1.0, *table_size))
+        plant.WeldFrames(plant.world_frame(), table.body_frame(), X_WT)
+        X_BT = RigidTransform()
     plant.RegisterCollisionGeometry(
-        plant.world_body(), X_WT, table_shape, "table",
-        _contact_properties(scenario.table.friction),
+        table, X_BT, table_shape, "table", _contact_properties(scenario.table.friction),
     )
-    plant.RegisterVisualGeometry(plant.world_body(), X_WT, table_shape, "table", scenario.table.rgba)
+    plant.RegisterVisualGeometry(table, X_BT, table_shape, "table", scenario.table.rgba)
 
     bodies = []
     for spec in blocks:
@@ -130,10 +144,16 @@ def add_scene(builder, scenario: Scenario, blocks: list[BlockSpec]) -> Scene:
         bodies.append(body)
 
     plant.Finalize()
-    _filter_robot_collisions(plant, scene_graph, panda, urdf_hand_shapes)
+    _filter_robot_collisions(plant, scene_graph, panda, urdf_hand_shapes, table)
     q0 = np.array(scenario.robot.q0)
     plant.SetDefaultPositions(panda, np.concatenate([q0, [scenario.robot.finger_open] * 2]))
-    return Scene(plant, scene_graph, panda, blocks, bodies, table_size, scenario.robot.finger_open)
+    inspector = scene_graph.model_inspector()
+    block_geometries = [inspector.GetGeometries(plant.GetBodyFrameIdOrThrow(b.index()), Role.kProximity)
+                        for b in bodies]
+    # Drake gives each free body a floating joint at Finalize, named after the body.
+    block_joints = [plant.GetJointByName(b.name(), b.model_instance()) for b in bodies]
+    return Scene(plant, scene_graph, panda, blocks, bodies, table_size, scenario.robot.finger_open,
+                 block_geometries, block_joints, urdf_hand_shapes)
 
 
 # Stiff enough that a 0.4 kg block sinks well under 0.1 mm into the table; SAP is implicit, so
@@ -199,7 +219,7 @@ def _add_hand_contact_geometry(plant, scene_graph, panda, pad_friction: float) -
     return urdf_shapes
 
 
-def _filter_robot_collisions(plant, scene_graph, panda, urdf_hand_shapes) -> None:
+def _filter_robot_collisions(plant, scene_graph, panda, urdf_hand_shapes, table) -> None:
     """The arm's links never touch each other in teleoperation (joint limits and differential IK
     keep them apart), and the URDF's avoidance spheres overlap between non-adjacent links and around
     the base; without this filter SAP would push them apart with kilonewtons. The URDF's hand and
@@ -214,7 +234,7 @@ def _filter_robot_collisions(plant, scene_graph, panda, urdf_hand_shapes) -> Non
 
     robot = geometries([plant.get_body(i) for i in plant.GetBodyIndices(panda)])
     base = geometries([plant.GetBodyByName(n, panda) for n in ("panda_link0", "panda_link1")])
-    world = geometries([plant.world_body()])
+    world = geometries([plant.world_body(), table])  # the table may be the world body itself
     everything = GeometrySet(inspector.GetAllGeometryIds())
     scene_graph.collision_filter_manager().Apply(
         CollisionFilterDeclaration()
@@ -274,6 +294,7 @@ def add_station(builder: DiagramBuilder, scenario: Scenario, blocks: list[BlockS
     inner.ExportInput(desired.GetInputPort("arm_desired_state"), "arm_desired_state")
     inner.ExportInput(desired.GetInputPort("finger_desired_state"), "finger_desired_state")
     inner.ExportOutput(plant.get_state_output_port(scene.panda), "panda_state")
+    inner.ExportOutput(plant.get_state_output_port(), "plant_state")
     inner.ExportOutput(arm_state.get_output_port(0), "arm_position_measured")
     inner.ExportOutput(sensor.GetOutputPort("X_WG"), "X_WG")
     inner.ExportOutput(plant.get_body_poses_output_port(), "body_poses")

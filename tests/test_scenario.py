@@ -33,6 +33,12 @@ def test_default_scenario_loads():
     assert set(s.clutter.seeds) >= {"1", "2", "3"}
 
 
+def test_the_dense_scenario_fits_its_106_blocks_and_sleeps_them():
+    s = load_scenario("dense")
+    assert s.physics.sleep_resting_blocks
+    assert len(generate_blocks(s.clutter, clutter_seed(s.clutter, "1"))) == 106
+
+
 @pytest.mark.parametrize("config", ["1", "2", "3"])
 def test_configuration_is_reproducible(config):
     clutter = load_scenario("default").clutter
@@ -74,6 +80,10 @@ def test_blocks_start_apart_on_the_table():
         ("time_step: -1\n", "time_step must be in"),
         ("robot:\n  q0: [0, 1]\n", "robot.q0 must be 7 numbers"),
         ("clutter:\n  seeds: {1: 3}\n", "keys must be strings"),
+        ("physics:\n  sleep_resting_blocks: true\n  sleep_period: 0.001\n",
+         r"physics.sleep_period \(0.001\) must be at least time_step \(0.003\)"),
+        ("physics:\n  sleep_resting_blocks: yes please\n",
+         "'physics.sleep_resting_blocks' must be a bool"),
     ],
 )
 def test_bad_yaml_names_the_problem(tmp_path, text, expected):
