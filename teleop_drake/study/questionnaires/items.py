@@ -5,7 +5,7 @@ Item wording and codes are copied from the paper's table. Scales follow the pape
 questions were represented using 7-point scales", so the NASA-TLX items Q1-Q6 are asked on 1..7
 (not the 0-100 / 21-tick original), as are the agreement items Q7-Q10. Q4 ("How successful...")
 is anchored 1 = "Failure" .. 7 = "Perfect", i.e. high = good, unlike the other TLX items; the
-analysis (`survey_analysis.tlx_workload`) reverses it as ``8 - value`` (scale min + max - value).
+analysis (`study.analysis.survey.tlx_workload`) reverses it as ``8 - value`` (scale min + max - value).
 
 Stages:
 
