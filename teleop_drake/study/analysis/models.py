@@ -49,6 +49,11 @@ Row = Mapping[str, Any]
 Pair = tuple[str, str]
 
 
+def _exp(x: float) -> float:
+    """exp without OverflowError: a degenerate fit (a few trials) gives an infinite bound, not a crash."""
+    return float(np.exp(np.clip(x, -745.0, 709.0)))
+
+
 def _present(value: Any) -> bool:
     return value is not None and value != "" and not (isinstance(value, float) and math.isnan(value))
 
@@ -314,8 +319,8 @@ def fit_counts(rows: Sequence[Row], metric: str, pairs: Sequence[Pair] | None = 
         for c in with_events:
             eta, se = float(grid[c] @ beta), float(math.sqrt(grid[c] @ cov @ grid[c]))
             m = means[c]
-            means[c] = MarginalMean(c, math.exp(eta), math.exp(eta) * se,
-                                    (math.exp(eta - Z * se), math.exp(eta + Z * se)), m.trials, m.total)
+            means[c] = MarginalMean(c, _exp(eta), _exp(eta) * se,
+                                    (_exp(eta - Z * se), _exp(eta + Z * se)), m.trials, m.total)
         model_pairs = [p for p in pairs if p[0] in grid and p[1] in grid]
         checks = (_glmm_check(sub, result.model.exog, model_pairs, grid)
                   if check and clustered and model_pairs else {})
@@ -324,7 +329,7 @@ def fit_counts(rows: Sequence[Row], metric: str, pairs: Sequence[Pair] | None = 
         if (a, b) in model_pairs:
             L = grid[a] - grid[b]
             est, se = float(L @ beta), float(math.sqrt(L @ cov @ L))
-            raw.append((a, b, math.exp(est), (math.exp(est - Z * se), math.exp(est + Z * se)),
+            raw.append((a, b, _exp(est), (_exp(est - Z * se), _exp(est + Z * se)),
                         float(2 * stats.norm.sf(abs(est) / se)), "model", checks.get((a, b))))
         else:
             ratio, ci, p = exact_rate_ratio(totals[a], _exposure(frame, a), totals[b], _exposure(frame, b))
