@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from teleop_drake.operators.person import parse_skill
 from teleop_drake.study.runtime.simstudy import plan_trials, run_study
 
 BASE_SKILL = "intermediate"
@@ -49,7 +50,9 @@ def run(out: Path, workers: int, time_limit: float, trials: int, configs=CONFIGS
 
 
 def _parameters(spec: str) -> dict[str, float]:
-    return {k: float(v) for k, v in (item.split("=") for item in spec.split(",")[1:])}
+    """The grid parameters' values of a skill spec, as the operator reads it."""
+    skill = parse_skill(spec)
+    return {name: float(getattr(skill, name)) for name in GRID}
 
 
 def fit(out: Path) -> dict:

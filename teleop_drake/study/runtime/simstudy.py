@@ -152,11 +152,16 @@ class SimTrial:
         return Path(out_dir) / TRIALS_DIR / f"{self.name}{LOG_SUFFIX}"
 
 
+def _advance(seed: int, steps: int) -> int:
+    """`seed` advanced `steps` odd strides modulo 2**31 (a bijection: distinct steps, distinct seeds)."""
+    return (int(seed) + int(steps) * 0x9E3779B1) % 2**31
+
+
 def _strided_seed(key: str, index: int) -> int:
     """A seed in [0, 2**31) from the sha256 of `key` (stable across runs and processes, unlike
     `hash()`), distinct across `index` (an odd stride modulo 2**31 is a bijection)."""
     base = int.from_bytes(hashlib.sha256(key.encode()).digest()[:4], "big")
-    return (base + int(index) * 0x9E3779B1) % 2**31
+    return _advance(base, index)
 
 
 def trial_seed(base_seed: int, config: str, skill: str, index: int) -> int:
@@ -175,7 +180,7 @@ def operator_seed(trial: SimTrial) -> int:
     """The seed of the operator's draws in `trial`: the participant's seed, advanced by a stride per
     earlier trial of its session, so that its three trials do not replay one noise stream, while a
     control trial (same participant and position) draws what its exp trial drew."""
-    return (trial.seed + (trial.position - 1) * 0x9E3779B1) % 2**31
+    return _advance(trial.seed, trial.position - 1)
 
 
 def williams_design(n: int) -> list[tuple[int, ...]]:
