@@ -51,7 +51,15 @@ Pair = tuple[str, str]
 
 def _exp(x: float) -> float:
     """exp without OverflowError: a degenerate fit (a few trials) gives an infinite bound, not a crash."""
-    return float(np.exp(np.clip(x, -745.0, 709.0)))
+    with np.errstate(over="ignore"):
+        return float(np.exp(x))
+
+
+def _contrast_se(L: np.ndarray, cov: np.ndarray) -> float:
+    """sqrt(L' cov L); infinite when that variance is not positive and finite, as a sandwich
+    covariance of very few clusters can be: the contrast's interval is then (-inf, inf), not a crash."""
+    var = float(L @ cov @ L)
+    return math.sqrt(var) if np.isfinite(var) and var > 0 else math.inf
 
 
 def _present(value: Any) -> bool:
@@ -267,7 +275,7 @@ def _glmm_check(frame: pd.DataFrame, X: np.ndarray, pairs: Sequence[Pair],
     out = {}
     for a, b in pairs:
         L = grid[a] - grid[b]
-        est, se = float(L @ mean), float(math.sqrt(L[:k] ** 2 @ var))
+        est, se = float(L @ mean), _contrast_se(L[:k], np.diag(var))
         out[(a, b)] = (math.exp(est), (math.exp(est - Z * se), math.exp(est + Z * se)))
     return out
 
@@ -316,8 +324,11 @@ def fit_counts(rows: Sequence[Row], metric: str, pairs: Sequence[Pair] | None = 
     if fitted is not None:
         result, grid = fitted
         beta, cov = np.asarray(result.params), np.asarray(result.cov_params())
+        if not np.all(np.linalg.eigvalsh((cov + cov.T) / 2) > 0):
+            notes.append(f"the sandwich covariance is not positive definite ({participants} "
+                         f"participants are too few): some intervals are unbounded")
         for c in with_events:
-            eta, se = float(grid[c] @ beta), float(math.sqrt(grid[c] @ cov @ grid[c]))
+            eta, se = float(grid[c] @ beta), _contrast_se(grid[c], cov)
             m = means[c]
             means[c] = MarginalMean(c, _exp(eta), _exp(eta) * se,
                                     (_exp(eta - Z * se), _exp(eta + Z * se)), m.trials, m.total)
@@ -328,7 +339,7 @@ def fit_counts(rows: Sequence[Row], metric: str, pairs: Sequence[Pair] | None = 
     for a, b in pairs:
         if (a, b) in model_pairs:
             L = grid[a] - grid[b]
-            est, se = float(L @ beta), float(math.sqrt(L @ cov @ L))
+            est, se = float(L @ beta), _contrast_se(L, cov)
             raw.append((a, b, _exp(est), (_exp(est - Z * se), _exp(est + Z * se)),
                         float(2 * stats.norm.sf(abs(est) / se)), "model", checks.get((a, b))))
         else:
@@ -480,12 +491,12 @@ def condition_lmm(observations: Iterable[tuple[str, str, float]], outcome: str =
     grid = {c: np.eye(k)[i] + (np.eye(k)[0] if i else 0) for i, c in enumerate(conditions)}
     means = {}
     for c, L in grid.items():
-        est, se = float(L @ beta), float(math.sqrt(L @ cov @ L))
+        est, se = float(L @ beta), _contrast_se(L, cov)
         means[c] = (est, se, (est - Z * se, est + Z * se))
     raw = []
     for a, b in pairs:
         L = grid[a] - grid[b]
-        est, se = float(L @ beta), float(math.sqrt(L @ cov @ L))
+        est, se = float(L @ beta), _contrast_se(L, cov)
         raw.append((est, (est - Z * se, est + Z * se), float(2 * stats.norm.sf(abs(est) / se))
                     if se > 0 else math.nan))
     adjusted = adjust([r[2] for r in raw])
