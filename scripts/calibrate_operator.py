@@ -1,7 +1,7 @@
 """Calibrates the synthetic operator on con alone against the paper's con figures (7-minute trials:
 4.22 pick failures and 1.22 place failures per trial), with a plain grid:
 
-    .venv/bin/python scripts/calibrate_operator.py run OUT [--workers N] [--time-limit 300]
+    .venv/bin/python scripts/calibrate_operator.py run OUT [--workers N] [--time-limit 300] [--scenario study]
     .venv/bin/python scripts/calibrate_operator.py fit OUT [--report docs/simstudy/calibration.md]
 
 `run` runs con trials of the `intermediate` person at each point of `GRID` (perception noise x
@@ -29,8 +29,9 @@ BASE_SKILL = "intermediate"
 # The grid: each parameter's levels (one level: held there). Perception noise misplaces grasps and
 # placements; early closing closes where it is once patience is spent (air grasps in the clutter).
 # The other parameters stay at the intermediate person's.
-GRID = {"perception_noise": (0.006, 0.012), "early_close": (0.1, 0.35, 0.7)}
+GRID = {"perception_noise": (0.0035, 0.006, 0.012), "early_close": (0.05, 0.1, 0.35)}
 CONFIGS = ("1", "2", "3")
+SCENARIO = "study"  # the study's scenario (models/scenarios/study.yaml): calibrated where it is run
 TRIAL_S = 420.0  # the paper's trials
 PAPER_CON = {"pick_failures": 4.22, "place_failures": 1.22}  # per 7-minute trial
 
@@ -43,9 +44,10 @@ def grid() -> list[str]:
     return [skill_spec(**dict(zip(GRID, values))) for values in itertools.product(*GRID.values())]
 
 
-def run(out: Path, workers: int, time_limit: float, trials: int, configs=CONFIGS) -> None:
+def run(out: Path, workers: int, time_limit: float, trials: int, configs=CONFIGS,
+        scenario: str = SCENARIO) -> None:
     plan = plan_trials(trials, conditions=("con",), configs=configs, skills=grid(),
-                       time_limit=time_limit)
+                       time_limit=time_limit, scenario=scenario)
     run_study(plan, out, workers=workers, parameters={"calibration": "con only", "grid": grid()})
 
 
@@ -118,12 +120,14 @@ def main(argv=None) -> int:
     r.add_argument("--time-limit", type=float, default=300.0)
     r.add_argument("--trials", type=int, default=1, help="per (grid point, config)")
     r.add_argument("--configs", default=",".join(CONFIGS))
+    r.add_argument("--scenario", default=SCENARIO)
     f = sub.add_parser("fit")
     f.add_argument("out", type=Path)
     f.add_argument("--report", type=Path)
     args = parser.parse_args(argv)
     if args.command == "run":
-        run(args.out, args.workers, args.time_limit, args.trials, args.configs.split(","))
+        run(args.out, args.workers, args.time_limit, args.trials, args.configs.split(","),
+            args.scenario)
         return 0
     result = fit(args.out)
     print(json.dumps(result, indent=1))

@@ -11,6 +11,7 @@ and Ray can unpickle them) that write small but real trial logs, so metrics and 
 import copy
 import os
 import re
+import shutil
 import sys
 import time
 import types
@@ -415,6 +416,18 @@ def test_a_trial_function_that_leaves_no_log_is_a_failure(tmp_path):
 
 
 # Parallel -------------------------------------------------------------------------------------------
+def test_shards_split_a_study_and_their_logs_together_make_its_summary(tmp_path, reference):
+    trials, expected = reference
+    for k in range(3):
+        rows = run_study(trials, tmp_path / f"shard{k}", trial_fn=fake_trial, progress=False, shard=(k, 3))
+        assert sorted(row["trial"] for row in rows) == sorted(t.name for t in trials[k::3])
+    together = tmp_path / "together"
+    for k in range(3):
+        shutil.copytree(tmp_path / f"shard{k}" / "trials", together / "trials", dirs_exist_ok=True)
+    run_study(trials, together, trial_fn=flaky_trial, progress=False)  # nothing left to run
+    assert not (together / "calls").exists() and summary(together) == expected
+
+
 def test_a_process_pool_gives_the_summary_of_a_plain_run(tmp_path, reference):
     trials, expected = reference
     failing = trials[4]

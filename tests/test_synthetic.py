@@ -337,3 +337,49 @@ def test_the_operator_state_lives_in_the_context():
     runs = assert_state_lives_in_the_context(diagram, probe, np.arange(0.05, 1.0, 0.05), prepare)
     assert "assist_grasp" in [r[0] for r in runs]
     assert NUM_BUTTONS == len(runs[0][2])
+
+
+# Traps found in the study's first trials --------------------------------------------------------
+def _seen(p_WB, X_WG=X_FAR) -> synthetic.Seen:
+    p_WB = np.asarray(p_WB, float)
+    return synthetic.Seen(p_WB, np.array([np.eye(3)] * len(p_WB)), X_WG, "none", None, None, False)
+
+
+def test_the_tower_is_built_within_comfortable_reach():
+    """The most isolated block at the edge of reach is not the base (lowering onto it drove the arm
+    to its elbow's singularity); the most isolated one within reach is, and the far one is brought
+    last."""
+    blocks = [SimpleNamespace(color="blue", size=SIZE) for _ in range(4)]
+    operator = SyntheticOperator(blocks, SKILLS["noise_free"], RotationMatrix(), expects_offers=True)
+    # Isolation: 0.40 (block 0, out of reach), 0.35 (block 1), 0.07 (blocks 2 and 3, a pair).
+    p_WB = np.array([[0.80, -0.15, 0.025], [0.40, -0.2, 0.025], [0.45, 0.15, 0.025], [0.5, 0.2, 0.025]])
+    assert np.linalg.norm(p_WB[0, :2]) > synthetic.COMFORTABLE_REACH
+    assert max(range(4), key=lambda k: isolation(p_WB, k)) == 0
+    mind = operator._first_mind(_seen(p_WB))
+    assert mind.bases == {"blue": 1} and mind.todo == [("blue", 2), ("blue", 3), ("blue", 0)]
+    out_of_reach = p_WB + [0.4, 0.0, 0.0]
+    assert operator._first_mind(_seen(out_of_reach)).bases == {"blue": 1}  # the nearest
+
+
+def test_the_goal_yaw_is_the_one_nearest_the_start_pose_not_the_wrist_now():
+    """A gripper already yawed by 170 degrees is not wound on to 180 for a block at 0: it turns
+    back to 0 (the wrist once wound up attempt after attempt until joint 7 stood at its limit)."""
+    operator = SyntheticOperator(BLOCKS, SKILLS["noise_free"], RotationMatrix(), expects_offers=True)
+    wound = RigidTransform(RotationMatrix.MakeZRotation(np.deg2rad(170)) @ R_DOWN, [0.4, 0.0, 0.3])
+    mind = Mind(3, {"blue": 0}, [("blue", 1)], stacked={"blue": []}).next()
+    goal = operator._goal_above(mind, _seen(P_WB, wound), P_WB[1], 1, HOVER)
+    R = goal.rotation().matrix()
+    assert abs(np.arctan2(R[1, 0], R[0, 0])) < 1e-9
+
+
+def test_an_attempt_that_loops_between_phases_is_given_up():
+    """Phases that hand over to each other (lowering, backing up, lowering again) each start their
+    own PHASE_LIMIT; the attempt as a whole still ends after ATTEMPT_LIMIT."""
+    operator = SyntheticOperator(BLOCKS, SKILLS["noise_free"], RotationMatrix(), expects_offers=False)
+    mind = Mind(3, {"blue": 0}, [("blue", 1)], stacked={"blue": []}).next()
+    mind.history.append((0.0, X_FAR))
+    mind.block, mind.colour, mind.phase = 1, "blue", "lower"
+    t = synthetic.ATTEMPT_LIMIT + 0.01
+    mind.phase_since = t - 1.0  # the phase itself has just begun
+    operator._decide(mind, _seen(P_WB), t)
+    assert mind.attempts == {1: 1} and mind.phase == "choose"

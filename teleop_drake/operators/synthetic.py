@@ -66,6 +66,13 @@ OPEN_FINGER = 0.04  # m from the gripper centre to an open finger, along y_G
 PUSH = 0.04  # m a nudge pushes a block
 TRAVEL = 3.0  # s a move down to a grasp or a placement may take before its patience runs
 PHASE_LIMIT = 12.0  # s in any one phase before it gives that attempt up
+ATTEMPT_LIMIT = 30.0  # s in one attempt (a pick, or a placement) before it gives it up: phases that
+# hand over to each other (lowering onto an unreachable tower, backing up, lowering again) never
+# meet PHASE_LIMIT, and once looped for minutes
+COMFORTABLE_REACH = 0.65  # m from the robot's base, horizontally: where it will build a tower (the
+# wrist cannot point straight down much farther out, and lowering there drove the arm onto its
+# elbow's singularity)
+NEUTRAL_YAW = 0.0  # rad: the gripper's yaw in the start pose (R_DOWN)
 
 
 @dataclass
@@ -90,6 +97,7 @@ class Mind:
     bases: dict  # colour -> base block
     todo: list  # [(colour, block)] still to bring to their towers, in order
     attempts: dict = field(default_factory=dict)  # block -> failed attempts
+    attempt_since: float = 0.0  # when this attempt (a pick, or a placement) began
     stacked: dict = field(default_factory=dict)  # colour -> blocks on its base, bottom up
     phase: str = "choose"
     phase_since: float = 0.0
@@ -201,22 +209,31 @@ class SyntheticOperator(OperatorSource):
         return place_error(seen.p_WB[k], bottom, top, self._skill.place_clearance), bottom - top[2]
 
     def _first_mind(self, seen: Seen) -> Mind:
+        """The plan: per colour, the base is the most isolated block within COMFORTABLE_REACH (the
+        nearest one if none is); the others follow, those within that reach first, each group most
+        isolated first (one out at the edge of reach took the first two minutes of a trial)."""
         bases, todo = {}, []
         for colour in self._colours:
             mine = [k for k, b in enumerate(self._blocks) if b.color == colour]
+            if not mine:
+                continue
             mine.sort(key=lambda k: -isolation(seen.p_WB, k))
-            if mine:
-                bases[colour] = mine[0]
-                todo += [(colour, k) for k in mine[1:]]
+            reach = {k: float(np.linalg.norm(seen.p_WB[k, :2])) for k in mine}
+            within = [k for k in mine if reach[k] <= COMFORTABLE_REACH]
+            bases[colour] = within[0] if within else min(mine, key=reach.get)
+            others = sorted((k for k in mine if k != bases[colour]),
+                            key=lambda k: reach[k] > COMFORTABLE_REACH)  # stable: isolation order kept
+            todo += [(colour, k) for k in others]
         return Mind(self._seed, bases, todo, stacked={c: [] for c in bases})
 
     def _tower_top(self, mind: Mind, seen: Seen) -> np.ndarray:
         top = [mind.bases[mind.colour], *mind.stacked[mind.colour]][-1]
         return block_top(seen.p_WB[top], seen.R_WB[top], self._sizes[top])
 
-    def _new_attempt(self, mind: Mind) -> None:
+    def _new_attempt(self, mind: Mind, t: float) -> None:
         """A fresh misjudgement of the target and this attempt's slips."""
         s = self._skill
+        mind.attempt_since = t
         mind.bias = np.r_[mind.rng.normal(0.0, s.perception_noise, 2),
                           mind.rng.normal(0.0, s.perception_noise / 2),
                           mind.rng.normal(0.0, s.yaw_noise)]
@@ -227,10 +244,11 @@ class SyntheticOperator(OperatorSource):
 
     def _goal_above(self, mind: Mind, seen: Seen, point: np.ndarray, yaw_of: int, height: float):
         """A gripper pose pointing down at where it believes `point` is, `height` above it, yawed
-        to block `yaw_of`'s faces (as it judges them)."""
-        R = seen.X_WG.rotation().matrix()
-        yaw_now = float(np.arctan2(R[1, 0], R[0, 0]))
-        yaw = nearest_yaw(block_yaw(seen.R_WB[yaw_of]), yaw_now) + mind.bias[3]
+        to block `yaw_of`'s faces (as it judges them): of the four yaws that fit them, the one
+        nearest the start pose's (a comfortable wrist). The one nearest the gripper's yaw now
+        wound the wrist up, attempt after attempt, until joint 7 stood at its limit and the arm
+        froze against the wrist's singularity."""
+        yaw = nearest_yaw(block_yaw(seen.R_WB[yaw_of]), NEUTRAL_YAW) + mind.bias[3]
         p = point + mind.bias[:3] + [0.0, 0.0, height]
         return RigidTransform(RotationMatrix.MakeZRotation(yaw) @ RotationMatrix(R_DOWN), p)
 
@@ -320,8 +338,8 @@ class SyntheticOperator(OperatorSource):
     def _decide(self, mind: Mind, seen: Seen, t: float) -> None:  # noqa: C901 (a state machine)
         k = mind.block
         elapsed = t - mind.phase_since
-        if mind.phase not in ("choose", "done") and elapsed > PHASE_LIMIT and \
-                not mind.phase.startswith("nudge"):
+        if mind.phase not in ("choose", "done") and not mind.phase.startswith("nudge") and \
+                (elapsed > PHASE_LIMIT or t - mind.attempt_since > ATTEMPT_LIMIT):
             self._fail(mind, t)
             return
         if mind.phase == "choose":
@@ -336,7 +354,7 @@ class SyntheticOperator(OperatorSource):
                 self._go(mind, "done", t)
                 return
             mind.colour, mind.block = todo[0]
-            self._new_attempt(mind)
+            self._new_attempt(mind, t)
             self._go(mind, "to_block", t)
         elif mind.phase.startswith("nudge"):
             self._nudge(mind, seen, t, elapsed)
@@ -384,7 +402,7 @@ class SyntheticOperator(OperatorSource):
         elif mind.phase == "lift":
             if elapsed > 1.5:
                 if self._in_hand(seen, k):
-                    self._new_attempt(mind)
+                    self._new_attempt(mind, t)
                     self._go(mind, "to_tower", t)
                 else:
                     self._fail(mind, t, seen)

@@ -539,7 +539,7 @@ def _import_ray():
 
 def run_study(trials: Sequence[SimTrial], out_dir: str | os.PathLike[str], workers: int = 1,
               trial_fn: TrialFn = run_sim_trial, progress: bool = True, ray_address: str | None = None,
-              parameters: dict | None = None) -> list[dict[str, Any]]:
+              parameters: dict | None = None, shard: tuple[int, int] | None = None) -> list[dict[str, Any]]:
     """Runs every trial of `trials` whose complete log is not in `out_dir` yet, and writes
     summary.csv, timings.csv and study.json (see the module docstring).
 
@@ -555,6 +555,9 @@ def run_study(trials: Sequence[SimTrial], out_dir: str | os.PathLike[str], worke
     cluster (`out_dir` should be shared with its nodes; if it is not, logs are sent back), "local"
     starts a Ray instance here with `workers` CPUs (all of them for workers=1). An already
     initialised Ray is used as it is. `parameters`: what else defines the study, for study.json.
+    `shard` (k, n): run only the pending trials whose place in the plan is k modulo n, so that n
+    machines can share a study, each into its own `out_dir` (the logs put together in one `out_dir`
+    and the same command run there make the whole study's summary).
 
     Returns the summary rows (sorted by trial name), with wall_s for the trials run now.
     """
@@ -569,13 +572,13 @@ def run_study(trials: Sequence[SimTrial], out_dir: str | os.PathLike[str], worke
 
     rows: dict[str, dict[str, Any]] = {}
     pending = []
-    for trial in trials:
+    for place, trial in enumerate(trials):
         if is_done(trial, out_dir):
             rows[trial.name] = trial_row(trial, out_dir)
-        else:
+        elif shard is None or place % shard[1] == shard[0]:
             pending.append(trial)
     timings: dict[str, dict[str, Any]] = {}
-    bar = _Progress(len(trials), len(trials) - len(pending), progress)
+    bar = _Progress(len(rows) + len(pending), len(rows), progress)
 
     def finished(trial: SimTrial, result: dict[str, Any] | None, error: BaseException | str | None):
         wall_s = None if result is None else result.get("wall_s")
@@ -727,7 +730,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ray", dest="ray_address", default=None, metavar="auto|ADDRESS|local",
                         help="run the trials as Ray tasks: join a cluster (auto or an address) or "
                         f"start one here (local); needs {RAY_INSTALL_HINT}")
+    parser.add_argument("--shard", type=_shard, default=None, metavar="K/N",
+                        help="run only the trials whose place in the plan is K modulo N (0 <= K < N), "
+                        "to share a study between N machines; put their trial logs together and run "
+                        "the command without --shard for the whole summary")
     parser.add_argument("--quiet", action="store_true", help="no progress output")
+
+
+def _shard(text: str) -> tuple[int, int]:
+    k, sep, n = text.partition("/")
+    try:
+        shard = (int(k), int(n))
+    except ValueError:
+        shard = None
+    if not sep or shard is None or not 0 <= shard[0] < shard[1]:
+        raise argparse.ArgumentTypeError(f"'{text}' is not K/N with 0 <= K < N, e.g. 0/4")
+    return shard
 
 
 def check_arguments(args) -> None:
@@ -814,7 +832,7 @@ def run(args) -> int:
     trial_fn = run_sim_trial if args.device == "cpu" else _DEVICE_TRIAL_FNS[args.device]
     print(f"teleop-drake simstudy: {len(trials)} trials into {out}", file=sys.stderr)
     rows = run_study(trials, out, workers=args.workers, trial_fn=trial_fn, progress=not args.quiet,
-                     ray_address=args.ray_address, parameters=parameters)
+                     ray_address=args.ray_address, parameters=parameters, shard=args.shard)
     table_rows = [{"completion": None, "completion_time": None, "pick_failures": None,
                    "place_failures": None, "assist_engagements": None, "assist_time": None, **row}
                   for row in rows]
