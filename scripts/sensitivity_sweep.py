@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 
 from teleop_drake.operators.person import SKILLS
-from teleop_drake.study.runtime.simstudy import SimTrial, plan_trials, run_study
+from teleop_drake.study.runtime.simstudy import SimTrial, parse_shard, plan_trials, run_study
 
 BASE_SKILL = "calibrated"
 PARAMETERS = ("perception_noise", "velocity_noise", "patience")
@@ -26,6 +26,7 @@ FACTORS = (0.5, 2.0)
 CONDITIONS = ("con", "imp", "exp")
 CONFIGS = ("1", "2")
 TRIALS_PER_CELL = 1
+SCENARIO = "study"  # the study's scene (models/scenarios/study.yaml)
 
 
 def variants(base: str = BASE_SKILL) -> list[dict]:
@@ -46,12 +47,12 @@ def plan(time_limit: float = 240.0, base_seed: int = 0) -> tuple[list[SimTrial],
     the variants)."""
     swept = variants()
     skills = [v["skill"] for v in swept]
-    trials = plan_trials(TRIALS_PER_CELL, CONDITIONS, CONFIGS, skills, base_seed, time_limit)
+    trials = plan_trials(TRIALS_PER_CELL, CONDITIONS, CONFIGS, skills, base_seed, time_limit, SCENARIO)
     calibrated = {p: getattr(SKILLS[BASE_SKILL], p) for p in PARAMETERS}
     parameters = {"design": {"kind": "cells", "trials_per_cell": TRIALS_PER_CELL,
                              "conditions": list(CONDITIONS), "configs": list(CONFIGS), "skills": skills},
                   "sweep": {"base_skill": BASE_SKILL, "calibrated": calibrated, "variants": swept},
-                  "base_seed": base_seed, "time_limit": time_limit, "scenario": "default", "device": "cpu"}
+                  "base_seed": base_seed, "time_limit": time_limit, "scenario": SCENARIO, "device": "cpu"}
     return trials, parameters
 
 
@@ -62,6 +63,8 @@ def main(argv=None) -> int:
     parser.add_argument("--time-limit", type=float, default=240.0,
                         help="simulated seconds per trial (default 240)")
     parser.add_argument("--seed", type=int, default=0, help="base seed of the simulated people (default 0)")
+    parser.add_argument("--shard", type=parse_shard, default=None, metavar="K/N",
+                        help="run only the trials whose place in the plan is K modulo N (as simstudy's)")
     parser.add_argument("--dry-run", action="store_true", help="print the plan and exit")
     args = parser.parse_args(argv)
     if args.workers < 1:
@@ -76,7 +79,7 @@ def main(argv=None) -> int:
             print(f"{t.name}  {t.condition} c{t.config} {t.skill} {t.time_limit:g} s")
         print(f"{len(trials)} trials into {args.out}", file=sys.stderr)
         return 0
-    rows = run_study(trials, args.out, workers=args.workers, parameters=parameters)
+    rows = run_study(trials, args.out, workers=args.workers, parameters=parameters, shard=args.shard)
     failed = [r for r in rows if r.get("error")]
     print(f"{len(rows) - len(failed)}/{len(trials)} trials done; summary in {args.out / 'summary.csv'}",
           file=sys.stderr)

@@ -730,14 +730,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ray", dest="ray_address", default=None, metavar="auto|ADDRESS|local",
                         help="run the trials as Ray tasks: join a cluster (auto or an address) or "
                         f"start one here (local); needs {RAY_INSTALL_HINT}")
-    parser.add_argument("--shard", type=_shard, default=None, metavar="K/N",
+    parser.add_argument("--shard", type=parse_shard, default=None, metavar="K/N",
                         help="run only the trials whose place in the plan is K modulo N (0 <= K < N), "
                         "to share a study between N machines; put their trial logs together and run "
                         "the command without --shard for the whole summary")
     parser.add_argument("--quiet", action="store_true", help="no progress output")
 
 
-def _shard(text: str) -> tuple[int, int]:
+def parse_shard(text: str) -> tuple[int, int]:
+    """"K/N" as (K, N), for --shard; an ArgumentTypeError names the form otherwise."""
     k, sep, n = text.partition("/")
     try:
         shard = (int(k), int(n))
