@@ -20,6 +20,7 @@ from teleop_drake.control.diff_ik import (
     JOINT_LIMIT_MARGIN,
     SINGULAR,
     SINGULAR_STOP,
+    boundary_step,
     bounded_damped_least_squares,
     joint_velocity_bounds,
     next_episode,
@@ -105,6 +106,57 @@ def test_damped_least_squares_scales_to_the_speed_limit_and_damps():
     # 1 / (1 + damping^2) of the undamped solution, with J = [1] and damping 1.
     np.testing.assert_allclose(bounded_damped_least_squares(np.array([[1.0]]), V, -big[:1], big[:1],
                                                             big[:1], damping=1.0), [0.5])
+
+
+def test_the_boundary_step_is_the_least_squares_motion_that_keeps_sigma_from_falling():
+    J, V, big = np.eye(2), np.array([1.0, 1.0]), np.array([10.0, 10.0])
+    # Unconstrained when it already climbs fast enough: the plain damped solution.
+    np.testing.assert_allclose(boundary_step(J, V, [0.0, 1.0], 0.5, big, damping=0.0), [1.0, 1.0])
+    # Else on the constraint g . dq = needed, and there the nearest point to V: with g = (0, 1)
+    # and needed 2, the first joint keeps its 1, the second is raised to 2.
+    np.testing.assert_allclose(boundary_step(J, V, [0.0, 1.0], 2.0, big, damping=0.0), [1.0, 2.0])
+    # A command straight into the singularity (g = (1, 1), V along -g) slides to none, not back.
+    np.testing.assert_allclose(boundary_step(J, -V, [1.0, 1.0], 0.0, big, damping=0.0), [0.0, 0.0],
+                               atol=1e-12)
+    np.testing.assert_allclose(boundary_step(J, V * 4, [0.0, 1.0], 0.0, np.array([1.0, 1.0]),
+                                             damping=0.0), [1.0, 1.0])  # scaled to v_max
+
+
+def test_a_goal_across_the_wrist_singularity_is_reached_along_its_boundary(arm):
+    """A synthetic trial's arm, frozen for minutes at sigma_min = SINGULAR_STOP when the step
+    toward its goal was scaled to none (q5 near pi/2, q6 near pi, the gripper 0.31 m from the base
+    at the table, the goal tilted 0.35 rad away): sliding along the boundary it gets there."""
+    from pydrake.common.eigen_geometry import Quaternion
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from teleop_drake.control.diff_ik import PostureDiffIK
+
+    plant, context, frame = arm
+    q_stuck = np.array([0.2125, 0.3447, 0.0187, -2.728, 1.6111, 3.1134, 0.0874])
+    wxyz = np.array([0.0751, 0.9763, -0.2018, 0.0192])
+    X_goal = RigidTransform(Quaternion(wxyz / np.linalg.norm(wxyz)), [0.3137, -0.0466, 0.0446])
+    assert sigma_min(arm, q_stuck) == pytest.approx(SINGULAR_STOP, abs=1e-3)
+    builder = DiagramBuilder()
+    ik = builder.AddSystem(PostureDiffIK(plant, PERIOD, q_stuck))
+    builder.Connect(builder.AddSystem(ConstantValueSource(AbstractValue.Make(X_goal))).get_output_port(),
+                    ik.GetInputPort("X_AE_desired"))
+    builder.Connect(builder.AddSystem(ConstantVectorSource(q_stuck)).get_output_port(),
+                    ik.GetInputPort("q_nominal"))
+    builder.Connect(ik.GetOutputPort("joint_positions"), ik.GetInputPort("q_measured"))
+    simulator = Simulator(builder.Build())
+    ik_context = ik.GetMyMutableContextFromRoot(simulator.get_context())
+    ik.SetPositions(ik_context, q_stuck)
+    plant.SetPositions(context, q_stuck)
+    start = plant.CalcRelativeTransform(context, plant.world_frame(), frame)
+    assert se3.angle_between(start.rotation(), X_goal.rotation()) > 0.3
+    sigmas = []
+    for t in np.arange(0.05, 1.501, 0.05):
+        simulator.AdvanceTo(t)
+        sigmas.append(sigma_min(arm, ik.GetOutputPort("joint_positions").Eval(ik_context)))
+    X = plant.CalcRelativeTransform(context, plant.world_frame(), frame)  # sigma_min set the positions
+    assert np.linalg.norm(X.translation() - X_goal.translation()) < 1e-3
+    assert se3.angle_between(X.rotation(), X_goal.rotation()) < 0.01
+    assert min(sigmas) > SINGULAR_STOP - 0.002
 
 
 # The IK alone: the measured joints count --------------------------------------------------------
@@ -324,11 +376,14 @@ def test_full_extension_stops_short_of_the_singularity_and_down_back_home_drive_
     # On main the arm ran on into the singularity (sigma_min 0.0000); here it stops short of it.
     assert min(sigmas) > SINGULAR_STOP - 0.002, min(sigmas)
     p = {t: at(samples, t)[2].translation() for t in (2.5, 3.0, 4.5, 7.0, 8.5, 11.0, 13.0)}
-    assert np.linalg.norm(p[3.0] - p[2.5]) < 0.005  # stopped, though still commanded on
+    # Held off the singularity, it does not stop dead: what the boundary allows of the command
+    # goes on, along the command (scaling the whole step to none there froze synthetic trials).
+    R_WD = workspace_view_rotation(scenario).matrix()
+    commanded = R_WD @ np.array(forward_up[3:], float)
+    assert (p[3.0] - p[2.5]) @ commanded > 0.01
     down = p[4.5] - p[3.0]
     assert down[2] < -0.1 and np.linalg.norm(down[:2]) < 0.05
     back = p[8.5] - p[7.0]
-    R_WD = workspace_view_rotation(scenario).matrix()
     assert back @ (R_WD @ [0, -1.0, 0]) > 0.1 and abs(back[2]) < 0.05
     X_home = at(samples, 0.05)[2].translation()
     assert np.linalg.norm(p[13.0] - X_home) < np.linalg.norm(p[11.0] - X_home) - 0.2

@@ -1,10 +1,12 @@
 """Differential IK for the Panda arm, as a teleoperation servo (MoveIt Servo is the model): Drake's
 differential IK integrated open loop, with a nominal posture from a port, joint-velocity bounds that
-keep a margin from the joint limits, slowing near singularities, and a damped least-squares step
-when Drake's solver cannot follow the commanded motion, so the arm is never trapped.
+keep a margin from the joint limits, slowing near singularities and sliding along their boundary,
+and a damped least-squares step when Drake's solver cannot follow the commanded motion, so the arm
+is never trapped.
 
 The algorithms are plain functions, tested alone: `joint_velocity_bounds`, `singularity_scale`,
-`bounded_damped_least_squares` and `next_episode` (the rate-limited status report)."""
+`boundary_step`, `bounded_damped_least_squares` and `next_episode` (the rate-limited status
+report)."""
 
 from __future__ import annotations
 
@@ -95,6 +97,23 @@ def singularity_scale(sigma: float, sigma_ahead: float, slow: float = SINGULAR_S
         return 1.0
     scale = float(np.clip((sigma - stop) / (slow - stop), 0.0, 1.0))
     return min(scale, max(sigma - stop, 0.0) / (sigma - sigma_ahead))
+
+
+def boundary_step(J, V, gradient, needed: float, v_max, damping: float = DLS_DAMPING) -> np.ndarray:
+    """The damped least-squares joint velocity toward the twist `V` that keeps sigma_min from
+    falling: min |J dq - V|^2 + damping^2 |dq|^2 subject to gradient . dq >= needed (the rate of
+    change of sigma_min, linearised), by its closed form (the unconstrained solution, or the one on
+    the constraint's boundary with one Lagrange multiplier); then scaled, direction kept, so that
+    no joint exceeds `v_max`. It is the motion nearest the commanded one that slides along the
+    singularity's boundary or leaves it, where scaling the whole step down would stop the arm."""
+    J, V, g = np.asarray(J, float), np.asarray(V, float), np.asarray(gradient, float)
+    H = J.T @ J + damping**2 * np.eye(J.shape[1])
+    dq = np.linalg.solve(H, J.T @ V)
+    if g @ dq < needed:
+        H_g = np.linalg.solve(H, g)
+        dq = dq + (needed - g @ dq) / (g @ H_g) * H_g
+    peak = np.max(np.abs(dq) / v_max)
+    return dq / peak if peak > 1.0 else dq
 
 
 def bounded_damped_least_squares(J, V, v_lower, v_upper, v_max, damping: float = DLS_DAMPING):
@@ -196,7 +215,10 @@ class PostureDiffIK(LeafSystem):
        a command that leads away from a boundary always moves;
     4. below sigma_min = SINGULAR_SLOW, a step that leads toward the singularity (sigma_min one step
        ahead along it is smaller than now) is slowed (`singularity_scale`), to none at
-       SINGULAR_STOP; a step away is never slowed;
+       SINGULAR_STOP, and what the slowing takes off is replaced by `boundary_step`, the motion
+       nearest the command that keeps sigma_min from falling, so the arm slides along the
+       boundary toward a goal across it instead of stopping dead there (a goal across the wrist's
+       singularity froze synthetic trials for minutes); a step away is never slowed;
     and integrates the velocity open loop. Joint speeds stay within `velocity_scale` of the
     Panda's. The joint controller gets the command as `desired_state`: the step's velocity, and
     until the next update the middle of the step, where the arm moving along it at that velocity
@@ -292,6 +314,17 @@ class PostureDiffIK(LeafSystem):
     def _sigma_min(self, arm_context, q) -> float:
         return float(np.linalg.svd(self._jacobian(arm_context, q), compute_uv=False)[-1])
 
+    def _sigma_gradient(self, arm_context, q, sigma: float, h: float = 1e-6) -> np.ndarray:
+        """d sigma_min / dq by forward differences (seven Jacobians, only near a singularity)."""
+        return np.array([(self._sigma_min(arm_context, q + h * e) - sigma) / h for e in np.eye(7)])
+
+    def _twist_to(self, arm_context, q, X_WE_desired: RigidTransform) -> np.ndarray:
+        """The spatial velocity [w, v] that reaches `X_WE_desired` in one period from the pose at q."""
+        self._plant.SetPositions(arm_context, q)
+        X_WE = self._plant.CalcRelativeTransform(arm_context, self._plant.world_frame(), self._frame_E)
+        return np.concatenate([rotation_log(X_WE_desired.rotation() @ X_WE.rotation().inverse()),
+                               X_WE_desired.translation() - X_WE.translation()]) / self._period
+
     def _integrate(self, context, discrete_state):
         stop = self.GetInputPort("stop")
         if stop.HasValue(context) and stop.Eval(context)[0] > 0.5:
@@ -313,20 +346,15 @@ class PostureDiffIK(LeafSystem):
         result = DoDifferentialInverseKinematics(
             self._plant, arm_context, X_WE_desired, self._frame_E, params)
         J = self._jacobian(arm_context, q)
+        # Rotation weighed as BETA m/rad against translation (as in the pose distance): with 1 m/rad,
+        # the fallbacks would give up centimetres of position for a tenth of a radian that the arm
+        # cannot turn, and the gripper would wander off while the operator rolls it against a limit.
+        S = np.array([BETA] * 3 + [1.0] * 3)
         flags = 0
         if result.status == SOLUTION_FOUND:
             dq = np.asarray(result.joint_velocities)
         else:
-            X_WE = self._plant.CalcRelativeTransform(arm_context, self._plant.world_frame(),
-                                                     self._frame_E)
-            V_WE = np.concatenate([
-                rotation_log(X_WE_desired.rotation() @ X_WE.rotation().inverse()),
-                X_WE_desired.translation() - X_WE.translation()]) / period
-            # Rotation weighed as BETA m/rad against translation (as in the pose distance): with
-            # 1 m/rad, the fallback would give up centimetres of position for a tenth of a radian
-            # that the arm cannot turn, and the gripper would wander off while the operator rolls
-            # it against a joint limit.
-            S = np.array([BETA] * 3 + [1.0] * 3)
+            V_WE = self._twist_to(arm_context, q, X_WE_desired)
             dq = bounded_damped_least_squares(S[:, None] * J, S * V_WE, v_lower, v_upper,
                                               self._v_max)
             flags |= FALLBACK
@@ -335,8 +363,13 @@ class PostureDiffIK(LeafSystem):
         if sigma < SINGULAR_SLOW:  # one more Jacobian, only near a singularity
             scale = singularity_scale(sigma, self._sigma_min(arm_context, q + period * dq))
             if scale < 1.0:
+                # What the slowing takes off goes on along the boundary (or away): scaled to none,
+                # a goal across the singularity froze the arm for minutes in synthetic trials.
                 flags |= SINGULAR
-                dq = scale * dq
+                slide = boundary_step(S[:, None] * J, S * self._twist_to(arm_context, q, X_WE_desired),
+                                      self._sigma_gradient(arm_context, q, sigma),
+                                      (SINGULAR_STOP - sigma) / period, self._v_max)
+                dq = np.clip(scale * dq + (1.0 - scale) * slide, v_lower, v_upper)
         if np.any(v_upper <= 0.0) or np.any(v_lower >= 0.0):  # a joint's margin is used up
             flags |= AT_LIMIT
         q_next = q + period * dq
