@@ -383,3 +383,22 @@ def test_an_attempt_that_loops_between_phases_is_given_up():
     mind.phase_since = t - 1.0  # the phase itself has just begun
     operator._decide(mind, _seen(P_WB), t)
     assert mind.attempts == {1: 1} and mind.phase == "choose"
+
+
+def test_a_ghost_that_led_astray_is_not_taken_again_in_that_attempt():
+    """Assist parked the gripper 5 cm from where it believes the block is: it goes back to line up
+    by itself and does not take the same ghost again (once it pressed and released assist every
+    0.8 s for minutes)."""
+    run = Run("exp")
+    run.fix(X_WG=X_ABOVE_1, suggestion=GHOST_ON_1)
+    run.until("assist_grasp", 0.5)
+    astray = RigidTransform(R_DOWN, X_GRASP_1.translation() + [0.05, 0.0, 0.0])
+    run.fix(X_WG=astray, suggestion=GHOST_ON_1)
+    run.until("grasp", 2.0)
+    run.until("to_block", 1.0)  # too far off: back up to line up again
+    phases, pressed = set(), 0.0
+    for _ in range(200):
+        run.simulator.AdvanceTo(run.root.get_time() + 0.01)
+        phases.add(run.phase())
+        pressed = max(pressed, run.output("buttons")[Button.ASSIST])
+    assert "assist_grasp" not in phases and pressed == 0.0

@@ -113,6 +113,7 @@ class Mind:
     assist_until: float = -1.0  # an idle press of assist
     idle_pressed: bool = False
     ghost_since: float | None = None  # since when a ghost it would take has been on offer
+    assisted: bool = False  # whether it has taken a ghost in this attempt (it takes one at most)
     still_since: float = 0.0  # since when the gripper has seemed still
     settled_at: float | None = None  # when the gripper first settled in this phase
     history: list = field(default_factory=list)  # (t, X_WG) seen, for the reaction delay
@@ -241,6 +242,7 @@ class SyntheticOperator(OperatorSource):
         mind.release_at = mind.rng.uniform(0.01, 0.04)
         mind.idle_pressed = False
         mind.ghost_since = None
+        mind.assisted = False
 
     def _goal_above(self, mind: Mind, seen: Seen, point: np.ndarray, yaw_of: int, height: float):
         """A gripper pose pointing down at where it believes `point` is, `height` above it, yawed
@@ -318,8 +320,10 @@ class SyntheticOperator(OperatorSource):
 
     def _ghost_taken(self, mind: Mind, offered: bool, t: float) -> bool:
         """Whether it presses assist now: a ghost it would take has been on offer for longer than
-        its reaction delay."""
-        if not offered:
+        its reaction delay, and it has not taken one in this attempt yet (where the arm went it
+        judged not to be aligned, or it let go early: it finishes by hand, instead of taking the
+        same ghost over and over)."""
+        if not offered or mind.assisted:
             mind.ghost_since = None
             return False
         if mind.ghost_since is None:
@@ -363,7 +367,7 @@ class SyntheticOperator(OperatorSource):
             mind.goal = self._goal_above(mind, seen, top, k, HOVER)
             on = self._grasp_ghost_block(seen)
             if self._ghost_taken(mind, on == k or (on is not None and mind.slips.wrong_ghost), t):
-                mind.assist = True
+                mind.assist = mind.assisted = True
                 self._go(mind, "assist_grasp", t)
             elif mind.phase == "to_block" and self._lined_up(mind, seen):
                 self._go(mind, "hover" if self._expects_offers else "grasp", t)
@@ -419,7 +423,7 @@ class SyntheticOperator(OperatorSource):
                     mind.slips = dataclasses.replace(mind.slips, wrong_button=False)
                     mind.ghost_since = None
                 else:
-                    mind.assist = True
+                    mind.assist = mind.assisted = True
                     self._go(mind, "assist_place", t)
             elif mind.phase == "to_tower" and self._lined_up(mind, seen):
                 self._go(mind, "hover_tower" if self._expects_offers else "lower", t)
