@@ -7,8 +7,9 @@
 `run` runs con trials of the `intermediate` person at each point of `GRID` (perception noise x
 early closing) on the configurations (the resumable simstudy runner: run it again to finish or extend).
 `fit` fits Poisson GLMs of each trial's pick and place failures, the trial's duration as exposure,
-on the varied parameters (statsmodels), and picks the grid point whose fitted 7-minute rates are
-nearest the paper's (squared log ratio, pick and place weighted alike). imp and exp are never run
+on the varied parameters (statsmodels), takes the grid point whose fitted 7-minute rates are
+nearest the paper's (squared log ratio, pick and place weighted alike), and refines it within the
+grid's box on the fitted models (scipy's L-BFGS-B), rounded to two significant digits. imp and exp are never run
 here: their predictions come from the study with the chosen skill, unchanged.
 """
 
@@ -79,11 +80,13 @@ def fit(out: Path) -> dict:
         fitted[metric] = model.predict(candidates, exposure=np.full(len(candidates), TRIAL_S))
     loss = sum(np.log(np.maximum(fitted[m], 1e-3) / PAPER_CON[m]) ** 2 for m in PAPER_CON)
     best = int(np.argmin(loss.to_numpy()))
+    refined = _refine(models, candidates.iloc[best])
     observed = rows.groupby("skill").apply(
         lambda g: pd.Series({m: g[m].sum() / g["duration"].sum() * TRIAL_S for m in PAPER_CON}
                             | {"trials": len(g), "minutes": g["duration"].sum() / 60}),
         include_groups=False)
-    return {"chosen": grid()[best], "trials": int(len(rows)),
+    return {"chosen": refined["skill"], "best_grid_point": grid()[best], "refined": refined,
+            "trials": int(len(rows)),
             "grid": [{"skill": s, **{f"fitted_{m}": float(fitted[m].iloc[i]) for m in PAPER_CON},
                       "loss": float(loss.iloc[i]),
                       **({f"observed_{k}": float(v) for k, v in observed.loc[s].items()}
@@ -92,10 +95,37 @@ def fit(out: Path) -> dict:
             "models": {m: {k: float(v) for k, v in model.params.items()} for m, model in models.items()}}
 
 
+def _refine(models: dict, start) -> dict:
+    """The parameters within the grid's box that minimise the loss on the fitted models, from the
+    best grid point; rounded to two significant digits, with the fitted rates there."""
+    import pandas as pd
+    from scipy.optimize import minimize
+
+    names = list(start.index)
+
+    def rates(x) -> dict[str, float]:
+        frame = pd.DataFrame([dict(zip(names, x))])
+        return {m: float(model.predict(frame, exposure=np.array([TRIAL_S])).iloc[0])
+                for m, model in models.items()}
+
+    def loss(x) -> float:
+        return sum(np.log(max(r, 1e-3) / PAPER_CON[m]) ** 2 for m, r in rates(x).items())
+
+    box = [(min(GRID[n]), max(GRID[n])) for n in names]
+    x = minimize(loss, start.to_numpy(float), bounds=box, method="L-BFGS-B").x
+    x = np.array([float(f"{v:.2g}") for v in x])
+    return {"skill": skill_spec(**dict(zip(names, x))), "loss": float(loss(x)),
+            **{f"fitted_{m}": r for m, r in rates(x).items()}}
+
+
 def report(result: dict, command: str) -> str:
     lines = ["# Calibration of the synthetic operator on con", "",
              f"Produced by `{command}` from {result['trials']} con trials.", "",
-             f"Chosen: `{result['chosen']}` (the `calibrated` skill in operators/person.py).", "",
+             f"Chosen: `{result['chosen']}` (the `calibrated` skill in operators/person.py): the best "
+             f"grid point, `{result['best_grid_point']}`, refined within the grid's box on the fitted "
+             f"models, where they give {result['refined']['fitted_pick_failures']:.2f} pick and "
+             f"{result['refined']['fitted_place_failures']:.2f} place failures per 7-minute trial "
+             f"(loss {result['refined']['loss']:.3f}).", "",
              "Fitted failures per 7-minute con trial (Poisson GLM on the varied parameters, the trial's "
              "duration as exposure), and what the trials at each grid point showed:", "",
              "| skill | fitted pick | fitted place | observed pick | observed place | trials | loss |",
