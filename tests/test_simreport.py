@@ -210,3 +210,18 @@ def test_sweep_variants_follow_the_calibrated_skill(monkeypatch):
     assert parameters["sweep"]["calibrated"] == {"perception_noise": 0.01, "velocity_noise": 0.3,
                                                  "patience": 5.0}
     assert parameters["design"]["skills"] == [v["skill"] for v in variants]
+
+
+def test_trials_ended_early_by_the_solver_are_named():
+    from teleop_drake.study.analysis.simreport import SimStudy, ended_early
+
+    planned = [{"name": n, "time_limit": 420.0} for n in ("short", "full", "completed", "failed")]
+    rows = [{"trial": "short", "completion": False, "duration": 406.3, "error": None},
+            {"trial": "full", "completion": False, "duration": 420.0, "error": None},
+            {"trial": "completed", "completion": True, "duration": 204.0, "error": None},
+            {"trial": "failed", "error": "RuntimeError: boom"}]
+    study = SimStudy(Path("."), {}, planned, rows, None)
+    sentence = ended_early(study)
+    assert sentence.startswith("1 trial(s) ended before their time limit") and "`short`" in sentence
+    assert "`full`" not in sentence and "`completed`" not in sentence
+    assert ended_early(SimStudy(Path("."), {}, planned, rows[1:], None)) is None

@@ -61,6 +61,44 @@ def air_grasp_trial(scenario, settled_blocks_config1, tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.integration
+def test_a_solver_failure_ends_the_trial_and_keeps_its_log(scenario, settled_blocks_config1, tmp_path,
+                                                           monkeypatch):
+    """Drake's SAP solver gives up at t = 1.2 s (as it did in 2 of 24 seven-minute synthetic
+    trials): the trial ends there with a complete log whose last row is at that time, so its
+    metrics count it as a 1.2 s trial; any other error still propagates."""
+    from teleop_drake.diagram import Teleop
+    from teleop_drake.operators.scripted import ScriptedSource
+    from teleop_drake.study.data.metrics import metrics_for_logs
+    from teleop_drake.study.data.trial_log import read_trial_log
+    from teleop_drake.study.runtime.trial import SOLVER_FAILURE, TrialSpec, run_trial
+
+    advance = Teleop.advance_to
+
+    def failing(self, simulator, t):
+        advance(self, simulator, 1.2)
+        raise RuntimeError(f"The {SOLVER_FAILURE} at simulation time = 1.2. Reasons ...\n  1. ...")
+
+    monkeypatch.setattr(Teleop, "advance_to", failing)
+    still = lambda s, m: ScriptedSource(lambda t: (np.zeros(6), np.zeros(4)), s.control.period)  # noqa: E731
+    spec = TrialSpec("con", "1", participant="3", trial="t", time_limit=3.0)
+    result = run_trial(scenario, spec, still, tmp_path, blocks=settled_blocks_config1)
+    assert result.ended_early.startswith(f"The {SOLVER_FAILURE} at simulation time = 1.2")
+    assert not result.success and result.duration == pytest.approx(1.2)
+    log = read_trial_log(result.path)
+    assert not log.truncated and log.column("t")[-1] == pytest.approx(1.2, abs=0.06)
+    (row,) = metrics_for_logs([result.path])
+    assert row["duration"] == pytest.approx(1.2, abs=0.06) and not row["completion"]
+
+    def other(self, simulator, t):
+        raise RuntimeError("something else")
+
+    monkeypatch.setattr(Teleop, "advance_to", other)
+    with pytest.raises(RuntimeError, match="something else"):
+        run_trial(scenario, spec, still, tmp_path / "other", blocks=settled_blocks_config1)
+
+
+@pytest.mark.slow
+@pytest.mark.integration
 def test_trial_log_has_metadata_rows_and_events_from_the_simulation(air_grasp_trial):
     from teleop_drake.study.data.metrics import metrics_for_logs
     from teleop_drake.study.data.trial_log import read_trial_log

@@ -150,6 +150,21 @@ def completeness(study: SimStudy, subject: str = "") -> str:
             f"trials done so far; run the study's command again (Reproduce) to finish it.")
 
 
+def ended_early(study: SimStudy) -> str | None:
+    """A sentence naming the done trials that ended before their time limit without completing
+    (the simulator's solver gave up: trial.SOLVER_FAILURE), or None: they count as shorter trials."""
+    limits = {t["name"]: float(t.get("time_limit", 0.0)) for t in study.planned}
+    short = sorted(r["trial"] for r in study.rows if r.get("trial") in study.done()
+                   and not r.get("completion") and r.get("duration") is not None
+                   and float(r["duration"]) < limits[r["trial"]] - 1.0)
+    if not short:
+        return None
+    return (f"{len(short)} trial(s) ended before their time limit without completing, where Drake's SAP "
+            f"solver failed to converge (a reproducible step); each counts as a shorter trial, its "
+            f"duration the exposure of its failure counts and its completion censored there: "
+            f"{', '.join(f'`{name}`' for name in short)}.")
+
+
 # ---------------------------------------------------------------------------------------------- controls
 
 
@@ -476,6 +491,9 @@ def write_simreport(directory: str | os.PathLike[str], out_dir: str | os.PathLik
     if command:
         lines += [f"Produced by `{command}`.", ""]
     lines += [completeness(study), ""]
+    early = ended_early(study)
+    if early:
+        lines += [early, ""]
     main, left = study.main.apply(study.rows)
     lines += ["## Main comparison", "", study.main.describe(left), ""]
     if _analysed(main):

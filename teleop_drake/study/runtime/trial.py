@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import datetime
 import importlib.metadata
+import logging
 import platform
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -47,6 +48,14 @@ class TrialResult:
     success: bool
     duration: float  # simulated seconds until success or the limit
     events: list[dict]
+    ended_early: str | None = None  # why the simulation stopped before success or the limit
+
+
+# Drake's SAP solver, on the rare step it cannot solve (2 of the first 24 seven-minute synthetic
+# trials, at a reproducible time): the trial ends there, its log kept up to that step, so that it
+# counts as a shorter trial (its duration is the exposure of its failure counts, and a completion
+# curve censors it there) instead of being lost or run again to the same end.
+SOLVER_FAILURE = "SAP solver failed to converge"
 
 
 def versions() -> dict:
@@ -133,8 +142,17 @@ def run_trial(scenario: Scenario, spec: TrialSpec, make_source: SourceFactory, l
         return EventStatus.Succeeded()
 
     simulator.set_monitor(monitor)
+    ended_early = None
     try:
-        teleop.advance_to(simulator, spec.time_limit + 2 * spec.log_period)
+        try:
+            teleop.advance_to(simulator, spec.time_limit + 2 * spec.log_period)
+        except RuntimeError as e:
+            if SOLVER_FAILURE not in str(e):
+                raise
+            ended_early = str(e).splitlines()[0]
+            logging.getLogger(__name__).warning(
+                f"{spec.trial or spec.log_name()}: {ended_early} The trial ends there; its log is "
+                f"kept up to that step.")
         t_end = simulator.get_context().get_time()
     finally:
         writer.close()
@@ -144,4 +162,5 @@ def run_trial(scenario: Scenario, spec: TrialSpec, make_source: SourceFactory, l
         if teleop.page is not None:
             teleop.page.stop()
     final = status(simulator.get_context())
-    return TrialResult(path, final.success, min(t_end, spec.time_limit), final.decoded_events())
+    return TrialResult(path, final.success, min(t_end, spec.time_limit), final.decoded_events(),
+                       ended_early)
