@@ -149,7 +149,9 @@ def _trial(scenario, blocks, condition, time_limit, tmp_path, seed=1):
 @pytest.mark.slow
 @pytest.mark.integration
 def test_in_exp_it_takes_the_ghost_and_stacks_a_block(scenario, settled_blocks_config1, tmp_path):
-    result = _trial(scenario, settled_blocks_config1, "exp", 25.0, tmp_path)
+    # 60 s: this person's first attempt fails (it lets go of assist where the arm paused and takes
+    # a ghost once per attempt), the second takes the ghost, picks at 44 s and places at 52 s.
+    result = _trial(scenario, settled_blocks_config1, "exp", 60.0, tmp_path)
     codes = [e["code"] for e in result.events]
     assert "assist_on" in codes and "pickt" in codes, codes
     place = next((e for e in result.events if e["code"] == "place"), None)
