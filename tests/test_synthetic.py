@@ -22,6 +22,7 @@ from teleop_drake.operators.person import (
     Skill,
     Slips,
     block_yaw,
+    clear_finger_yaw,
     decide,
     grasp_error,
     isolation,
@@ -31,6 +32,18 @@ from teleop_drake.operators.person import (
 )
 from teleop_drake.operators.synthetic import HOVER, Mind, SyntheticOperator, make_synthetic_factory
 from teleop_drake.study.runtime.events import TaskSpec
+
+
+def test_the_fingers_go_where_the_neighbours_leave_room():
+    p = np.array([0.5, 0.0, 0.0])
+    # A neighbour 6 cm off along y: the fingers (4 cm either side) go along x instead.
+    yaw = clear_finger_yaw(0.0, p, np.array([[0.5, 0.06, 0.0]]), [0.016], 0.04)
+    assert abs(np.sin(yaw)) == pytest.approx(1.0)  # y_G = (sin yaw, -cos yaw) along x
+    # Along x: the fingers go along y; of the two yaws that do, the one nearest neutral (0).
+    assert clear_finger_yaw(0.0, p, np.array([[0.56, 0.0, 0.0]]), [0.016], 0.04) == pytest.approx(0.0)
+    # Room alike all round (nothing near): the yaw nearest neutral, of faces at 80 degrees.
+    assert clear_finger_yaw(np.deg2rad(80), p, np.zeros((0, 3)), [], 0.04) == pytest.approx(
+        np.deg2rad(-10))
 
 
 def test_nearest_yaw_is_the_face_yaw_closest_to_the_current_one():
@@ -149,9 +162,7 @@ def _trial(scenario, blocks, condition, time_limit, tmp_path, seed=1):
 @pytest.mark.slow
 @pytest.mark.integration
 def test_in_exp_it_takes_the_ghost_and_stacks_a_block(scenario, settled_blocks_config1, tmp_path):
-    # 60 s: this person's first attempt fails (it lets go of assist where the arm paused and takes
-    # a ghost once per attempt), the second takes the ghost, picks at 44 s and places at 52 s.
-    result = _trial(scenario, settled_blocks_config1, "exp", 60.0, tmp_path)
+    result = _trial(scenario, settled_blocks_config1, "exp", 30.0, tmp_path)
     codes = [e["code"] for e in result.events]
     assert "assist_on" in codes and "pickt" in codes, codes
     place = next((e for e in result.events if e["code"] == "place"), None)
@@ -163,7 +174,8 @@ def test_in_exp_it_takes_the_ghost_and_stacks_a_block(scenario, settled_blocks_c
 @pytest.mark.slow
 @pytest.mark.integration
 def test_in_con_it_grasps_by_itself_without_assist(scenario, settled_blocks_config1, tmp_path):
-    result = _trial(scenario, settled_blocks_config1, "con", 15.0, tmp_path)
+    # 30 s: its first block stands among tall neighbours; it is nudged out and picked at 25 s.
+    result = _trial(scenario, settled_blocks_config1, "con", 30.0, tmp_path)
     codes = [e["code"] for e in result.events]
     assert "pickt" in codes, codes
     assert "assist_on" not in codes  # there is nothing to engage in con
@@ -172,8 +184,9 @@ def test_in_con_it_grasps_by_itself_without_assist(scenario, settled_blocks_conf
 # The operator alone, its scene inputs fixed ------------------------------------------------------
 SIZE = np.array([0.05, 0.05, 0.05])
 BLOCKS = [SimpleNamespace(color="blue", size=SIZE) for _ in range(3)]
-# Block 0 is the most isolated, so it is the base; block 1 is the first brought to it.
-P_WB = [np.array([0.3, 0.3, 0.025]), np.array([0.5, -0.1, 0.025]), np.array([0.5, 0.0, 0.025])]
+# Block 0 is the most isolated, so it is the base; block 1 is the first brought to it, block 2 is
+# its neighbour along x (so its fingers go along y, at yaw 0).
+P_WB = [np.array([0.3, 0.3, 0.025]), np.array([0.5, -0.1, 0.025]), np.array([0.62, -0.1, 0.025])]
 R_DOWN = RotationMatrix(np.diag([1.0, -1.0, -1.0]))
 X_FAR = RigidTransform(R_DOWN, [0.4, 0.0, 0.4])
 X_ABOVE_1 = RigidTransform(R_DOWN, P_WB[1] + [0, 0, SIZE[2] / 2 + HOVER])  # where it lines up

@@ -187,6 +187,30 @@ def nearest_yaw(target: float, current: float, period: float = np.pi / 2) -> flo
     return current + (target - current + period / 2) % period - period / 2
 
 
+def clear_finger_yaw(face_yaw: float, p_W: np.ndarray, others_W: np.ndarray, others_radius,
+                     reach: float, neutral: float = 0.0, resolution: float = 0.005) -> float:
+    """The gripper yaw (top-down, R_z(yaw) R_DOWN) a person picks to grasp or set down a block
+    whose faces are at `face_yaw` (mod 90 degrees) at `p_W`: of the four that fit the faces, the
+    one whose fingers (at `reach` either side of p_W along y_G = (sin yaw, -cos yaw)) have the most
+    room from the other blocks (centres `others_W`, (n, 2 or 3), less their horizontal half
+    extents `others_radius`; to `resolution`), and of those the one nearest `neutral` (a
+    comfortable wrist: the yaw nearest the wrist's current one wound joint 7 to its limit,
+    attempt after attempt)."""
+    others = np.asarray(others_W, float).reshape(len(others_W), -1)[:, :2] if len(others_W) else None
+    radius = np.asarray(others_radius, float)
+
+    def room(yaw: float) -> float:
+        if others is None:
+            return 1.0
+        d = reach * np.array([np.sin(yaw), -np.cos(yaw)])
+        fingers = np.array([p_W[:2] + d, p_W[:2] - d])
+        gaps = np.linalg.norm(others[None, :, :] - fingers[:, None, :], axis=2) - radius[None, :]
+        return float(min(np.min(gaps), 1.0))
+
+    candidates = [nearest_yaw(face_yaw, neutral) + k * np.pi / 2 for k in range(4)]
+    return max(candidates, key=lambda yaw: (np.floor(room(yaw) / resolution), -abs(yaw - neutral)))
+
+
 def nearest_neighbour_offset(p_WB: np.ndarray, k: int) -> np.ndarray:
     """Block k's horizontal offset (x, y) from the nearest other block."""
     d = p_WB[k, :2] - np.delete(p_WB[:, :2], k, axis=0)

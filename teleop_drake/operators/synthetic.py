@@ -41,10 +41,10 @@ from teleop_drake.operators.person import (
     away_from_neighbour,
     block_top,
     block_yaw,
+    clear_finger_yaw,
     decide,
     grasp_error,
     isolation,
-    nearest_yaw,
     parse_skill,
     place_error,
 )
@@ -114,6 +114,7 @@ class Mind:
     idle_pressed: bool = False
     ghost_since: float | None = None  # since when a ghost it would take has been on offer
     assisted: bool = False  # whether it has taken a ghost in this attempt (it takes one at most)
+    yaw: float | None = None  # the gripper yaw it chose for this attempt (None: not yet)
     still_since: float = 0.0  # since when the gripper has seemed still
     settled_at: float | None = None  # when the gripper first settled in this phase
     history: list = field(default_factory=list)  # (t, X_WG) seen, for the reaction delay
@@ -243,14 +244,20 @@ class SyntheticOperator(OperatorSource):
         mind.idle_pressed = False
         mind.ghost_since = None
         mind.assisted = False
+        mind.yaw = None
 
     def _goal_above(self, mind: Mind, seen: Seen, point: np.ndarray, yaw_of: int, height: float):
         """A gripper pose pointing down at where it believes `point` is, `height` above it, yawed
-        to block `yaw_of`'s faces (as it judges them): of the four yaws that fit them, the one
-        nearest the start pose's (a comfortable wrist). The one nearest the gripper's yaw now
-        wound the wrist up, attempt after attempt, until joint 7 stood at its limit and the arm
-        froze against the wrist's singularity."""
-        yaw = nearest_yaw(block_yaw(seen.R_WB[yaw_of]), NEUTRAL_YAW) + mind.bias[3]
+        to block `yaw_of`'s faces (as it judges them), its fingers where the neighbours leave them
+        room (`person.clear_finger_yaw`, chosen once per attempt)."""
+        if mind.yaw is None:
+            skip = {mind.block, yaw_of, *mind.stacked.get(mind.colour, [])}
+            others = [j for j in range(len(seen.p_WB)) if j not in skip]
+            radius = [float(np.max(np.abs(seen.R_WB[j][:2]) @ self._sizes[j])) / 2 for j in others]
+            mind.yaw = clear_finger_yaw(block_yaw(seen.R_WB[yaw_of]), seen.p_WB[yaw_of],
+                                        seen.p_WB[others], radius,
+                                        self._sizes[mind.block].max() / 2 + OPEN_FINGER, NEUTRAL_YAW)
+        yaw = mind.yaw + mind.bias[3]
         p = point + mind.bias[:3] + [0.0, 0.0, height]
         return RigidTransform(RotationMatrix.MakeZRotation(yaw) @ RotationMatrix(R_DOWN), p)
 
