@@ -30,7 +30,7 @@ BASE_SKILL = "intermediate"
 # The grid: each parameter's levels (one level: held there). Perception noise misplaces grasps and
 # placements; early closing closes where it is once patience is spent (air grasps in the clutter).
 # The other parameters stay at the intermediate person's.
-GRID = {"perception_noise": (0.0035, 0.006, 0.012), "early_close": (0.05, 0.1, 0.35)}
+GRID = {"perception_noise": (0.0035, 0.012), "early_close": (0.05, 0.1, 0.35)}
 CONFIGS = ("1", "2", "3")
 SCENARIO = "study"  # the study's scenario (models/scenarios/study.yaml): calibrated where it is run
 TRIAL_S = 420.0  # the paper's trials
