@@ -5,12 +5,13 @@
     .venv/bin/python scripts/calibrate_operator.py fit OUT [--report docs/simstudy/calibration.md]
 
 `run` runs con trials of the `intermediate` person at each point of `GRID` (perception noise x
-early closing) on the configurations (the resumable simstudy runner: run it again to finish or extend).
+early closing) on the configurations, in the study's scene (the resumable simstudy runner: run it
+again to finish or extend).
 `fit` fits Poisson GLMs of each trial's pick and place failures, the trial's duration as exposure,
 on the varied parameters (statsmodels), takes the grid point whose fitted 7-minute rates are
 nearest the paper's (squared log ratio, pick and place weighted alike), and refines it within the
-grid's box on the fitted models (scipy's L-BFGS-B), rounded to two significant digits. imp and exp are never run
-here: their predictions come from the study with the chosen skill, unchanged.
+grid's box on the fitted models (scipy's L-BFGS-B), rounded to two significant digits. imp and
+exp are never run here: their predictions come from the study with the chosen skill, unchanged.
 """
 
 from __future__ import annotations
