@@ -351,6 +351,7 @@ class PostureDiffIK(LeafSystem):
         # cannot turn, and the gripper would wander off while the operator rolls it against a limit.
         S = np.array([BETA] * 3 + [1.0] * 3)
         flags = 0
+        V_WE = None  # the twist to the goal, computed once where a fallback needs it
         if result.status == SOLUTION_FOUND:
             dq = np.asarray(result.joint_velocities)
         else:
@@ -366,8 +367,9 @@ class PostureDiffIK(LeafSystem):
                 # What the slowing takes off goes on along the boundary (or away): scaled to none,
                 # a goal across the singularity froze the arm for minutes in synthetic trials.
                 flags |= SINGULAR
-                slide = boundary_step(S[:, None] * J, S * self._twist_to(arm_context, q, X_WE_desired),
-                                      self._sigma_gradient(arm_context, q, sigma),
+                if V_WE is None:
+                    V_WE = self._twist_to(arm_context, q, X_WE_desired)
+                slide = boundary_step(S[:, None] * J, S * V_WE, self._sigma_gradient(arm_context, q, sigma),
                                       (SINGULAR_STOP - sigma) / period, self._v_max)
                 dq = np.clip(scale * dq + (1.0 - scale) * slide, v_lower, v_upper)
         if np.any(v_upper <= 0.0) or np.any(v_lower >= 0.0):  # a joint's margin is used up
