@@ -18,9 +18,17 @@ shard=$1
 budget=$2
 k=${shard%/*}
 out=/tmp/study-shard$k
-export OMP_NUM_THREADS=1  # one core per trial (nproc honours it too: count the cores before)
-setsid python3 -m teleop_drake.study.runtime.simstudy --participants 20 --skill calibrated \
-    --controls --scenario study --workers "$(OMP_NUM_THREADS= nproc)" --out "$out" --shard "$shard" &
+workers=$(nproc)  # counted before OMP_NUM_THREADS=1, which nproc honours
+export OMP_NUM_THREADS=1  # one core per trial
+# A job started with & in a script ignores SIGINT, and Python keeps it ignored: the budget's Ctrl-C
+# would do nothing (it did not, once). Give the runner Python's own SIGINT handler back; its spawned
+# workers then get the default one.
+setsid python3 -c 'import signal, sys
+signal.signal(signal.SIGINT, signal.default_int_handler)
+from teleop_drake.study.runtime.simstudy import main
+sys.exit(main())' \
+    --participants 20 --skill calibrated --controls --scenario study --workers "$workers" \
+    --out "$out" --shard "$shard" &
 runner=$!
 ( sleep "$budget" && kill -INT -- "-$runner" 2>/dev/null ) &
 timer=$!

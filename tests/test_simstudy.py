@@ -428,6 +428,79 @@ def test_shards_split_a_study_and_their_logs_together_make_its_summary(tmp_path,
     assert not (together / "calls").exists() and summary(together) == expected
 
 
+def test_summary_only_summarises_what_is_done_and_runs_nothing(tmp_path, reference):
+    trials, expected = reference
+    run_study(trials, tmp_path, trial_fn=fake_trial, progress=False, shard=(1, 3))
+    (tmp_path / "summary.csv").unlink()
+    stray = tmp_path / ".partial" / trials[0].name  # as a runner at work would have it
+    stray.mkdir(parents=True)
+    rows = run_study(trials, tmp_path, trial_fn=flaky_trial, progress=False, summary_only=True)
+    assert len(calls(tmp_path)) == len(trials[1::3])  # nothing ran again
+    assert [row["trial"] for row in rows] == sorted(t.name for t in trials[1::3])
+    done = {t.name for t in trials[1::3]}
+    header, *lines = expected.splitlines()
+    assert summary(tmp_path).splitlines() == [header, *[line for line in lines
+                                                        if any(name in line for name in done)]]
+    assert stray.is_dir() and (tmp_path / "study.json").is_file()
+
+
+_ORPHAN_SCRIPT = """
+import sys, time
+from concurrent.futures import ProcessPoolExecutor
+import multiprocessing
+from teleop_drake.study.runtime.simstudy import die_with_parent
+
+if __name__ == "__main__":
+    pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"),
+                               initializer=die_with_parent)
+    pool.submit(time.sleep, 60)
+    time.sleep(float(sys.argv[1]))  # time for the worker to start
+    print("started", flush=True)
+    time.sleep(60)
+"""
+
+
+def _stat(pid: int) -> list[str] | None:
+    """The fields of /proc/PID/stat after the command's name (state, ppid, ...), or None."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+
+
+def _children(pid: int) -> list[int]:
+    return [int(p.name) for p in Path("/proc").iterdir()
+            if p.name.isdigit() and (_stat(int(p.name)) or ["", ""])[1] == str(pid)]
+
+
+def _alive(pid: int) -> bool:
+    stat = _stat(pid)
+    return stat is not None and stat[0] != "Z"  # a zombie has died (nobody has reaped it yet)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
+def test_pool_workers_die_with_a_killed_runner(tmp_path):
+    import signal
+    import subprocess
+
+    script = tmp_path / "runner.py"
+    script.write_text(_ORPHAN_SCRIPT)
+    runner = subprocess.Popen([sys.executable, str(script), "3"], stdout=subprocess.PIPE, text=True)
+    try:
+        assert runner.stdout.readline().strip() == "started"
+        workers = [pid for pid in _children(runner.pid)
+                   if "spawn_main" in Path(f"/proc/{pid}/cmdline").read_text(errors="replace")]
+        assert workers, "the pool started no worker"
+        runner.send_signal(signal.SIGKILL)
+        runner.wait()
+        deadline = time.monotonic() + 10
+        while any(map(_alive, workers)) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not any(map(_alive, workers))
+    finally:
+        runner.kill()
+
+
 def test_a_process_pool_gives_the_summary_of_a_plain_run(tmp_path, reference):
     trials, expected = reference
     failing = trials[4]

@@ -539,7 +539,8 @@ def _import_ray():
 
 def run_study(trials: Sequence[SimTrial], out_dir: str | os.PathLike[str], workers: int = 1,
               trial_fn: TrialFn = run_sim_trial, progress: bool = True, ray_address: str | None = None,
-              parameters: dict | None = None, shard: tuple[int, int] | None = None) -> list[dict[str, Any]]:
+              parameters: dict | None = None, shard: tuple[int, int] | None = None,
+              summary_only: bool = False) -> list[dict[str, Any]]:
     """Runs every trial of `trials` whose complete log is not in `out_dir` yet, and writes
     summary.csv, timings.csv and study.json (see the module docstring).
 
@@ -557,7 +558,9 @@ def run_study(trials: Sequence[SimTrial], out_dir: str | os.PathLike[str], worke
     initialised Ray is used as it is. `parameters`: what else defines the study, for study.json.
     `shard` (k, n): run only the pending trials whose place in the plan is k modulo n, so that n
     machines can share a study, each into its own `out_dir` (the logs put together in one `out_dir`
-    and the same command run there make the whole study's summary).
+    and the same command run there make the whole study's summary). `summary_only`: run nothing,
+    only write the summary of the trials done so far, and study.json (safe beside a runner at work
+    on `out_dir`: it reads only complete logs, and leaves timings.csv and .partial/ alone).
 
     Returns the summary rows (sorted by trial name), with wall_s for the trials run now.
     """
@@ -568,6 +571,13 @@ def run_study(trials: Sequence[SimTrial], out_dir: str | os.PathLike[str], worke
         raise ValueError("the plan names some trials twice")
     out_dir.mkdir(parents=True, exist_ok=True)
     check_resumable(trials, out_dir)
+    if summary_only:
+        rows = {t.name: trial_row(t, out_dir) for t in trials if is_done(t, out_dir)}
+        names = sorted(rows)
+        if names:
+            write_metrics_csv([rows[name] for name in names], out_dir / SUMMARY_CSV)
+        write_study_json(trials, out_dir, parameters)
+        return [rows[name] for name in names]
     write_study_json(trials, out_dir, parameters)  # at the start too: an interrupted study keeps its plan
 
     rows: dict[str, dict[str, Any]] = {}
@@ -622,9 +632,27 @@ def run_study(trials: Sequence[SimTrial], out_dir: str | os.PathLike[str], worke
             for row in summary]
 
 
+def die_with_parent() -> None:
+    """Asks Linux to kill this process when its parent dies (prctl PR_SET_PDEATHSIG, SIGKILL); does
+    nothing elsewhere. A pool worker whose runner was killed would otherwise finish its trial and
+    move its log into place while a restarted runner runs that trial again in the same directory."""
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+    import signal
+
+    pr_set_pdeathsig = 1
+    libc = ctypes.CDLL(None, use_errno=True)
+    if libc.prctl(pr_set_pdeathsig, signal.SIGKILL, 0, 0, 0) != 0:
+        raise OSError(ctypes.get_errno(), "prctl(PR_SET_PDEATHSIG) failed")
+    if os.getppid() == 1:  # the parent died before the request: nobody would send the signal
+        os._exit(1)
+
+
 def _run_in_pool(pending: list[SimTrial], out_dir: Path, trial_fn: TrialFn, workers: int, finished) -> None:
     context = multiprocessing.get_context("spawn")  # Drake and Warp are not fork-safe
-    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+    with ProcessPoolExecutor(max_workers=workers, mp_context=context,
+                             initializer=die_with_parent) as pool:
         futures = {pool.submit(_timed_call, trial_fn, trial, out_dir): (k, trial)
                    for k, trial in enumerate(pending)}
         try:
@@ -734,6 +762,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="run only the trials whose place in the plan is K modulo N (0 <= K < N), "
                         "to share a study between N machines; put their trial logs together and run "
                         "the command without --shard for the whole summary")
+    parser.add_argument("--summary-only", action="store_true",
+                        help="run nothing: write summary.csv of the trials done so far (also while "
+                        "another run of the study is at work in --out)")
     parser.add_argument("--quiet", action="store_true", help="no progress output")
 
 
@@ -833,7 +864,8 @@ def run(args) -> int:
     trial_fn = run_sim_trial if args.device == "cpu" else _DEVICE_TRIAL_FNS[args.device]
     print(f"teleop-drake simstudy: {len(trials)} trials into {out}", file=sys.stderr)
     rows = run_study(trials, out, workers=args.workers, trial_fn=trial_fn, progress=not args.quiet,
-                     ray_address=args.ray_address, parameters=parameters, shard=args.shard)
+                     ray_address=args.ray_address, parameters=parameters, shard=args.shard,
+                     summary_only=args.summary_only)
     table_rows = [{"completion": None, "completion_time": None, "pick_failures": None,
                    "place_failures": None, "assist_engagements": None, "assist_time": None, **row}
                   for row in rows]
