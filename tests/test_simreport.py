@@ -17,7 +17,7 @@ import pytest
 
 from teleop_drake.cli import main as cli_main
 from teleop_drake.operators.person import SKILLS, Skill, parse_skill
-from teleop_drake.study.analysis.report import study_selection
+from teleop_drake.study.analysis.report import read_metrics_csv, study_selection
 from teleop_drake.study.analysis.simreport import (
     completeness,
     load_study,
@@ -225,3 +225,25 @@ def test_trials_ended_early_by_the_solver_are_named():
     assert sentence.startswith("1 trial(s) ended before their time limit") and "`short`" in sentence
     assert "`full`" not in sentence and "`completed`" not in sentence
     assert ended_early(SimStudy(Path("."), {}, planned, rows[1:], None)) is None
+
+
+def test_the_platform_each_trial_ran_on_is_reported_and_adjusted_for(tmp_path):
+    """A study shared between two machines: the report tabulates each platform's trials and gives
+    the main ratios adjusted for the platform beside the plain ones."""
+    directory = make_study(tmp_path / "study", nofilter_rate=3.0)
+    rows = read_metrics_csv(directory / simstudy.SUMMARY_CSV)
+    for k, r in enumerate(rows):
+        r["platform"] = "python 3.12.3, numpy 2.5.2, drake 1.51.1" if k % 2 else \
+            "python 3.11.7, numpy 2.4.6, drake 1.51.1"
+    write_metrics_csv(rows, directory / simstudy.SUMMARY_CSV)
+    text = write_simreport(directory, tmp_path / "out", n_boot=N_BOOT).read_text()
+    part = section(text, "## Where the trials ran")
+    assert "ran on 2 platforms" in part and "python 3.11.7, numpy 2.4.6" in part
+    assert "adjusted for the platform" in part and "could not be fitted" not in part
+    assert part.count("| pick failures | ") == 3  # EXP/IMP, EXP/CON, IMP/CON
+
+    for r in rows:
+        r["platform"] = "python 3.11.7, numpy 2.4.6, drake 1.51.1"
+    write_metrics_csv(rows, directory / simstudy.SUMMARY_CSV)
+    text = write_simreport(directory, tmp_path / "out", n_boot=N_BOOT).read_text()
+    assert "Every main trial ran on one platform: python 3.11.7" in section(text, "## Where the trials ran")

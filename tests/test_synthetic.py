@@ -417,3 +417,43 @@ def test_a_ghost_that_led_astray_is_not_taken_again_in_that_attempt():
         phases.add(run.phase())
         pressed = max(pressed, run.output("buttons")[Button.ASSIST])
     assert "assist_grasp" not in phases and pressed == 0.0
+
+
+def test_a_tower_knocked_over_after_it_was_finished_is_built_again():
+    """Block 1 was stacked on the base (block 0) and nothing was left to do; then it was knocked
+    onto the table. The operator sees it and brings it again (it used to sit still, believing it
+    had finished, for the rest of most trials that timed out)."""
+    operator = SyntheticOperator(BLOCKS, SKILLS["noise_free"], RotationMatrix(), expects_offers=False)
+    on_base = P_WB[0] + [0.0, 0.0, SIZE[2]]
+    mind = Mind(3, {"blue": 0}, [], stacked={"blue": [1]}).next()
+    mind.history.append((0.0, X_FAR))
+    mind.phase = "done"
+    operator._decide(mind, _seen([P_WB[0], on_base, P_WB[2]]), 1.0)
+    assert mind.phase == "done" and mind.stacked == {"blue": [1]}  # standing: nothing to do
+    knocked = [P_WB[0], P_WB[0] + [0.08, 0.0, 0.0], P_WB[2]]
+    operator._decide(mind, _seen(knocked), 1.01)
+    assert mind.stacked == {"blue": []} and mind.todo == [("blue", 1)]
+    assert mind.phase == "to_block" and mind.block == 1
+
+
+def test_blocks_above_a_fallen_one_go_back_on_the_list_bottom_first():
+    blocks = [SimpleNamespace(color="blue", size=SIZE) for _ in range(4)]
+    operator = SyntheticOperator(blocks, SKILLS["noise_free"], RotationMatrix(), expects_offers=False)
+    mind = Mind(3, {"blue": 0}, [("blue", 3)], stacked={"blue": [1, 2]}).next()
+    # Block 1 slid off the base; block 2 still sits on block 1 (both on the table now).
+    p1 = P_WB[0] + [0.1, 0.0, 0.0]
+    operator._review_towers(mind, _seen([P_WB[0], p1, p1 + [0.0, 0.0, SIZE[2]], P_WB[2]]))
+    assert mind.stacked == {"blue": []} and mind.todo == [("blue", 1), ("blue", 2), ("blue", 3)]
+
+
+def test_blocks_set_aside_are_tried_again_round_after_round():
+    """Every block left has failed MAX_ATTEMPTS times: a new round begins (it used to stop after
+    two rounds and sit still for the rest of the trial)."""
+    operator = SyntheticOperator(BLOCKS, SKILLS["noise_free"], RotationMatrix(), expects_offers=False)
+    mind = Mind(3, {"blue": 0}, [("blue", 1), ("blue", 2)], stacked={"blue": []}).next()
+    mind.history.append((0.0, X_FAR))
+    for round_ in range(3):
+        mind.attempts = {1: synthetic.MAX_ATTEMPTS, 2: synthetic.MAX_ATTEMPTS}
+        mind.phase = "choose"
+        operator._decide(mind, _seen(P_WB), 1.0 + round_)
+        assert mind.phase == "to_block" and mind.block == 1 and mind.attempts == {}

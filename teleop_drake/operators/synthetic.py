@@ -17,7 +17,10 @@ over the tower, is decided by `person.decide` on its own noisy estimate of the a
 The plan: for each tower colour, the most isolated block of that colour is the base, the others
 are brought to it one by one, most isolated first. A failed pick is retried, a block that fell is
 picked again from where it lies, a block is nudged out of its neighbours' way after every second
-failure, and given up (for this round) after `MAX_ATTEMPTS`.
+failure, and set aside after `MAX_ATTEMPTS` until the others have had their turn; then every block
+set aside is tried again, round after round, for as long as the trial lasts. It keeps looking at
+its towers: a block that no longer sits where it was stacked (knocked off, or the tower below it
+fell) goes back on the list, with every block above it, to be brought again.
 """
 
 from __future__ import annotations
@@ -60,8 +63,9 @@ TOUCHING = 0.002  # m: a held block this near its support is seen touching it (l
 LOST_TARGET = 0.03  # m: a correction larger than this goes back up and lines up again
 IN_HAND = 0.04  # m between the gripper centre and a held block's centre
 IDLE_PRESS = 0.5  # s an idle assist press lasts
-MAX_ATTEMPTS = 4  # failed attempts on a block before it is given up (for this round)
-ROUNDS = 2  # rounds over the given-up blocks (the clutter changes as others are taken)
+MAX_ATTEMPTS = 4  # failed attempts on a block before it is set aside (until the others have had a turn)
+STACKED_XY = 0.015  # m: a block's centre this near (horizontally) above its support's top is on it
+STACKED_Z = 0.006  # m: and its bottom this near the support's top
 OPEN_FINGER = 0.04  # m from the gripper centre to an open finger, along y_G
 PUSH = 0.04  # m a nudge pushes a block
 TRAVEL = 3.0  # s a move down to a grasp or a placement may take before its patience runs
@@ -119,7 +123,6 @@ class Mind:
     settled_at: float | None = None  # when the gripper first settled in this phase
     history: list = field(default_factory=list)  # (t, X_WG) seen, for the reaction delay
     noise: np.ndarray = field(default_factory=lambda: np.zeros(6))
-    rounds: int = 1
     push: tuple | None = None  # a nudge: (start point, unit direction) in the world
     step: int = 0
     rng: np.random.Generator | None = None  # this update's draws; not carried between updates
@@ -353,11 +356,14 @@ class SyntheticOperator(OperatorSource):
                 (elapsed > PHASE_LIMIT or t - mind.attempt_since > ATTEMPT_LIMIT):
             self._fail(mind, t)
             return
+        if mind.phase not in ("releasing", "check_place"):  # (a release jostles the tower)
+            self._review_towers(mind, seen)
+        if mind.phase == "done" and mind.todo:  # a tower it had finished has come down
+            self._go(mind, "choose", t)
         if mind.phase == "choose":
             mind.assist = False
             todo = [(c, b) for c, b in mind.todo if mind.attempts.get(b, 0) < MAX_ATTEMPTS]
-            if not todo and mind.todo and mind.rounds < ROUNDS:  # try the hard ones again
-                mind.rounds += 1
+            if not todo and mind.todo:  # every one left was set aside: another round for them all
                 mind.attempts = {}
                 todo = list(mind.todo)
             if not todo:
@@ -460,14 +466,34 @@ class SyntheticOperator(OperatorSource):
                 self._go(mind, "check_place", t)
         elif mind.phase == "check_place":
             if elapsed > 1.5:
-                top = self._tower_top(mind, seen)
-                d = seen.p_WB[k] - (top + [0, 0, self._sizes[k].min() / 2])
-                if np.linalg.norm(d[:2]) < 0.015 and abs(d[2]) < 0.006:
+                support = [mind.bases[mind.colour], *mind.stacked[mind.colour]][-1]
+                if self._sits_on(seen, k, support):
                     mind.stacked[mind.colour].append(k)
                     mind.todo.remove((mind.colour, k))
                     self._go(mind, "choose", t)
                 else:
                     self._fail(mind, t)
+
+    def _sits_on(self, seen: Seen, k: int, support: int) -> bool:
+        """Whether it sees block `k` resting on block `support`'s top."""
+        top = block_top(seen.p_WB[support], seen.R_WB[support], self._sizes[support])
+        d = seen.p_WB[k] - (top + [0, 0, self._sizes[k].min() / 2])
+        return bool(np.linalg.norm(d[:2]) < STACKED_XY and abs(d[2]) < STACKED_Z)
+
+    def _review_towers(self, mind: Mind, seen: Seen) -> None:
+        """Looks at its towers from the base up: the first block that no longer sits on the one
+        below it, and every block above, go back to the front of the list (bottom first). Without
+        this, a tower knocked over after its last block was placed left the operator believing it
+        had finished: in most trials that timed out it sat still for the last 1 to 6 minutes."""
+        for colour, stacked in mind.stacked.items():
+            support = mind.bases[colour]
+            for i, k in enumerate(stacked):
+                if not self._sits_on(seen, k, support):
+                    fallen = [(colour, j) for j in stacked[i:]]
+                    del stacked[i:]
+                    mind.todo = fallen + [item for item in mind.todo if item not in fallen]
+                    break
+                support = k
 
     def _waited(self, mind: Mind, t: float) -> float:
         """How long it has been trying to get aligned: since the gripper first settled in this

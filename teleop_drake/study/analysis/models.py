@@ -178,8 +178,9 @@ def _design(frame: pd.DataFrame, conditions: Sequence[str], terms: Sequence[str]
     return np.hstack(blocks), grid
 
 
-def _count_frame(rows: Sequence[Row], metric: str) -> pd.DataFrame:
-    data = {"y": [], "condition": [], "participant": [], "duration": [], ORDER_COLUMN: [], CONFIG_COLUMN: []}
+def _count_frame(rows: Sequence[Row], metric: str, covariates: Sequence[str] = ()) -> pd.DataFrame:
+    factors = (ORDER_COLUMN, CONFIG_COLUMN, *covariates)
+    data = {"y": [], "condition": [], "participant": [], "duration": [], **{f: [] for f in factors}}
     for i, row in enumerate(rows):
         value = row.get(metric)
         if not _present(value) or float(value) < 0 or not float(value).is_integer():
@@ -189,7 +190,7 @@ def _count_frame(rows: Sequence[Row], metric: str) -> pd.DataFrame:
         data["condition"].append(str(row.get("condition")))
         data["participant"].append(str(row.get("participant")) if _present(row.get("participant")) else "")
         data["duration"].append(float(row.get("duration") or 0.0))
-        for column in (ORDER_COLUMN, CONFIG_COLUMN):
+        for column in factors:
             data[column].append(str(row[column]) if _present(row.get(column)) else None)
     return pd.DataFrame(data)
 
@@ -211,9 +212,10 @@ def _exposure(frame: pd.DataFrame, condition: str) -> float:
     return exposure if exposure > 0 else float(len(rows))  # no durations: trials as exposure
 
 
-def _terms(frame: pd.DataFrame, notes: list[str]) -> list[str]:
+def _terms(frame: pd.DataFrame, notes: list[str], covariates: Sequence[str] = ()) -> list[str]:
     terms = []
-    for term, name in ((ORDER_COLUMN, "order"), (CONFIG_COLUMN, "configuration")):
+    for term, name in ((ORDER_COLUMN, "order"), (CONFIG_COLUMN, "configuration"),
+                       *((c, c) for c in covariates)):
         if frame[term].isna().any():
             notes.append(f"no {name} term: the rows have no `{term}` column (or it has gaps)")
         elif frame[term].nunique() < 2:
@@ -281,15 +283,16 @@ def _glmm_check(frame: pd.DataFrame, X: np.ndarray, pairs: Sequence[Pair],
 
 
 def fit_counts(rows: Sequence[Row], metric: str, pairs: Sequence[Pair] | None = None,
-               check: bool = True) -> CountModel:
+               check: bool = True, covariates: Sequence[str] = ()) -> CountModel:
     """Model `metric` (a count column, e.g. pick_failures) of analysed trial rows (errors and warm-ups
     already left out): per-condition marginal means and the rate ratios A/B of `pairs` (default: every
     pair of the conditions in row order), as this module's docstring says. A condition without
     events gets its raw mean (0) and exact conditional ratios; the model is fitted to the others.
-    check: also fit the Bayesian GLMM (about a second)."""
+    check: also fit the Bayesian GLMM (about a second). covariates: more row columns to adjust for,
+    each a factor term after order and configuration (e.g. ``platform``, where the trials ran)."""
     if not rows:
         raise ValueError("no trials to model: pass the analysed rows of a study")
-    frame = _count_frame(rows, metric)
+    frame = _count_frame(rows, metric, covariates)
     conditions = list(dict.fromkeys(frame["condition"]))
     pairs = list(pairs) if pairs is not None else list(combinations(conditions, 2))
     unknown = {c for pair in pairs for c in pair} - set(conditions)
@@ -300,7 +303,7 @@ def fit_counts(rows: Sequence[Row], metric: str, pairs: Sequence[Pair] | None = 
     with_events = [c for c in conditions if totals[c] > 0]
     participants = frame["participant"].nunique()
     notes: list[str] = []
-    terms = _terms(frame, notes)
+    terms = _terms(frame, notes, covariates)
     clustered = participants >= 2
     if not clustered:
         notes.append("one participant: trials modelled as independent (Poisson GLM), no cluster")

@@ -57,7 +57,8 @@ CONDITION_ORDER = ("con", "imp", "exp")  # tables and plots; ratios are listed e
 CONDITION_COLOURS = {"con": "#7f7f7f", "imp": "#ff7f0e", "exp": "#1f77b4"}
 _OTHER_COLOURS = ("#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22")
 # read_metrics_csv keeps these as text (a config "1" stays "1", as trial_metrics writes it).
-TEXT_COLUMNS = frozenset({"file", "participant", "condition", "config", "trial", "error", "skill"})
+TEXT_COLUMNS = frozenset({"file", "participant", "condition", "config", "trial", "error", "skill",
+                          "platform"})
 PER_TRIAL_METRICS = {  # condition_summary key -> row column
     "pick_failures": "pick_failures",
     "place_failures": "place_failures",
@@ -103,7 +104,7 @@ def _parse_cell(name: str, text: str) -> Any:
 
 def read_metrics_csv(path: str | os.PathLike[str]) -> list[Row]:
     """Rows of a CSV written by `write_metrics_csv`, numbers, bools and empty cells (None) converted
-    back. Columns in TEXT_COLUMNS (file, participant, condition, config, trial, error, skill) stay
+    back. Columns in TEXT_COLUMNS (file, participant, condition, config, trial, error, skill, platform) stay
     text."""
     with open(path, newline="") as f:
         return [{name: _parse_cell(name, text or "") for name, text in row.items() if name is not None}
@@ -635,7 +636,7 @@ def _model_methods(fits: dict[str, models.CountModel]) -> list[str]:
         if model.model == "none":
             what = "no model (exact conditional tests only)"
         else:
-            terms = " + ".join(["condition", *(TERM_NAMES[t] for t in model.terms)])
+            terms = " + ".join(["condition", *(TERM_NAMES.get(t, t) for t in model.terms)])
             within = (f"exchangeable within {model.participants} participants" if model.model == "GEE"
                       else "trials independent")
             what = f"{model.model} ({terms}; {within})"

@@ -285,6 +285,65 @@ def positive_lines(study: SimStudy, n_boot: int, seed: int, depth: int) -> list[
     return [*lines, ""]
 
 
+# ----------------------------------------------------------------------------------------------- platform
+PLATFORM_COLUMN = "platform"  # simstudy.platform_of: what ran a trial
+
+
+def platform_lines(study: SimStudy, depth: int) -> list[str]:
+    """Where the main study's trials ran and, when on more than one platform, whether that decides
+    anything: per platform and condition the trials, completions and failures per trial, and the
+    main rate ratios adjusted for the platform (a factor term) beside the unadjusted ones. A study
+    shared between machines puts its conditions on them unevenly (shards take plan places, not
+    conditions), and each platform's round-off gives each trial another course."""
+    h = "#" * depth
+    rows = _analysed(study.main.apply(study.rows)[0])
+    if not rows:
+        return []
+    lines = [f"{h} Where the trials ran", ""]
+    # "unknown": a summary written before the column existed
+    platform = {id(r): str(r.get(PLATFORM_COLUMN) or "unknown") for r in rows}
+    platforms = sorted(set(platform.values()))
+    if len(platforms) == 1:
+        return [*lines, f"Every main trial ran on one platform: {platforms[0]}.", ""]
+    conditions = ordered_conditions(condition_of(r) for r in rows)
+    cells = []
+    for name in platforms:
+        for condition in conditions:
+            group = [r for r in rows if platform[id(r)] == name and condition_of(r) == condition]
+            if not group:
+                continue
+            done = int(models.trial_times(group)[1].sum())
+            cells.append([name, label(condition), str(len(group)),
+                          f"{done} ({report._pct(done / len(group))})",
+                          *(fmt(np.mean([float(r[m]) for r in group])) for m in report.FAILURE_METRICS)])
+    lines += [f"The main trials ran on {len(platforms)} platforms. A trial's course depends on the "
+              "platform (a difference in the last bit of a contact force grows into another trial "
+              "within seconds), and the study's shards put the conditions on the machines unevenly, so "
+              "the platform could stand in for the condition if one platform made trials go better.",
+              "", report._markdown_table(["platform", "condition", "trials", "completed", *(
+                  f"{noun}/trial" for noun in report.FAILURE_METRICS.values())], cells), ""]
+    keyed = [dict(r, **{PLATFORM_COLUMN: platform[id(r)]}) for r in rows]
+    pairs = report.ratio_order(conditions)
+    adjusted_lines = []
+    for metric, noun in report.FAILURE_METRICS.items():
+        plain = models.fit_counts(keyed, metric, pairs, check=False)
+        adjusted = models.fit_counts(keyed, metric, pairs, check=False, covariates=(PLATFORM_COLUMN,))
+        for pair in pairs:
+            a, b = plain.ratios[pair], adjusted.ratios[pair]
+            adjusted_lines.append([noun, f"{label(pair[0])}/{label(pair[1])}",
+                                   report._ratio_ci(a.ratio, a.ci), report._ratio_ci(b.ratio, b.ci),
+                                   fmt_p(b.p_adjusted)])
+        if PLATFORM_COLUMN not in adjusted.terms:
+            adjusted_lines.append([noun, "-", "-", "-", "the platform term could not be fitted: "
+                                   + "; ".join(adjusted.notes)])
+    lines += ["Rate ratios of the main comparison (GEE as above), and with the platform as a further "
+              "factor term:", "",
+              report._markdown_table(["failures", "A/B", "M_A/M_B [95% CI]",
+                                      "adjusted for the platform [95% CI]", "p (Holm), adjusted"],
+                                     adjusted_lines), ""]
+    return lines
+
+
 # ------------------------------------------------------------------------------------------- calibration
 
 
@@ -506,6 +565,7 @@ def write_simreport(directory: str | os.PathLike[str], out_dir: str | os.PathLik
                   *positive_lines(study, n_boot, seed, 3)]
     else:
         lines += ["None planned: the study ran without `--controls`.", ""]
+    lines += platform_lines(study, 2)
     lines += calibration_lines(Path(calibration), out, 2)
     lines += sensitivity_lines(swept, study, 2)
     lines += method_lines(study, 2)

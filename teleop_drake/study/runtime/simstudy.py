@@ -37,8 +37,9 @@ Layout of a study directory::
     .partial/           trials in progress (a killed run leaves its debris here, never in trials/)
     summary.csv         one metrics row per planned trial, sorted by trial name, with participant,
                         position and skill; failed trials carry an ``error`` and no metrics. Nothing
-                        in it depends on the machine or the clock, so a study interrupted and
-                        resumed gives the same file as one that ran straight through
+                        in it depends on the clock, so a study interrupted and resumed gives the
+                        same file as one that ran straight through; ``platform`` names what ran
+                        each trial (a trial's course differs between platforms: round-off)
     timings.csv         the volatile part: wall-clock seconds per trial run
 
 Seeds depend on (base seed, participant) in the participant design and on (base seed, config,
@@ -285,16 +286,24 @@ def plan_controls(plan: Sequence[SimTrial], positive_skill: str = POSITIVE_CONTR
 # One trial ------------------------------------------------------------------------------------------
 def trial_row(trial: SimTrial, out_dir: str | os.PathLike[str]) -> dict[str, Any]:
     """The summary row of a finished trial, computed from its log: the metrics (``file`` relative
-    to `out_dir`, so that rows do not depend on where the study lives), with skill, index, position
-    and an empty error. Who, which condition and which clutter are the plan's: an exp-nofilter
-    trial's log says exp, the assist condition it ran."""
+    to `out_dir`, so that rows do not depend on where the study lives), with skill, index, position,
+    an empty error and the platform that ran it (`platform_of`). Who, which condition and which
+    clutter are the plan's: an exp-nofilter trial's log says exp, the assist condition it ran."""
     out_dir = Path(out_dir)
     path = trial.log_path(out_dir)
     (metrics,) = metrics_for_logs([path])
     metrics["file"] = path.relative_to(out_dir).as_posix()
     # The study's own fields first, so that the CSV's extra columns keep one order whatever rows exist.
     return {"skill": trial.skill, "index": trial.index, "position": trial.position, "error": None,
-            **metrics, **_identity(trial)}
+            "platform": platform_of(read_trial_log(path).metadata), **metrics, **_identity(trial)}
+
+
+def platform_of(metadata: dict[str, Any]) -> str:
+    """What ran a trial, from its log's ``versions``: e.g. "python 3.12.3, numpy 2.5.2, drake 1.51.1".
+    A trial's course depends on it: two platforms round some sums differently, and a contact-rich
+    simulation grows a difference in the last bit into another trial within seconds."""
+    versions = metadata.get("versions") or {}
+    return ", ".join(f"{name} {versions.get(name) or '?'}" for name in ("python", "numpy", "drake"))
 
 
 def error_row(trial: SimTrial, error: str) -> dict[str, Any]:
