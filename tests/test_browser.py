@@ -141,8 +141,8 @@ def test_keyboard_session_in_browser(tmp_path, chromium):
                 page.wait(0.5)
             assert any("switching to condition con" in line for line in stderr)
 
-        proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=15) == 0, "".join(stderr)
+        proc.send_signal(signal.SIGINT)  # a hang guard: on a loaded machine the shutdown took >15 s
+        assert proc.wait(timeout=60) == 0, "".join(stderr)
     finally:
         if proc.poll() is None:
             proc.kill()

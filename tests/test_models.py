@@ -101,15 +101,17 @@ def test_a_condition_without_events_gets_exact_intervals():
 
 def test_two_participants_give_unbounded_intervals_not_a_crash():
     """The first 6 trials of the synthetic study: with 2 clusters the sandwich covariance is not
-    positive definite; the fit says so and its intervals are unbounded instead of raising."""
+    positive definite; the fit says so and its intervals say nothing (unbounded where a contrast's
+    variance comes out negative, else spanning dozens of orders of magnitude: which, depends on the
+    last bits of the fit, so on the numpy and statsmodels at hand) instead of raising."""
     counts = [("sim-00", "con", "1", 1, 1), ("sim-00", "imp", "2", 2, 3), ("sim-00", "exp", "3", 3, 3),
               ("sim-01", "imp", "1", 1, 3), ("sim-01", "exp", "2", 2, 1), ("sim-01", "con", "3", 3, 0)]
     rows = [{"participant": p, "condition": c, "config": k, "position": n, "duration": 420.0,
              "pick_failures": y} for p, c, k, n, y in counts]
     fit = models.fit_counts(rows, "pick_failures", PAIRS, check=False)
     assert any("not positive definite" in note for note in fit.notes)
-    unbounded = [r for r in fit.ratios.values() if r.ci == (0.0, math.inf)]
-    assert unbounded and all(r.p == 1.0 for r in unbounded)
+    for r in fit.ratios.values():
+        assert r.ci[0] < 1e-6 and r.ci[1] > 1e6 and r.p > 0.9, r
 
 
 def test_kaplan_meier_by_hand():
