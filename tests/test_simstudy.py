@@ -445,14 +445,14 @@ def test_summary_only_summarises_what_is_done_and_runs_nothing(tmp_path, referen
 
 
 _ORPHAN_SCRIPT = """
-import sys, time
+import os, sys, time
 from concurrent.futures import ProcessPoolExecutor
 import multiprocessing
 from teleop_drake.study.runtime.simstudy import die_with_parent
 
 if __name__ == "__main__":
     pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"),
-                               initializer=die_with_parent)
+                               initializer=die_with_parent, initargs=(os.getpid(),))
     pool.submit(time.sleep, 60)
     time.sleep(float(sys.argv[1]))  # time for the worker to start
     print("started", flush=True)

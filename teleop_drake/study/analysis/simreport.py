@@ -301,15 +301,15 @@ def platform_lines(study: SimStudy, depth: int) -> list[str]:
         return []
     lines = [f"{h} Where the trials ran", ""]
     # "unknown": a summary written before the column existed
-    platform = {id(r): str(r.get(PLATFORM_COLUMN) or "unknown") for r in rows}
-    platforms = sorted(set(platform.values()))
+    rows = [dict(r, **{PLATFORM_COLUMN: str(r.get(PLATFORM_COLUMN) or "unknown")}) for r in rows]
+    platforms = sorted({r[PLATFORM_COLUMN] for r in rows})
     if len(platforms) == 1:
         return [*lines, f"Every main trial ran on one platform: {platforms[0]}.", ""]
     conditions = ordered_conditions(condition_of(r) for r in rows)
     cells = []
     for name in platforms:
         for condition in conditions:
-            group = [r for r in rows if platform[id(r)] == name and condition_of(r) == condition]
+            group = [r for r in rows if r[PLATFORM_COLUMN] == name and condition_of(r) == condition]
             if not group:
                 continue
             done = int(models.trial_times(group)[1].sum())
@@ -318,16 +318,16 @@ def platform_lines(study: SimStudy, depth: int) -> list[str]:
                           *(fmt(np.mean([float(r[m]) for r in group])) for m in report.FAILURE_METRICS)])
     lines += [f"The main trials ran on {len(platforms)} platforms. A trial's course depends on the "
               "platform (a difference in the last bit of a contact force grows into another trial "
-              "within seconds), and the study's shards put the conditions on the machines unevenly, so "
-              "the platform could stand in for the condition if one platform made trials go better.",
+              "within seconds), and a study shared between machines need not put the conditions on "
+              "them evenly (shards take places in the plan), so the platform could stand in for the "
+              "condition if one platform made trials go better.",
               "", report._markdown_table(["platform", "condition", "trials", "completed", *(
                   f"{noun}/trial" for noun in report.FAILURE_METRICS.values())], cells), ""]
-    keyed = [dict(r, **{PLATFORM_COLUMN: platform[id(r)]}) for r in rows]
     pairs = report.ratio_order(conditions)
     adjusted_lines = []
     for metric, noun in report.FAILURE_METRICS.items():
-        plain = models.fit_counts(keyed, metric, pairs, check=False)
-        adjusted = models.fit_counts(keyed, metric, pairs, check=False, covariates=(PLATFORM_COLUMN,))
+        plain = models.fit_counts(rows, metric, pairs, check=False)
+        adjusted = models.fit_counts(rows, metric, pairs, check=False, covariates=(PLATFORM_COLUMN,))
         for pair in pairs:
             a, b = plain.ratios[pair], adjusted.ratios[pair]
             adjusted_lines.append([noun, f"{label(pair[0])}/{label(pair[1])}",

@@ -641,10 +641,11 @@ def run_study(trials: Sequence[SimTrial], out_dir: str | os.PathLike[str], worke
             for row in summary]
 
 
-def die_with_parent() -> None:
-    """Asks Linux to kill this process when its parent dies (prctl PR_SET_PDEATHSIG, SIGKILL); does
-    nothing elsewhere. A pool worker whose runner was killed would otherwise finish its trial and
-    move its log into place while a restarted runner runs that trial again in the same directory."""
+def die_with_parent(parent: int) -> None:
+    """Asks Linux to kill this process when its parent (pid `parent`) dies (prctl PR_SET_PDEATHSIG,
+    SIGKILL); does nothing elsewhere. A pool worker whose runner was killed would otherwise finish
+    its trial and move its log into place while a restarted runner runs that trial again in the
+    same directory."""
     if not sys.platform.startswith("linux"):
         return
     import ctypes
@@ -654,14 +655,14 @@ def die_with_parent() -> None:
     libc = ctypes.CDLL(None, use_errno=True)
     if libc.prctl(pr_set_pdeathsig, signal.SIGKILL, 0, 0, 0) != 0:
         raise OSError(ctypes.get_errno(), "prctl(PR_SET_PDEATHSIG) failed")
-    if os.getppid() == 1:  # the parent died before the request: nobody would send the signal
+    if os.getppid() != parent:  # it died before the request: nobody would send the signal
         os._exit(1)
 
 
 def _run_in_pool(pending: list[SimTrial], out_dir: Path, trial_fn: TrialFn, workers: int, finished) -> None:
     context = multiprocessing.get_context("spawn")  # Drake and Warp are not fork-safe
     with ProcessPoolExecutor(max_workers=workers, mp_context=context,
-                             initializer=die_with_parent) as pool:
+                             initializer=die_with_parent, initargs=(os.getpid(),)) as pool:
         futures = {pool.submit(_timed_call, trial_fn, trial, out_dir): (k, trial)
                    for k, trial in enumerate(pending)}
         try:
