@@ -198,6 +198,7 @@ def build_teleop(
         upstream = gripper.GetOutputPort("closed") if name == "gripper_closed" else S.GetOutputPort(name)
         builder.Connect(upstream, port)
     builder.Connect(integrator.GetOutputPort("X_WG_goal"), pose_filter.GetInputPort("X_in"))
+    builder.Connect(integrator.GetOutputPort("homing"), diff_ik.GetInputPort("homing"))  # in joint space
     builder.Connect(pose_filter.GetOutputPort("X_out"), diff_ik.GetInputPort("X_AE_desired"))
     builder.Connect(S.GetOutputPort("arm_position_measured"), diff_ik.GetInputPort("q_measured"))
     builder.Connect(diff_ik.GetOutputPort("desired_state"), S.GetInputPort("arm_desired_state"))

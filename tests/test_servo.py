@@ -22,6 +22,7 @@ from teleop_drake.control.diff_ik import (
     SINGULAR_STOP,
     boundary_step,
     bounded_damped_least_squares,
+    joint_step_toward,
     joint_velocity_bounds,
     next_episode,
     rest_positions,
@@ -507,3 +508,51 @@ def test_a_source_that_passes_through_zero_is_not_stopped(scenario):
     speeds, travel = drive_and_release(scenario, False)
     assert travel > 0.006
     assert max(t for t, v in speeds if v >= 0.005) - 1.5 > 0.1
+
+
+# Home, in joint space -----------------------------------------------------------------------------
+
+def test_a_joint_space_step_is_straight_paced_by_the_slowest_joint_and_bounded():
+    q, target = np.zeros(3), np.array([1.0, -0.5, 0.0])
+    v_max, wide = np.array([2.0, 0.5, 1.0]), np.full(3, 10.0)
+    dq = joint_step_toward(q, target, -wide, wide, v_max, 0.01)
+    assert dq == pytest.approx([1.0, -0.5, 0.0])  # joint 2 at its 0.5 rad/s sets the pace
+    assert np.allclose(np.cross(dq, target - q), 0.0)
+    assert joint_step_toward(q, [0.001, 0.0, 0.0], -wide, wide, v_max, 0.01) == pytest.approx(
+        [0.1, 0.0, 0.0])  # near enough: there in one step
+    assert joint_step_toward(q, target, np.full(3, -0.2), wide, v_max, 0.01)[1] == pytest.approx(-0.2)
+
+
+# A synthetic trial's arm, wound against the limits of joints 4 to 7 with the gripper tilted 16
+# degrees and 0.27 m up: the Cartesian servo could not point it down, and the operator tried for
+# 5 minutes.
+Q_WOUND = np.array([-2.3, 0.33, 2.74, -2.97, 2.8, 3.65, -2.07])
+
+
+def _from_wound(scenario, home_at, until=8.0):
+    """The teleop diagram on an empty table with the arm at Q_WOUND and Home pressed at `home_at`
+    (None: never); the arm joints at `until`."""
+    from teleop_drake.diagram import build_teleop
+
+    segments = [] if home_at is None else [Segment(home_at, home_at + 0.1, buttons=(Button.HOME,))]
+    teleop = build_teleop(scenario, [], lambda s, m: ScriptedSource(segment_script(segments),
+                                                                     s.control.period))
+    simulator = Simulator(teleop.diagram)
+    root = simulator.get_mutable_context()
+    teleop.station.set_arm_positions(root, Q_WOUND)
+    X_WG = teleop.X_WG(root)
+    teleop.integrator.set_goal(teleop.integrator.GetMyMutableContextFromRoot(root), X_WG)
+    teleop.pose_filter.set_pose(teleop.pose_filter.GetMyMutableContextFromRoot(root), X_WG)
+    teleop.diff_ik.SetPositions(teleop.diff_ik.GetMyMutableContextFromRoot(root), Q_WOUND)
+    simulator.Initialize()
+    simulator.AdvanceTo(until)
+    return teleop.plant.GetPositions(teleop.plant.GetMyContextFromRoot(root), teleop.scene.panda)[:7]
+
+
+@pytest.mark.slow
+def test_home_unwinds_a_wrist_wound_against_its_limits(scenario):
+    q = _from_wound(scenario, home_at=0.1)
+    assert np.abs(q - np.asarray(scenario.robot.q0)).max() < 0.05  # joints 1 and 3 settle last
+    # Without Home the arm stays where it was (held there for 2 s, SAP itself gives up on it).
+    untouched = _from_wound(scenario, home_at=None, until=1.5)
+    assert np.abs(untouched - Q_WOUND).max() < 0.05

@@ -457,3 +457,18 @@ def test_blocks_set_aside_are_tried_again_round_after_round():
         mind.phase = "choose"
         operator._decide(mind, _seen(P_WB), 1.0 + round_)
         assert mind.phase == "to_block" and mind.block == 1 and mind.attempts == {}
+
+
+def test_an_arm_that_will_not_line_up_is_sent_home_before_the_next_attempt():
+    """The gripper stays where it is (an arm wound against its joint limits does not point where
+    it is told): after PHASE_LIMIT of lining up it gives the attempt up, presses Home, holds still
+    (a twist would cancel the homing) and, once the arm has stopped, chooses again."""
+    run = Run("con")
+    run.until("to_block", 0.05)
+    t = run.until("homing", synthetic.PHASE_LIMIT + 0.1)
+    assert t == pytest.approx(synthetic.PHASE_LIMIT, abs=0.05)
+    run.simulator.AdvanceTo(t + 0.01)
+    assert run.output("buttons")[Button.HOME] == 1.0 and not np.any(run.output("twist"))
+    run.simulator.AdvanceTo(t + synthetic.HOME_PRESS + 0.05)
+    assert run.output("buttons")[Button.HOME] == 0.0 and not np.any(run.output("twist"))
+    assert run.until("to_block", synthetic.HOME_WAIT[1]) - t >= synthetic.HOME_WAIT[0]

@@ -47,6 +47,8 @@ JOINT_LIMIT_RAMP = 0.25
 # largest singular value says nothing about the nearness of a singularity).
 SINGULAR_SLOW = 0.08
 SINGULAR_STOP = 0.04
+HOME_SPEED = 0.25  # of the joint speed limit (times velocity_scale) while homing in joint space
+# (at 0.5, SAP failed to converge 2 s into the unwinding of tests/test_servo.py's wound wrist)
 
 # Damping of the least-squares fallback, in the units of its weighted Jacobian's singular values (m/s
 # per rad/s): motion along a direction whose singular value is below it is damped, not amplified.
@@ -176,6 +178,17 @@ def describe(flags: int) -> str:
     return "; ".join(name for flag, name in _FLAG_NAMES if flags & flag)
 
 
+def joint_step_toward(q, q_target, v_lower, v_upper, v_max, period: float) -> np.ndarray:
+    """The joint velocity of one step along the straight joint-space line from q to `q_target`, as
+    fast as the slowest joint allows at `v_max` (every joint arrives together), within the bounds
+    [v_lower, v_upper]; reaching the target in one step when it is that near."""
+    dq = (np.asarray(q_target, float) - np.asarray(q, float)) / period
+    scale = np.max(np.abs(dq) / v_max)
+    if scale > 1.0:
+        dq = dq / scale
+    return np.clip(dq, v_lower, v_upper)
+
+
 def rest_positions(q, v, M, joint_damping):
     """The joints where a joint PD controller's damping alone brings an arm at `q`, moving at `v`,
     to rest once its command stops: q + D^-1 M v, with M the arm's mass matrix at q and D the
@@ -220,7 +233,11 @@ class PostureDiffIK(LeafSystem):
        boundary toward a goal across it instead of stopping dead there (a goal across the wrist's
        singularity froze synthetic trials for minutes); a step away is never slowed;
     and integrates the velocity open loop. Joint speeds stay within `velocity_scale` of the
-    Panda's. The joint controller gets the command as `desired_state`: the step's velocity, and
+    Panda's. While the optional `homing` input is 1 (the operator pressed Home), it moves instead
+    along the straight joint-space line to `q_nominal` at HOME_SPEED of those speeds
+    (`joint_step_toward`): a Cartesian glide home cannot unwind a wrist wound against its limits,
+    where synthetic operators once stood for minutes unable to point the gripper down.
+    The joint controller gets the command as `desired_state`: the step's velocity, and
     until the next update the middle of the step, where the arm moving along it at that velocity
     is on average (so the position error averages zero, and a held command has zero velocity at
     once; a velocity derived from the positions would lag them a step, and the arm would coast a
@@ -237,7 +254,7 @@ class PostureDiffIK(LeafSystem):
     Input ports: X_AE_desired (AbstractValue[RigidTransform]): the gripper goal in the world;
         q_nominal (7): the posture the null space is pulled toward;
         q_measured (7): the simulated (or real) arm joints;
-        stop (1): optional.
+        stop (1), homing (1): optional.
     Output ports: joint_positions (7): the latest command;
         desired_state (14): [q (7), v (7)] for the joint controller, as above;
         X_WG_rest (AbstractValue[RigidTransform]): the gripper pose at the rest positions of the
@@ -272,6 +289,7 @@ class PostureDiffIK(LeafSystem):
         self.DeclareVectorInputPort("q_nominal", 7)
         self.DeclareVectorInputPort("q_measured", 7)
         self.DeclareVectorInputPort("stop", 1)
+        self.DeclareVectorInputPort("homing", 1)
         self._q = self.DeclareDiscreteState(q_nominal)
         self._v = self.DeclareDiscreteState(7)
         self._q_rest = self.DeclareDiscreteState(q_nominal)
@@ -340,6 +358,11 @@ class PostureDiffIK(LeafSystem):
         period = self._period
         v_lower, v_upper = joint_velocity_bounds(q, q_measured, *self._limits, self._v_max, period)
 
+        homing = self.GetInputPort("homing")
+        if homing.HasValue(context) and homing.Eval(context)[0] > 0.5:
+            dq = joint_step_toward(q, q_nominal, v_lower, v_upper, HOME_SPEED * self._v_max, period)
+            self._step(context, discrete_state, arm_context, q, dq, 0)
+            return
         self._plant.SetPositions(arm_context, q)
         params = diff_ik_parameters(self._plant, period, q_nominal, v_lower, v_upper,
                                     self._joint_centering_gain)
@@ -374,6 +397,12 @@ class PostureDiffIK(LeafSystem):
                 dq = np.clip(scale * dq + (1.0 - scale) * slide, v_lower, v_upper)
         if np.any(v_upper <= 0.0) or np.any(v_lower >= 0.0):  # a joint's margin is used up
             flags |= AT_LIMIT
+        self._step(context, discrete_state, arm_context, q, dq, flags)
+
+    def _step(self, context, discrete_state, arm_context, q, dq, flags: int) -> None:
+        """Takes the step dq: the command, its rest positions and pose, and the status report."""
+        stop = self.GetInputPort("stop")
+        period = self._period
         q_next = q + period * dq
         discrete_state.set_value(self._q, q_next)
         discrete_state.set_value(self._v, dq)

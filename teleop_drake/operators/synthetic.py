@@ -20,7 +20,10 @@ picked again from where it lies, a block is nudged out of its neighbours' way af
 failure, and set aside after `MAX_ATTEMPTS` until the others have had their turn; then every block
 set aside is tried again, round after round, for as long as the trial lasts. It keeps looking at
 its towers: a block that no longer sits where it was stacked (knocked off, or the tower below it
-fell) goes back on the list, with every block above it, to be brought again.
+fell) goes back on the list, with every block above it, to be brought again. When it cannot line
+the gripper up over its target within `PHASE_LIMIT` (the arm will not point where it wants: a wrist
+wound against its limits), it gives the attempt up and presses Home, and waits for the arm to
+come back to its start posture before it chooses again.
 """
 
 from __future__ import annotations
@@ -77,6 +80,9 @@ COMFORTABLE_REACH = 0.65  # m from the robot's base, horizontally: where it will
 # wrist cannot point straight down much farther out, and lowering there drove the arm onto its
 # elbow's singularity)
 NEUTRAL_YAW = 0.0  # rad: the gripper's yaw in the start pose (R_DOWN)
+LINING_UP = ("to_block", "hover", "to_tower", "hover_tower")  # phases that line the gripper up
+HOME_PRESS = 0.2  # s the Home button is held
+HOME_WAIT = (1.0, 8.0)  # s: after pressing Home it waits at least, and at most, this long
 
 
 @dataclass
@@ -114,6 +120,7 @@ class Mind:
     assist: bool = False
     closed: bool = False  # what it has commanded
     press_until: float = -1.0
+    home_until: float = -1.0  # a press of Home
     assist_until: float = -1.0  # an idle press of assist
     idle_pressed: bool = False
     ghost_since: float | None = None  # since when a ghost it would take has been on offer
@@ -286,6 +293,7 @@ class SyntheticOperator(OperatorSource):
         buttons = np.zeros(NUM_BUTTONS)
         buttons[Button.ASSIST] = float(assisted)
         buttons[Button.GRIPPER] = float(t < mind.press_until)
+        buttons[Button.HOME] = float(t < mind.home_until)
         state.get_mutable_abstract_state(self._mind).set_value(mind)
         return twist, buttons
 
@@ -352,9 +360,19 @@ class SyntheticOperator(OperatorSource):
     def _decide(self, mind: Mind, seen: Seen, t: float) -> None:  # noqa: C901 (a state machine)
         k = mind.block
         elapsed = t - mind.phase_since
-        if mind.phase not in ("choose", "done") and not mind.phase.startswith("nudge") and \
+        if mind.phase not in ("choose", "done", "homing") and not mind.phase.startswith("nudge") and \
                 (elapsed > PHASE_LIMIT or t - mind.attempt_since > ATTEMPT_LIMIT):
+            could_not_line_up = mind.phase in LINING_UP and elapsed > PHASE_LIMIT
             self._fail(mind, t)
+            if could_not_line_up:  # the arm will not point where it wants: start again from home
+                mind.goal = None  # a twist would cancel the homing
+                mind.home_until = t + HOME_PRESS
+                self._go(mind, "homing", t)
+            return
+        if mind.phase == "homing":
+            still = self._still_for(mind, t) >= self._skill.settle
+            if elapsed > HOME_WAIT[1] or (elapsed > HOME_WAIT[0] and still):
+                self._go(mind, "choose", t)
             return
         if mind.phase not in ("releasing", "check_place"):  # (a release jostles the tower)
             self._review_towers(mind, seen)
