@@ -32,8 +32,11 @@ def start_session(port: int, log: pathlib.Path):
     """The CLI as a subprocess, its stderr lines (read by a thread) and the Meshcat URL."""
     cmd = [sys.executable, "-m", "teleop_drake.cli", "run", "--input", "keyboard",
            "--port", str(port), "--record", str(log), "--duration", "60"]  # fmt: skip
+    # SIGINT back to its default in the child: a suite started in the background (`cmd &` in a
+    # script) ignores SIGINT, the child would inherit that, and the test's Ctrl-C would do nothing.
     proc = subprocess.Popen(cmd, cwd=REPO, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True)  # fmt: skip
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # fmt: skip
     lines: list[str] = []
 
     def read_stderr():
@@ -141,8 +144,8 @@ def test_keyboard_session_in_browser(tmp_path, chromium):
                 page.wait(0.5)
             assert any("switching to condition con" in line for line in stderr)
 
-        proc.send_signal(signal.SIGINT)  # a hang guard: on a loaded machine the shutdown took >15 s
-        assert proc.wait(timeout=60) == 0, "".join(stderr)
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=30) == 0, "".join(stderr)
     finally:
         if proc.poll() is None:
             proc.kill()
