@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from teleop_drake.study.data.labels.codes import label_codes
-from teleop_drake.study.data.trial_log import read_trial_log
+from teleop_drake.study.data.trial_log import TrialLog, read_trial_log
 
 
 @dataclass(frozen=True)
@@ -156,11 +156,17 @@ def metrics_for_logs(paths: PathsLike, failures: FailureCodes = PAPER_FAILURES) 
         log = read_trial_log(path)
         if str(log.metadata.get("format", "")).startswith("teleop_drake questionnaire"):
             continue  # a session's questionnaire answers sit beside its trial logs
-        times = log.column("t") if "t" in log.table.column_names else []
-        duration = float(times[-1]) if len(times) else 0.0
-        rows.append({"file": str(path), "truncated": log.truncated,
-                     **trial_metrics(log.events, log.metadata, duration, failures)})
+        rows.append(log_metrics(log, failures))
     return rows
+
+
+def log_metrics(log: TrialLog, failures: FailureCodes = PAPER_FAILURES) -> dict[str, Any]:
+    """trial_metrics of one trial log already read, with "file" and "truncated"; the duration is
+    the t of its last row."""
+    times = log.column("t") if "t" in log.table.column_names else []
+    duration = float(times[-1]) if len(times) else 0.0
+    return {"file": str(log.path), "truncated": log.truncated,
+            **trial_metrics(log.events, log.metadata, duration, failures)}
 
 
 def _fieldnames(rows: list[dict[str, Any]]) -> list[str]:

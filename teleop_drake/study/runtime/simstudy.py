@@ -77,7 +77,7 @@ from pathlib import Path
 from typing import Any
 
 from teleop_drake.errors import UsageError, run_script
-from teleop_drake.study.data.metrics import format_metrics_table, metrics_for_logs, write_metrics_csv
+from teleop_drake.study.data.metrics import format_metrics_table, log_metrics, write_metrics_csv
 from teleop_drake.study.data.trial_log import TrialLogError, read_trial_log
 
 LOG_SUFFIX = ".arrows"  # as teleop_drake.study.runtime.trial.LOG_SUFFIX (not imported: that pulls in Drake)
@@ -291,11 +291,12 @@ def trial_row(trial: SimTrial, out_dir: str | os.PathLike[str]) -> dict[str, Any
     clutter are the plan's: an exp-nofilter trial's log says exp, the assist condition it ran."""
     out_dir = Path(out_dir)
     path = trial.log_path(out_dir)
-    (metrics,) = metrics_for_logs([path])
+    log = read_trial_log(path)
+    metrics = log_metrics(log)
     metrics["file"] = path.relative_to(out_dir).as_posix()
     # The study's own fields first, so that the CSV's extra columns keep one order whatever rows exist.
     return {"skill": trial.skill, "index": trial.index, "position": trial.position, "error": None,
-            "platform": platform_of(read_trial_log(path).metadata), **metrics, **_identity(trial)}
+            "platform": platform_of(log.metadata), **metrics, **_identity(trial)}
 
 
 def platform_of(metadata: dict[str, Any]) -> str:
