@@ -21,6 +21,7 @@ from teleop_drake.operators.person import (
     Decision,
     Skill,
     Slips,
+    away_from_neighbour,
     block_yaw,
     clear_finger_yaw,
     decide,
@@ -398,6 +399,23 @@ def test_an_attempt_that_loops_between_phases_is_given_up():
     mind.phase_since = t - 1.0  # the phase itself has just begun
     operator._decide(mind, _seen(P_WB), t)
     assert mind.attempts == {1: 1} and mind.phase == "choose"
+
+
+def test_a_pick_that_ran_out_of_time_nudges_the_block_as_a_pick_given_up_does():
+    """Fingers stopped above a boxed-in block: every correction is too large, so it lines up again
+    and grasps again, each phase short, until ATTEMPT_LIMIT. That failed pick nudges the block out
+    of its neighbours' way (the noise-free operator, with nothing to vary its next attempt, went
+    round this loop on one block for the last 245 s of a trial)."""
+    operator = SyntheticOperator(BLOCKS, SKILLS["noise_free"], RotationMatrix(), expects_offers=False)
+    mind = Mind(3, {"blue": 0}, [("blue", 1)], stacked={"blue": []}).next()
+    mind.history.append((0.0, X_FAR))
+    mind.block, mind.colour, mind.phase = 1, "blue", "grasp"
+    t = synthetic.ATTEMPT_LIMIT + 0.01
+    mind.phase_since = t - 1.0
+    operator._decide(mind, _seen(P_WB), t)
+    assert mind.attempts == {1: 1} and mind.phase == "nudge_above"
+    start, direction = mind.push
+    assert np.allclose(direction, away_from_neighbour(np.asarray(P_WB), 1))
 
 
 def test_a_ghost_that_led_astray_is_not_taken_again_in_that_attempt():

@@ -16,9 +16,10 @@ over the tower, is decided by `person.decide` on its own noisy estimate of the a
 
 The plan: for each tower colour, the most isolated block of that colour is the base, the others
 are brought to it one by one, most isolated first. A failed pick is retried, a block that fell is
-picked again from where it lies, a block is nudged out of its neighbours' way after every second
-failure, and set aside after `MAX_ATTEMPTS` until the others have had their turn; then every block
-set aside is tried again, round after round, for as long as the trial lasts. It keeps looking at
+picked again from where it lies, a block is nudged out of its neighbours' way after its first
+failed pick and every second one after that (a pick given up, or one that ran out of time), and
+set aside after `MAX_ATTEMPTS` until the others have had their turn; then every block set aside is
+tried again, round after round, for as long as the trial lasts. It keeps looking at
 its towers: a block that no longer sits where it was stacked (knocked off, or the tower below it
 fell) goes back on the list, with every block above it, to be brought again. When it cannot line
 the gripper up over its target within `PHASE_LIMIT` (the arm will not point where it wants: a wrist
@@ -81,6 +82,7 @@ COMFORTABLE_REACH = 0.65  # m from the robot's base, horizontally: where it will
 # elbow's singularity)
 NEUTRAL_YAW = 0.0  # rad: the gripper's yaw in the start pose (R_DOWN)
 LINING_UP = ("to_block", "hover", "to_tower", "hover_tower")  # phases that line the gripper up
+PICKING = ("to_block", "hover", "assist_grasp", "grasp")  # phases of a pick before it closes
 HOME_PRESS = 0.2  # s the Home button is held
 HOME_WAIT = (1.0, 8.0)  # s: after pressing Home it waits at least, and at most, this long
 
@@ -363,7 +365,12 @@ class SyntheticOperator(OperatorSource):
         if mind.phase not in ("choose", "done", "homing") and not mind.phase.startswith("nudge") and \
                 (elapsed > PHASE_LIMIT or t - mind.attempt_since > ATTEMPT_LIMIT):
             could_not_line_up = mind.phase in LINING_UP and elapsed > PHASE_LIMIT
-            self._fail(mind, t)
+            # A pick that ran out of time failed like one given up, and is nudged like one: a
+            # block boxed in by its neighbours stops the fingers above it, the correction is too
+            # large, it lines up again and again, and without a nudge each new attempt was the
+            # same (the noise-free operator looped so on one block for the last 245 s of a trial).
+            timed_out_pick = mind.phase in PICKING and not could_not_line_up
+            self._fail(mind, t, seen if timed_out_pick else None)
             if could_not_line_up:  # the arm will not point where it wants: start again from home
                 mind.goal = None  # a twist would cancel the homing
                 mind.home_until = t + HOME_PRESS
@@ -571,7 +578,8 @@ class SyntheticOperator(OperatorSource):
 
     def _fail(self, mind: Mind, t: float, seen: Seen | None = None) -> None:
         """This attempt failed: count it; the block stays on the list (picked from where it lies).
-        After every second failure on a block it is nudged out of its neighbours' way first."""
+        Given what it sees (a failed pick), after the block's first failure and every second one
+        after that, it nudges the block out of its neighbours' way first."""
         mind.assist = False
         mind.attempts[mind.block] = mind.attempts.get(mind.block, 0) + 1
         if mind.closed:  # opened in the same press as the retry
