@@ -150,6 +150,21 @@ def test_the_decision_rule(error, still, waited, slips, expected):
     assert decide(np.array(error), still, waited, skill, slips) == expected
 
 
+@pytest.mark.parametrize(("error", "still", "waited", "grasping", "placing"), [
+    ([0.002, 0.0, 0.0], 0.5, 0.0, Decision.ACT, Decision.ACT),  # aligned and settled: one rule
+    ([0.007, 0.0, 0.0], 0.1, 3.0, Decision.ACT, Decision.ACT),  # out of patience, nearly there
+    ([0.015, 0.0, 0.0], 0.1, 3.0, Decision.ACT, Decision.GIVE_UP),  # the block would hang over
+    ([0.0, 0.0, 0.02], 0.1, 3.0, Decision.ACT, Decision.GIVE_UP),  # ... or drop 2.5 cm
+])
+def test_out_of_patience_over_a_support_it_lets_go_only_where_the_block_will_stand(
+        error, still, waited, grasping, placing):
+    skill = Skill(grasp_tolerance=0.006, settle=0.3, patience=3.0)
+    assert decide(np.array(error), still, waited, skill, Slips()) == grasping
+    assert decide(np.array(error), still, waited, skill, Slips(), placing=True) == placing
+    hasty = decide(np.array(error), still, waited, skill, Slips(early_close=True), placing=True)
+    assert hasty == Decision.ACT  # a hasty person lets go anyway
+
+
 def _trial(scenario, blocks, condition, time_limit, tmp_path, seed=1):
     from teleop_drake.study.runtime.trial import TrialSpec, run_trial
 
@@ -308,8 +323,8 @@ def test_the_same_closing_rule_runs_in_every_condition(monkeypatch):
     calls = {}
 
     def spy(condition):
-        def recorded(error, still_for, waited, skill, slips):
-            decision = decide(error, still_for, waited, skill, slips)
+        def recorded(error, still_for, waited, skill, slips, placing=False):
+            decision = decide(error, still_for, waited, skill, slips, placing)
             calls[condition].append((tuple(np.round(error, 9)), round(still_for, 6),
                                      round(waited, 6), decision))
             return decision
@@ -416,6 +431,28 @@ def test_a_pick_that_ran_out_of_time_nudges_the_block_as_a_pick_given_up_does():
     assert mind.attempts == {1: 1} and mind.phase == "nudge_above"
     start, direction = mind.push
     assert np.allclose(direction, away_from_neighbour(np.asarray(P_WB), 1))
+
+
+def test_a_placement_that_ran_out_of_time_is_tried_once_more_before_it_lets_go():
+    """Out of time lowering onto the tower, the block in hand: the first time it lines up again
+    with the block still held (opening there dropped blocks from centimetres up); the second
+    time it gives the attempt up and opens, as before."""
+    operator = SyntheticOperator(BLOCKS, SKILLS["noise_free"], RotationMatrix(), expects_offers=False)
+    mind = Mind(3, {"blue": 0}, [("blue", 1)], stacked={"blue": []}).next()
+    held = P_WB[0] + [0.0, 0.0, 0.08]
+    X_held = RigidTransform(R_DOWN, held)
+    mind.history.append((0.0, X_held))
+    mind.block, mind.colour, mind.phase, mind.closed = 1, "blue", "lower", True
+    seen = _seen([P_WB[0], held, P_WB[2]], X_held)
+    t = synthetic.ATTEMPT_LIMIT + 0.01
+    mind.phase_since = t - 1.0
+    operator._decide(mind, seen, t)
+    assert mind.phase == "to_tower" and mind.closed and mind.attempts == {}
+    assert mind.attempt_since == t
+    t += synthetic.ATTEMPT_LIMIT + 0.01
+    mind.phase, mind.phase_since = "lower", t - 1.0
+    operator._decide(mind, seen, t)
+    assert mind.phase == "choose" and not mind.closed and mind.attempts == {1: 1}
 
 
 def test_a_ghost_that_led_astray_is_not_taken_again_in_that_attempt():

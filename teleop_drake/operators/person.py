@@ -29,6 +29,12 @@ GRASP_DEPTH = 0.015  # m the gripper centre goes below a block's top (the assist
 STILL_SPEED = 0.004  # m/s: below this the gripper seems still
 TIME_EPS = 1e-6  # s
 GIVE_UP_FACTOR = 3.0  # out of patience, it still acts this many tolerances off sideways
+# Out of patience over a support, "nearly there" is what a person can see will stand: the held
+# block's centre over the middle half of the support's top and its bottom within a centimetre.
+# (With the grasp's margins, 18 mm sideways and 24 mm up, blocks were let go of hanging over the
+# edge: 42% of the place failures of the first study's trials fell from more than 2 cm.)
+PLACE_NEARLY_SIDEWAYS = 0.008  # m: a quarter of a 32 mm block
+PLACE_NEARLY_HEIGHT = 0.01  # m beyond the clearance
 FINGERTIP = Z_HF + FINGER_BOX_SIZE[2] - Z_HG  # m the fingertips reach beyond the gripper centre
 
 
@@ -146,14 +152,15 @@ def place_error(p_WB: np.ndarray, bottom_W: float, p_WS: np.ndarray, clearance: 
     return np.array([p_WB[0] - p_WS[0], p_WB[1] - p_WS[1], max(gap - clearance, 0.0) + min(gap, 0.0)])
 
 
-def decide(error: np.ndarray, still_for: float, waited: float, skill: Skill, slips: Slips) -> Decision:
-    """The one rule by which a person closes the gripper on a block or opens it over a support, in
-    every condition: act once the perceived `error` is within tolerance and the gripper has seemed
-    still for `settle` (a hasty person: within twice the tolerance, without waiting); once its
-    patience is spent, act anyway if it is nearly there (within `GIVE_UP_FACTOR` tolerances
-    sideways, and the fingertips past the block's near face or the held block's bottom within as
-    much of the support) or hasty, else give up; when the gripper is still but not aligned, correct
-    by itself."""
+def decide(error: np.ndarray, still_for: float, waited: float, skill: Skill, slips: Slips,
+           placing: bool = False) -> Decision:
+    """The one rule by which a person closes the gripper on a block or opens it over a support
+    (`placing`), in every condition: act once the perceived `error` is within tolerance and the
+    gripper has seemed still for `settle` (a hasty person: within twice the tolerance, without
+    waiting); once its patience is spent, act anyway if it is nearly there or hasty, else give up;
+    when the gripper is still but not aligned, correct by itself. Nearly there: for a grasp, within
+    `GIVE_UP_FACTOR` tolerances sideways and the fingertips past the block's near face; over a
+    support, the held block over the middle half of its top and within `PLACE_NEARLY_HEIGHT`."""
     tolerance = skill.grasp_tolerance * (2.0 if slips.early_close else 1.0)
     off = float(np.max(np.abs(error)))
     # Times are sums of update periods: compare them with a margin for their rounding.
@@ -162,8 +169,10 @@ def decide(error: np.ndarray, still_for: float, waited: float, skill: Skill, sli
     if off <= tolerance and settled:
         return Decision.ACT
     if waited >= skill.patience:
-        nearly = (np.max(np.abs(error[:2])) <= GIVE_UP_FACTOR * tolerance
-                  and abs(error[2]) <= GRASP_DEPTH + FINGERTIP)
+        sideways, height = GIVE_UP_FACTOR * tolerance, GRASP_DEPTH + FINGERTIP
+        if placing:
+            sideways, height = min(sideways, PLACE_NEARLY_SIDEWAYS), PLACE_NEARLY_HEIGHT
+        nearly = np.max(np.abs(error[:2])) <= sideways and abs(error[2]) <= height
         return Decision.ACT if nearly or slips.early_close else Decision.GIVE_UP
     if still_for >= skill.settle and off > tolerance:
         return Decision.ADJUST

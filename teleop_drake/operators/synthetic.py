@@ -19,7 +19,8 @@ are brought to it one by one, most isolated first. A failed pick is retried, a b
 picked again from where it lies, a block is nudged out of its neighbours' way after its first
 failed pick and every second one after that (a pick given up, or one that ran out of time), and
 set aside after `MAX_ATTEMPTS` until the others have had their turn; then every block set aside is
-tried again, round after round, for as long as the trial lasts. It keeps looking at
+tried again, round after round, for as long as the trial lasts. A placement that runs out of time
+is tried once more, the block still in hand, before it lets go where it is. It keeps looking at
 its towers: a block that no longer sits where it was stacked (knocked off, or the tower below it
 fell) goes back on the list, with every block above it, to be brought again. When it cannot line
 the gripper up over its target within `PHASE_LIMIT` (the arm will not point where it wants: a wrist
@@ -83,6 +84,7 @@ COMFORTABLE_REACH = 0.65  # m from the robot's base, horizontally: where it will
 NEUTRAL_YAW = 0.0  # rad: the gripper's yaw in the start pose (R_DOWN)
 LINING_UP = ("to_block", "hover", "to_tower", "hover_tower")  # phases that line the gripper up
 PICKING = ("to_block", "hover", "assist_grasp", "grasp")  # phases of a pick before it closes
+PLACING = ("to_tower", "hover_tower", "assist_place", "lower")  # phases of a placement before it opens
 HOME_PRESS = 0.2  # s the Home button is held
 HOME_WAIT = (1.0, 8.0)  # s: after pressing Home it waits at least, and at most, this long
 
@@ -110,6 +112,7 @@ class Mind:
     todo: list  # [(colour, block)] still to bring to their towers, in order
     attempts: dict = field(default_factory=dict)  # block -> failed attempts
     attempt_since: float = 0.0  # when this attempt (a pick, or a placement) began
+    place_retried: bool = False  # whether this carry's placement has run out of time once
     stacked: dict = field(default_factory=dict)  # colour -> blocks on its base, bottom up
     phase: str = "choose"
     phase_since: float = 0.0
@@ -370,6 +373,14 @@ class SyntheticOperator(OperatorSource):
             # large, it lines up again and again, and without a nudge each new attempt was the
             # same (the noise-free operator looped so on one block for the last 245 s of a trial).
             timed_out_pick = mind.phase in PICKING and not could_not_line_up
+            if (mind.phase in PLACING and not could_not_line_up and not mind.place_retried
+                    and self._in_hand(seen, k)):
+                # Out of time over the tower, the block in hand: it tries once more, judging
+                # afresh, before it lets go where it is (which drops the block from up there).
+                mind.place_retried = True
+                self._new_attempt(mind, t)
+                self._go(mind, "to_tower", t)
+                return
             self._fail(mind, t, seen if timed_out_pick else None)
             if could_not_line_up:  # the arm will not point where it wants: start again from home
                 mind.goal = None  # a twist would cancel the homing
@@ -445,6 +456,7 @@ class SyntheticOperator(OperatorSource):
             if elapsed > 1.5:
                 if self._in_hand(seen, k):
                     self._new_attempt(mind, t)
+                    mind.place_retried = False
                     self._go(mind, "to_tower", t)
                 else:
                     self._fail(mind, t, seen)
@@ -535,7 +547,7 @@ class SyntheticOperator(OperatorSource):
         still_for = self._still_for(mind, t) if settling_counts else 0.0
         if settling_counts and gap < TOUCHING:
             still_for = max(still_for, self._skill.settle)
-        decision = decide(error, still_for, self._waited(mind, t), self._skill, mind.slips)
+        decision = decide(error, still_for, self._waited(mind, t), self._skill, mind.slips, placing=True)
         if decision == Decision.ACT:
             mind.assist = False
             self._toggle_gripper(mind, t)
