@@ -5,8 +5,8 @@
     .venv/bin/python scripts/calibrate_operator.py fit OUT [--report docs/simstudy/calibration.md]
 
 `run` runs con trials of the `intermediate` person at each point of `GRID` (perception noise x
-early closing) on the configurations, in the study's scene (the resumable simstudy runner: run it
-again to finish or extend).
+place noise x early closing) on the configurations, in the study's scene (the resumable simstudy
+runner: run it again to finish or extend).
 `fit` fits Poisson GLMs of each trial's pick and place failures, the trial's duration as exposure,
 on the varied parameters (statsmodels), takes the grid point whose fitted 7-minute rates are
 nearest the paper's (squared log ratio, pick and place weighted alike), and refines it within the
@@ -28,10 +28,11 @@ from teleop_drake.operators.person import parse_skill
 from teleop_drake.study.runtime.simstudy import plan_trials, run_study
 
 BASE_SKILL = "intermediate"
-# The grid: each parameter's levels (one level: held there). Perception noise misplaces grasps and
-# placements; early closing closes where it is once patience is spent (air grasps in the clutter).
-# The other parameters stay at the intermediate person's.
-GRID = {"perception_noise": (0.0035, 0.012), "early_close": (0.05, 0.1, 0.35)}
+# The grid: each parameter's levels (one level: held there). Perception noise misplaces grasps,
+# place noise placements (where it believes the tower's top is); early closing closes (or opens)
+# where it is once patience is spent. The other parameters stay at the intermediate person's.
+# The levels bracket the paper's figures on the fits of the calibration before this one.
+GRID = {"perception_noise": (0.008, 0.016), "place_noise": (0.002, 0.006), "early_close": (0.2, 0.5)}
 CONFIGS = ("1", "2", "3")
 SCENARIO = "study"  # the study's scenario (models/scenarios/study.yaml): calibrated where it is run
 TRIAL_S = 420.0  # the paper's trials

@@ -152,9 +152,9 @@ def test_the_decision_rule(error, still, waited, slips, expected):
 
 @pytest.mark.parametrize(("error", "still", "waited", "grasping", "placing"), [
     ([0.002, 0.0, 0.0], 0.5, 0.0, Decision.ACT, Decision.ACT),  # aligned and settled: one rule
-    ([0.007, 0.0, 0.0], 0.1, 3.0, Decision.ACT, Decision.ACT),  # out of patience, nearly there
-    ([0.015, 0.0, 0.0], 0.1, 3.0, Decision.ACT, Decision.GIVE_UP),  # the block would hang over
-    ([0.0, 0.0, 0.02], 0.1, 3.0, Decision.ACT, Decision.GIVE_UP),  # ... or drop 2.5 cm
+    ([0.005, 0.0, 0.004], 0.1, 3.0, Decision.ACT, Decision.ACT),  # out of patience, aligned
+    ([0.010, 0.0, 0.0], 0.1, 3.0, Decision.ACT, Decision.GIVE_UP),  # the block would hang over
+    ([0.0, 0.0, 0.008], 0.1, 3.0, Decision.ACT, Decision.GIVE_UP),  # ... or drop 1.3 cm
 ])
 def test_out_of_patience_over_a_support_it_lets_go_only_where_the_block_will_stand(
         error, still, waited, grasping, placing):
@@ -431,6 +431,16 @@ def test_a_pick_that_ran_out_of_time_nudges_the_block_as_a_pick_given_up_does():
     assert mind.attempts == {1: 1} and mind.phase == "nudge_above"
     start, direction = mind.push
     assert np.allclose(direction, away_from_neighbour(np.asarray(P_WB), 1))
+
+
+def test_a_placement_misjudges_the_tower_by_place_noise_a_pick_its_block_by_perception_noise():
+    skill = dataclasses.replace(SKILLS["noise_free"], perception_noise=0.01, place_noise=0.0)
+    operator = SyntheticOperator(BLOCKS, skill, RotationMatrix(), expects_offers=False)
+    mind = Mind(3, {"blue": 0}, [("blue", 1)], stacked={"blue": []}).next()
+    operator._new_attempt(mind, 0.0, placing=True)
+    assert not np.any(mind.bias[:3])
+    operator._new_attempt(mind, 0.0)
+    assert np.all(mind.bias[:3] != 0.0)
 
 
 def test_a_placement_that_ran_out_of_time_is_tried_once_more_before_it_lets_go():

@@ -5,7 +5,8 @@ decides to close or open the gripper.
 
 A person's errors come in three kinds, each with its own parameter:
 - perception: each attempt misjudges where the target is by a bias drawn once (`perception_noise`,
-  `yaw_noise`), plus a small jitter on every look (`look_noise`);
+  `yaw_noise`; over a tower `place_noise`, where it believes the top is beside the block it holds),
+  plus a small jitter on every look (`look_noise`);
 - motion: a servo with reaction delay, gain, speed and slowly varying velocity noise;
 - slips, per opportunity: closing early (`early_close`: before the gripper has settled, or out of
   patience wherever it is), letting go of
@@ -29,12 +30,6 @@ GRASP_DEPTH = 0.015  # m the gripper centre goes below a block's top (the assist
 STILL_SPEED = 0.004  # m/s: below this the gripper seems still
 TIME_EPS = 1e-6  # s
 GIVE_UP_FACTOR = 3.0  # out of patience, it still acts this many tolerances off sideways
-# Out of patience over a support, "nearly there" is what a person can see will stand: the held
-# block's centre over the middle half of the support's top and its bottom within a centimetre.
-# (With the grasp's margins, 18 mm sideways and 24 mm up, blocks were let go of hanging over the
-# edge: 42% of the place failures of the first study's trials fell from more than 2 cm.)
-PLACE_NEARLY_SIDEWAYS = 0.008  # m: a quarter of a 32 mm block
-PLACE_NEARLY_HEIGHT = 0.01  # m beyond the clearance
 FINGERTIP = Z_HF + FINGER_BOX_SIZE[2] - Z_HG  # m the fingertips reach beyond the gripper centre
 
 
@@ -48,6 +43,8 @@ class Skill:
     delay: float = 0.25  # between seeing and acting
     velocity_noise: float = 0.2  # relative, per axis, slowly varying
     perception_noise: float = 0.0035  # per attempt: where it believes the target is (x, y; z half)
+    # per placement: where it believes the tower's top is, beside the block it holds (x, y; z half)
+    place_noise: float = 0.0035
     yaw_noise: float = np.deg2rad(5)  # per attempt: the target's yaw
     look_noise: float = 0.001  # per look
     grasp_tolerance: float = 0.006  # how far off a grasp or a placement it still calls aligned
@@ -61,8 +58,8 @@ class Skill:
     wrong_button: float = 0.02
     learning: float = 0.1  # fraction of its errors it loses with each earlier trial
 
-    ERRORS = ("velocity_noise", "perception_noise", "yaw_noise", "look_noise", "early_close",
-              "early_release", "wrong_ghost", "idle_assist", "wrong_button")
+    ERRORS = ("velocity_noise", "perception_noise", "place_noise", "yaw_noise", "look_noise",
+              "early_close", "early_release", "wrong_ghost", "idle_assist", "wrong_button")
 
     def practised(self, trials: int) -> Skill:
         """This person after `trials` earlier trials: every error shrunk by (1 - learning)^trials."""
@@ -72,19 +69,20 @@ class Skill:
 
 SKILLS = {
     "novice": Skill(speed=0.6, gain=10.0, delay=0.35, velocity_noise=0.35, perception_noise=0.006,
-                    yaw_noise=np.deg2rad(8), patience=4.0, place_clearance=0.008, early_close=0.1,
-                    early_release=0.1, wrong_ghost=0.2, idle_assist=0.2, wrong_button=0.04),
+                    place_noise=0.006, yaw_noise=np.deg2rad(8), patience=4.0, place_clearance=0.008,
+                    early_close=0.1, early_release=0.1, wrong_ghost=0.2, idle_assist=0.2, wrong_button=0.04),
     "intermediate": Skill(),
     "expert": Skill(speed=0.9, gain=7.0, delay=0.18, velocity_noise=0.1, perception_noise=0.002,
-                    yaw_noise=np.deg2rad(3), patience=2.5, place_clearance=0.003, early_close=0.02,
-                    early_release=0.02, wrong_ghost=0.05, idle_assist=0.05, wrong_button=0.01),
+                    place_noise=0.002, yaw_noise=np.deg2rad(3), patience=2.5, place_clearance=0.003,
+                    early_close=0.02, early_release=0.02, wrong_ghost=0.05, idle_assist=0.05,
+                    wrong_button=0.01),
     # Fitted on con alone against the paper's con figures (docs/simstudy/calibration.md):
     # `scripts/calibrate_operator.py`, 12 three-minute con trials on the study's scene, the best
     # grid point refined on the fitted models.
     "calibrated": Skill(perception_noise=0.0061, early_close=0.05),
     # The positive control: no noise, no slips, no learning; still a servo with a short delay.
     "noise_free": Skill(speed=0.9, delay=0.05, velocity_noise=0.0, perception_noise=0.0,
-                        yaw_noise=0.0, look_noise=0.0, early_close=0.0, early_release=0.0,
+                        place_noise=0.0, yaw_noise=0.0, look_noise=0.0, early_close=0.0, early_release=0.0,
                         wrong_ghost=0.0, idle_assist=0.0, wrong_button=0.0, learning=0.0),
 }
 
@@ -160,7 +158,11 @@ def decide(error: np.ndarray, still_for: float, waited: float, skill: Skill, sli
     waiting); once its patience is spent, act anyway if it is nearly there or hasty, else give up;
     when the gripper is still but not aligned, correct by itself. Nearly there: for a grasp, within
     `GIVE_UP_FACTOR` tolerances sideways and the fingertips past the block's near face; over a
-    support, the held block over the middle half of its top and within `PLACE_NEARLY_HEIGHT`."""
+    support only aligned but not yet settled, within one tolerance sideways and one
+    `place_clearance` above it: a person does not let go of a block they can see is off (with the
+    grasp's margins, 18 mm sideways and 24 mm up, blocks were let go of hanging over the edge of
+    the tower: 42% of the place failures of the first restarted study's trials fell from more
+    than 2 cm, and 8 to 14 mm off was still enough to topple them)."""
     tolerance = skill.grasp_tolerance * (2.0 if slips.early_close else 1.0)
     off = float(np.max(np.abs(error)))
     # Times are sums of update periods: compare them with a margin for their rounding.
@@ -171,7 +173,7 @@ def decide(error: np.ndarray, still_for: float, waited: float, skill: Skill, sli
     if waited >= skill.patience:
         sideways, height = GIVE_UP_FACTOR * tolerance, GRASP_DEPTH + FINGERTIP
         if placing:
-            sideways, height = min(sideways, PLACE_NEARLY_SIDEWAYS), PLACE_NEARLY_HEIGHT
+            sideways, height = tolerance, skill.place_clearance
         nearly = np.max(np.abs(error[:2])) <= sideways and abs(error[2]) <= height
         return Decision.ACT if nearly or slips.early_close else Decision.GIVE_UP
     if still_for >= skill.settle and off > tolerance:

@@ -247,12 +247,13 @@ class SyntheticOperator(OperatorSource):
         top = [mind.bases[mind.colour], *mind.stacked[mind.colour]][-1]
         return block_top(seen.p_WB[top], seen.R_WB[top], self._sizes[top])
 
-    def _new_attempt(self, mind: Mind, t: float) -> None:
-        """A fresh misjudgement of the target and this attempt's slips."""
+    def _new_attempt(self, mind: Mind, t: float, placing: bool = False) -> None:
+        """A fresh misjudgement of the target (of the tower's top, `placing`) and this attempt's
+        slips."""
         s = self._skill
+        noise = s.place_noise if placing else s.perception_noise
         mind.attempt_since = t
-        mind.bias = np.r_[mind.rng.normal(0.0, s.perception_noise, 2),
-                          mind.rng.normal(0.0, s.perception_noise / 2),
+        mind.bias = np.r_[mind.rng.normal(0.0, noise, 2), mind.rng.normal(0.0, noise / 2),
                           mind.rng.normal(0.0, s.yaw_noise)]
         mind.slips = Slips.draw(s, mind.rng)
         mind.release_at = mind.rng.uniform(0.01, 0.04)
@@ -378,7 +379,7 @@ class SyntheticOperator(OperatorSource):
                 # Out of time over the tower, the block in hand: it tries once more, judging
                 # afresh, before it lets go where it is (which drops the block from up there).
                 mind.place_retried = True
-                self._new_attempt(mind, t)
+                self._new_attempt(mind, t, placing=True)
                 self._go(mind, "to_tower", t)
                 return
             self._fail(mind, t, seen if timed_out_pick else None)
@@ -455,7 +456,7 @@ class SyntheticOperator(OperatorSource):
         elif mind.phase == "lift":
             if elapsed > 1.5:
                 if self._in_hand(seen, k):
-                    self._new_attempt(mind, t)
+                    self._new_attempt(mind, t, placing=True)
                     mind.place_retried = False
                     self._go(mind, "to_tower", t)
                 else:
