@@ -369,11 +369,6 @@ class SyntheticOperator(OperatorSource):
         if mind.phase not in ("choose", "done", "homing") and not mind.phase.startswith("nudge") and \
                 (elapsed > PHASE_LIMIT or t - mind.attempt_since > ATTEMPT_LIMIT):
             could_not_line_up = mind.phase in LINING_UP and elapsed > PHASE_LIMIT
-            # A pick that ran out of time failed like one given up, and is nudged like one: a
-            # block boxed in by its neighbours stops the fingers above it, the correction is too
-            # large, it lines up again and again, and without a nudge each new attempt was the
-            # same (the noise-free operator looped so on one block for the last 245 s of a trial).
-            timed_out_pick = mind.phase in PICKING and not could_not_line_up
             if (mind.phase in PLACING and not could_not_line_up and not mind.place_retried
                     and self._in_hand(seen, k)):
                 # Out of time over the tower, the block in hand: it tries once more, judging
@@ -382,6 +377,11 @@ class SyntheticOperator(OperatorSource):
                 self._new_attempt(mind, t, placing=True)
                 self._go(mind, "to_tower", t)
                 return
+            # A pick that ran out of time failed like one given up, and is nudged like one: a
+            # block boxed in by its neighbours stops the fingers above it, the correction is too
+            # large, it lines up again and again, and without a nudge each new attempt was the
+            # same (the noise-free operator looped so on one block for the last 245 s of a trial).
+            timed_out_pick = mind.phase in PICKING and not could_not_line_up
             self._fail(mind, t, seen if timed_out_pick else None)
             if could_not_line_up:  # the arm will not point where it wants: start again from home
                 mind.goal = None  # a twist would cancel the homing
