@@ -138,7 +138,7 @@ def add_scene(builder, scenario: Scenario, blocks: list[BlockSpec]) -> Scene:
         shape = Box(*spec.size)
         props = _contact_properties(scenario.clutter.friction)
         plant.RegisterCollisionGeometry(body, RigidTransform(), shape, spec.name, props)
-        _add_corner_spheres(plant, body, spec.size, props)
+        _add_support_spheres(plant, body, spec.size, props)
         plant.RegisterVisualGeometry(body, RigidTransform(), shape, spec.name, COLORS[spec.color])
         plant.SetDefaultFloatingBaseBodyPose(body, spec.X_WB)
         bodies.append(body)
@@ -165,16 +165,28 @@ HUNT_CROSSLEY_DISSIPATION = 10.0
 # Point contact gives one contact point per geometry pair, so a box resting on a face touches at a
 # single point: it has no torsional friction and drifts and spins on the table. Small spheres at
 # the corners, protruding a hair beyond the faces, make a resting block touch at its four corners.
+# A sphere at the centre of each face too: a block turned on the one under it has its corners off
+# that one's face (turned by 10 degrees, a 32 mm cube's corners already overhang), and rocked on
+# the box pair's one point; with the "similar" approximation such towers sank into themselves, 5
+# to 14 mm in 5 of 13 (tests/test_physics.py), and stacked blocks passed through each other in 16
+# of 47 trials of the synthetic study.
+# The face centres stand a hair less proud than the corners, so that on a flat support a block
+# still rests on its four corners alone (five coplanar points let it rock, and it never settled).
 CORNER_SPHERE_RADIUS = 0.001
 CORNER_PROTRUSION = 0.0002
+FACE_PROTRUSION = 0.0001
 
 
-def _add_corner_spheres(plant, body, size, props) -> None:
-    half = np.asarray(size) / 2 - CORNER_SPHERE_RADIUS + CORNER_PROTRUSION
-    for i, signs in enumerate(np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).T.reshape(-1, 3)):
-        plant.RegisterCollisionGeometry(
-            body, RigidTransform(signs * half), Sphere(CORNER_SPHERE_RADIUS), f"corner_{i}", props
-        )
+def _add_support_spheres(plant, body, size, props) -> None:
+    """The corner and face-centre spheres (see above) of a block of `size`."""
+    half = np.asarray(size) / 2 - CORNER_SPHERE_RADIUS
+    corners = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).T.reshape(-1, 3)
+    faces = np.vstack([np.eye(3), -np.eye(3)])
+    for name, points, protrusion in (("corner", corners, CORNER_PROTRUSION),
+                                     ("face", faces, FACE_PROTRUSION)):
+        for i, signs in enumerate(points):
+            plant.RegisterCollisionGeometry(body, RigidTransform(signs * (half + protrusion)),
+                                            Sphere(CORNER_SPHERE_RADIUS), f"{name}_{i}", props)
 
 
 def _contact_properties(friction: float) -> ProximityProperties:
