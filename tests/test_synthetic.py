@@ -433,6 +433,23 @@ def test_a_pick_that_ran_out_of_time_nudges_the_block_as_a_pick_given_up_does():
     assert np.allclose(direction, away_from_neighbour(np.asarray(P_WB), 1))
 
 
+def test_a_pick_that_closed_just_before_its_time_ran_out_lifts_its_block():
+    """The gripper closed on the block 29 s into the attempt: lifting it at 30 s, it carries on to
+    the tower (it once gave the attempt up there, opened, and dropped the block from 12 cm)."""
+    operator = SyntheticOperator(BLOCKS, SKILLS["noise_free"], RotationMatrix(), expects_offers=False)
+    mind = Mind(3, {"blue": 0}, [("blue", 1)], stacked={"blue": []}).next()
+    held = P_WB[1] + [0.0, 0.0, 0.05]
+    X_held = RigidTransform(R_DOWN, held)
+    mind.history.append((0.0, X_held))
+    mind.block, mind.colour, mind.phase, mind.closed = 1, "blue", "lift", True
+    t = synthetic.ATTEMPT_LIMIT + 0.01
+    mind.phase_since = t - 1.0
+    operator._decide(mind, _seen([P_WB[0], held, P_WB[2]], X_held), t)
+    assert mind.phase == "lift" and mind.closed and not mind.attempts
+    operator._decide(mind, _seen([P_WB[0], held, P_WB[2]], X_held), t + 0.6)
+    assert mind.phase == "to_tower" and mind.closed and not mind.attempts
+
+
 def test_a_placement_misjudges_the_tower_by_place_noise_a_pick_its_block_by_perception_noise():
     skill = dataclasses.replace(SKILLS["noise_free"], perception_noise=0.01, place_noise=0.0)
     operator = SyntheticOperator(BLOCKS, skill, RotationMatrix(), expects_offers=False)

@@ -85,6 +85,10 @@ NEUTRAL_YAW = 0.0  # rad: the gripper's yaw in the start pose (R_DOWN)
 LINING_UP = ("to_block", "hover", "to_tower", "hover_tower")  # phases that line the gripper up
 PICKING = ("to_block", "hover", "assist_grasp", "grasp")  # phases of a pick before it closes
 PLACING = ("to_tower", "hover_tower", "assist_place", "lower")  # phases of a placement before it opens
+# Phases after the gripper has closed on a block, or opened over the tower, each a second or two:
+# what is decided is done, and no attempt runs out of time in them (a pick that closed at 29 s
+# into its attempt once opened mid-lift at 30 s, dropping the block from 12 cm).
+COMMITTED = ("closing", "lift", "releasing", "check_place")
 HOME_PRESS = 0.2  # s the Home button is held
 HOME_WAIT = (1.0, 8.0)  # s: after pressing Home it waits at least, and at most, this long
 
@@ -366,8 +370,10 @@ class SyntheticOperator(OperatorSource):
     def _decide(self, mind: Mind, seen: Seen, t: float) -> None:  # noqa: C901 (a state machine)
         k = mind.block
         elapsed = t - mind.phase_since
+        out_of_time = elapsed > PHASE_LIMIT or (t - mind.attempt_since > ATTEMPT_LIMIT
+                                                and mind.phase not in COMMITTED)
         if mind.phase not in ("choose", "done", "homing") and not mind.phase.startswith("nudge") and \
-                (elapsed > PHASE_LIMIT or t - mind.attempt_since > ATTEMPT_LIMIT):
+                out_of_time:
             could_not_line_up = mind.phase in LINING_UP and elapsed > PHASE_LIMIT
             if (mind.phase in PLACING and not could_not_line_up and not mind.place_retried
                     and self._in_hand(seen, k)):
