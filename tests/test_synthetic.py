@@ -178,7 +178,10 @@ def _trial(scenario, blocks, condition, time_limit, tmp_path, seed=1):
 @pytest.mark.slow
 @pytest.mark.integration
 def test_in_exp_it_takes_the_ghost_and_stacks_a_block(scenario, settled_blocks_config1, tmp_path):
-    result = _trial(scenario, settled_blocks_config1, "exp", 30.0, tmp_path)
+    # 50 s: no ghost comes for blue_2, boxed in by tall neighbours, so it nudges it out (14 to 22 s),
+    # then takes the ghost, picks at 37.5 s and places at 46 s (before the face-centre contact
+    # spheres, all within 30 s).
+    result = _trial(scenario, settled_blocks_config1, "exp", 50.0, tmp_path)
     codes = [e["code"] for e in result.events]
     assert "assist_on" in codes and "pickt" in codes, codes
     place = next((e for e in result.events if e["code"] == "place"), None)
