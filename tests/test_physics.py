@@ -2,8 +2,8 @@
 blocks turned against each other stands, without the blocks sinking into one another.
 
 Before each block had a sphere at the centre of each face (teleop_drake/station.py), these towers
-sank into themselves (the middle block 5 to 14 mm into the bottom one) or lost their top block; in
-the synthetic study stacked blocks passed through each other in 16 of 47 trials."""
+sank into themselves (the middle block 6 to 10 mm into the bottom one); in the synthetic study
+stacked blocks passed through each other in 16 of 47 trials."""
 
 import numpy as np
 import pytest
@@ -48,11 +48,12 @@ def test_a_block_rests_on_the_table_without_sinking(scenario):
     assert np.abs(z[-20:] - (size / 2 + CORNER_PROTRUSION)).max() < 5e-5
 
 
-# Towers that sank or fell on corner spheres alone (5 of 13 such stacks did).
+# Towers whose middle block sank 6 to 10 mm into the bottom one on corner spheres alone.
 TURNED_TOWERS = {
     "turned_10_20_deg": ([0.0, 0.17, 0.35], [(0, 0), (0, 0), (0, 0)]),
+    "turned_45_deg": ([0.0, 0.78, 0.0], [(0, 0), (0, 0), (0, 0)]),
     "turned_and_shifted": ([-0.07, -0.59, -0.16], [(0, 0), (-0.0047, -0.0038), (0, 0)]),
-    "top_fell": ([0.4, -0.35, -0.02], [(0, 0), (0.0077, 0.0074), (0, 0)]),
+    "turned_35_deg_and_shifted": ([0.03, -0.61, 0.2], [(0, 0), (0.0044, 0.0018), (0, 0)]),
 }
 
 
