@@ -436,20 +436,26 @@ def test_a_pick_that_ran_out_of_time_nudges_the_block_as_a_pick_given_up_does():
     assert np.allclose(direction, away_from_neighbour(np.asarray(P_WB), 1))
 
 
+def _holding_block_1_at_the_time_limit(held, phase):
+    """The noise-free operator holding blue block 1 at `held`, 1 s into `phase`, just past
+    ATTEMPT_LIMIT: (operator, mind, what it sees, t)."""
+    operator = SyntheticOperator(BLOCKS, SKILLS["noise_free"], RotationMatrix(), expects_offers=False)
+    mind = Mind(3, {"blue": 0}, [("blue", 1)], stacked={"blue": []}).next()
+    X_held = RigidTransform(R_DOWN, held)
+    mind.history.append((0.0, X_held))
+    mind.block, mind.colour, mind.phase, mind.closed = 1, "blue", phase, True
+    t = synthetic.ATTEMPT_LIMIT + 0.01
+    mind.phase_since = t - 1.0
+    return operator, mind, _seen([P_WB[0], held, P_WB[2]], X_held), t
+
+
 def test_a_pick_that_closed_just_before_its_time_ran_out_lifts_its_block():
     """The gripper closed on the block 29 s into the attempt: lifting it at 30 s, it carries on to
     the tower (it once gave the attempt up there, opened, and dropped the block from 12 cm)."""
-    operator = SyntheticOperator(BLOCKS, SKILLS["noise_free"], RotationMatrix(), expects_offers=False)
-    mind = Mind(3, {"blue": 0}, [("blue", 1)], stacked={"blue": []}).next()
-    held = P_WB[1] + [0.0, 0.0, 0.05]
-    X_held = RigidTransform(R_DOWN, held)
-    mind.history.append((0.0, X_held))
-    mind.block, mind.colour, mind.phase, mind.closed = 1, "blue", "lift", True
-    t = synthetic.ATTEMPT_LIMIT + 0.01
-    mind.phase_since = t - 1.0
-    operator._decide(mind, _seen([P_WB[0], held, P_WB[2]], X_held), t)
+    operator, mind, seen, t = _holding_block_1_at_the_time_limit(P_WB[1] + [0.0, 0.0, 0.05], "lift")
+    operator._decide(mind, seen, t)
     assert mind.phase == "lift" and mind.closed and not mind.attempts
-    operator._decide(mind, _seen([P_WB[0], held, P_WB[2]], X_held), t + 0.6)
+    operator._decide(mind, seen, t + 0.6)
     assert mind.phase == "to_tower" and mind.closed and not mind.attempts
 
 
@@ -467,15 +473,7 @@ def test_a_placement_that_ran_out_of_time_is_tried_once_more_before_it_lets_go()
     """Out of time lowering onto the tower, the block in hand: the first time it lines up again
     with the block still held (opening there dropped blocks from centimetres up); the second
     time it gives the attempt up and opens, as before."""
-    operator = SyntheticOperator(BLOCKS, SKILLS["noise_free"], RotationMatrix(), expects_offers=False)
-    mind = Mind(3, {"blue": 0}, [("blue", 1)], stacked={"blue": []}).next()
-    held = P_WB[0] + [0.0, 0.0, 0.08]
-    X_held = RigidTransform(R_DOWN, held)
-    mind.history.append((0.0, X_held))
-    mind.block, mind.colour, mind.phase, mind.closed = 1, "blue", "lower", True
-    seen = _seen([P_WB[0], held, P_WB[2]], X_held)
-    t = synthetic.ATTEMPT_LIMIT + 0.01
-    mind.phase_since = t - 1.0
+    operator, mind, seen, t = _holding_block_1_at_the_time_limit(P_WB[0] + [0.0, 0.0, 0.08], "lower")
     operator._decide(mind, seen, t)
     assert mind.phase == "to_tower" and mind.closed and mind.attempts == {}
     assert mind.attempt_since == t
