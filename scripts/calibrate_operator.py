@@ -31,8 +31,9 @@ BASE_SKILL = "intermediate"
 # The grid: each parameter's levels (one level: held there). Perception noise misplaces grasps,
 # place noise placements (where it believes the tower's top is); early closing closes (or opens)
 # where it is once patience is spent. The other parameters stay at the intermediate person's.
-# The levels bracket the paper's figures on the fits of the calibration before this one.
-GRID = {"perception_noise": (0.008, 0.016), "place_noise": (0.002, 0.006), "early_close": (0.2, 0.5)}
+# The levels bracket the choice of the calibration before this one (8.7 mm, 6 mm, 0.22; its place
+# noise was at the top of its grid).
+GRID = {"perception_noise": (0.006, 0.012), "place_noise": (0.004, 0.010), "early_close": (0.1, 0.35)}
 CONFIGS = ("1", "2", "3")
 SCENARIO = "study"  # the study's scenario (models/scenarios/study.yaml): calibrated where it is run
 TRIAL_S = 420.0  # the paper's trials

@@ -483,6 +483,49 @@ def test_a_placement_that_ran_out_of_time_is_tried_once_more_before_it_lets_go()
     assert mind.phase == "choose" and not mind.closed and mind.attempts == {1: 1}
 
 
+def _given_up_over_the_tower(phase, held):
+    """The noise-free operator holding blue block 1 at `held` over the base (block 0), still there
+    for longer than its patience in `phase`, its hand at the neutral yaw: (operator, mind)."""
+    operator = SyntheticOperator(BLOCKS, SKILLS["noise_free"], RotationMatrix(),
+                                 expects_offers=phase == "assist_place")
+    mind = Mind(3, {"blue": 0}, [("blue", 1)], stacked={"blue": []}).next()
+    X_held = RigidTransform(R_DOWN, held)
+    mind.history.append((0.0, X_held))
+    mind.block, mind.colour, mind.phase, mind.closed = 1, "blue", phase, True
+    mind.yaw, mind.settled_at, mind.assist = synthetic.NEUTRAL_YAW, 0.1, phase == "assist_place"
+    operator._decide(mind, _seen([P_WB[0], held, P_WB[2]], X_held), SKILLS["noise_free"].patience + 1.0)
+    return operator, mind
+
+
+@pytest.mark.parametrize("phase", ["lower", "assist_place"])
+def test_a_placement_stopped_high_above_the_tower_is_tried_again_with_the_hand_turned(phase):
+    """The held block stopped 3 cm above the tower's top (the hand on a tall neighbour) and its
+    patience ran out: it backs up and lines up again an eighth of a turn round, by hand or after
+    assist alike (it used to hover so until the attempt ran out of time, then let the block drop)."""
+    high = P_WB[0] + [0.0, 0.0, SIZE[2] + 0.03]
+    operator, mind = _given_up_over_the_tower(phase, high)
+    assert mind.phase == "to_tower" and mind.closed and mind.turns == 1
+    seen = _seen([P_WB[0], high, P_WB[2]])
+    eighth = RotationMatrix.MakeZRotation(synthetic.NEUTRAL_YAW + np.pi / 4) @ R_DOWN
+    goal = operator._goal_above(mind, seen, P_WB[0], 0, 0.1)  # where it lines up again
+    assert np.allclose(goal.rotation().matrix(), eighth.matrix(), atol=1e-12)
+    mind.turns = 3  # three eighths round from neutral: the wrist takes the other way, 1/8 back
+    goal = operator._goal_above(mind, seen, P_WB[0], 0, 0.1)
+    back = RotationMatrix.MakeZRotation(synthetic.NEUTRAL_YAW - np.pi / 4) @ R_DOWN
+    assert np.allclose(goal.rotation().matrix(), back.matrix(), atol=1e-12)
+    operator._new_attempt(mind, 10.0, placing=True)  # tried once more: the hand stays turned
+    assert mind.turns == 3
+    operator._new_attempt(mind, 20.0)  # the next pick starts from the chosen yaw again
+    assert mind.turns == 0
+
+
+def test_a_placement_given_up_beside_the_tower_at_its_height_keeps_the_hand_as_it_was():
+    """Off sideways at the right height nothing stopped the hand: it lines up again unturned."""
+    beside = P_WB[0] + [0.02, 0.0, SIZE[2] + 0.003]
+    _, mind = _given_up_over_the_tower("lower", beside)
+    assert mind.phase == "to_tower" and mind.turns == 0
+
+
 def test_a_ghost_that_led_astray_is_not_taken_again_in_that_attempt():
     """Assist parked the gripper 5 cm from where it believes the block is: it goes back to line up
     by itself and does not take the same ghost again (once it pressed and released assist every

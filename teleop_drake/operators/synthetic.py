@@ -19,13 +19,15 @@ are brought to it one by one, most isolated first. A failed pick is retried, a b
 picked again from where it lies, a block is nudged out of its neighbours' way after its first
 failed pick and every second one after that (a pick given up, or one that ran out of time), and
 set aside after `MAX_ATTEMPTS` until the others have had their turn; then every block set aside is
-tried again, round after round, for as long as the trial lasts. A placement that runs out of time
-is tried once more, the block still in hand, before it lets go where it is. It keeps looking at
-its towers: a block that no longer sits where it was stacked (knocked off, or the tower below it
-fell) goes back on the list, with every block above it, to be brought again. When it cannot line
-the gripper up over its target within `PHASE_LIMIT` (the arm will not point where it wants: a wrist
-wound against its limits), it gives the attempt up and presses Home, and waits for the arm to
-come back to its start posture before it chooses again.
+tried again, round after round, for as long as the trial lasts. A placement given up with the block
+still high above the tower (the hand stopped on a tall neighbour) is tried again with the hand
+turned an eighth of a turn further. A placement that runs out of time is tried once more, the
+block still in hand, before it lets go where it is. It keeps looking at its towers: a block that
+no longer sits where it was stacked (knocked off, or the tower below it fell) goes back on the
+list, with every block above it, to be brought again. When it cannot line the gripper up over its
+target within `PHASE_LIMIT` (the arm will not point where it wants: a wrist wound against its
+limits), it gives the attempt up and presses Home, and waits for the arm to come back to its start
+posture before it chooses again.
 """
 
 from __future__ import annotations
@@ -53,6 +55,7 @@ from teleop_drake.operators.person import (
     decide,
     grasp_error,
     isolation,
+    nearest_yaw,
     parse_skill,
     place_error,
 )
@@ -65,6 +68,8 @@ HOVER_ANGLE = np.deg2rad(15)
 GHOST_ON_BLOCK = 0.025  # m, horizontally: a grasp ghost this near a block is on it
 GHOST_ON_TOWER = 0.015  # m, horizontally: a placement ghost this near the tower's top is on it
 TOUCHING = 0.002  # m: a held block this near its support is seen touching it (let go, no settling)
+BLOCKED_ABOVE = 0.015  # m: a placement given up with the held block this far above the tower's top
+# was stopped on its way down (the hand on a tall neighbour): it turns its hand before trying again
 LOST_TARGET = 0.03  # m: a correction larger than this goes back up and lines up again
 IN_HAND = 0.04  # m between the gripper centre and a held block's centre
 IDLE_PRESS = 0.5  # s an idle assist press lasts
@@ -135,6 +140,7 @@ class Mind:
     ghost_since: float | None = None  # since when a ghost it would take has been on offer
     assisted: bool = False  # whether it has taken a ghost in this attempt (it takes one at most)
     yaw: float | None = None  # the gripper yaw it chose for this attempt (None: not yet)
+    turns: int = 0  # eighth turns of the hand from that yaw, over a tower the hand stopped above
     still_since: float = 0.0  # since when the gripper has seemed still
     settled_at: float | None = None  # when the gripper first settled in this phase
     history: list = field(default_factory=list)  # (t, X_WG) seen, for the reaction delay
@@ -265,6 +271,8 @@ class SyntheticOperator(OperatorSource):
         mind.ghost_since = None
         mind.assisted = False
         mind.yaw = None
+        if not placing:  # (a placement tried once more keeps the hand as it had turned it)
+            mind.turns = 0
 
     def _goal_above(self, mind: Mind, seen: Seen, point: np.ndarray, yaw_of: int, height: float):
         """A gripper pose pointing down at where it believes `point` is, `height` above it, yawed
@@ -278,6 +286,8 @@ class SyntheticOperator(OperatorSource):
                                         seen.p_WB[others], radius,
                                         self._sizes[mind.block].max() / 2 + OPEN_FINGER, NEUTRAL_YAW)
         yaw = mind.yaw + mind.bias[3]
+        if mind.turns:  # the hand is symmetric under a half turn: the wrist takes the nearer
+            yaw = nearest_yaw(yaw + mind.turns * np.pi / 4, NEUTRAL_YAW, period=np.pi)
         p = point + mind.bias[:3] + [0.0, 0.0, height]
         return RigidTransform(RotationMatrix.MakeZRotation(yaw) @ RotationMatrix(R_DOWN), p)
 
@@ -564,6 +574,14 @@ class SyntheticOperator(OperatorSource):
             self._correct(mind, seen, t, -error, "to_tower", world=True)
         elif decision == Decision.GIVE_UP:  # back up and line up over the tower again
             mind.assist = False
+            if gap > BLOCKED_ABOVE:
+                # The hand is longer along its fingers than across them: lowering onto a tower
+                # beside a tall block, it can stop on that block with the held block centimetres
+                # up, where the fingers cleared it (the noise-free operator hovered so for 58 s
+                # beside a 12.8 cm stick 7 cm away, then let the block drop). A person turns the
+                # hand. An eighth of a turn at a time: there, both face-aligned ways were blocked,
+                # by one neighbour or another (the block goes down at 45 degrees on the tower).
+                mind.turns += 1
             self._go(mind, "to_tower", t)
 
     def _lowered_goal(self, mind: Mind, seen: Seen) -> RigidTransform:
