@@ -710,3 +710,10 @@ def test_a_study_records_its_skills_values_and_refuses_to_resume_with_other_ones
     (tmp_path / "study.json").write_text(json.dumps(study))
     with pytest.raises(ValueError, match="skill 'expert' has changed.*delay"):
         check_resumable(plan, tmp_path)
+
+
+def test_the_platform_of_a_trial_names_its_processor_where_its_log_recorded_one():
+    versions = {"python": "3.11.7", "numpy": "2.4.6", "drake": "1.51.1"}
+    assert simstudy.platform_of({"versions": versions}) == "python 3.11.7, numpy 2.4.6, drake 1.51.1"
+    with_cpu = {"versions": {**versions, "cpu": "AMD EPYC"}}
+    assert simstudy.platform_of(with_cpu) == "python 3.11.7, numpy 2.4.6, drake 1.51.1, cpu AMD EPYC"

@@ -110,6 +110,7 @@ def test_trial_log_has_metadata_rows_and_events_from_the_simulation(air_grasp_tr
     assert log.metadata["condition"] == "con" and log.metadata["participant"] == "3"
     assert [b["name"] for b in log.metadata["blocks"]] == [b.name for b in blocks]
     assert log.metadata["versions"]["drake"] and "time_step" in log.metadata["scenario_yaml"]
+    assert log.metadata["versions"]["cpu"]  # a trial's course depends on the processor too
     t = log.column("t")
     np.testing.assert_allclose(np.diff(t), 0.05, atol=1e-9)  # a fixed rate
     assert log.column("block_poses").shape == (len(t), 7 * len(blocks))

@@ -13,6 +13,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 import teleop_drake.operators.synthetic as synthetic
+from teleop_drake.clutter import BlockSpec
 from teleop_drake.messages import NO_SUGGESTION, NUM_BUTTONS, Button, Suggestion
 from teleop_drake.operators.base import OperatorSource, scene_inputs
 from teleop_drake.operators.person import (
@@ -165,42 +166,38 @@ def test_out_of_patience_over_a_support_it_lets_go_only_where_the_block_will_sta
     assert hasty == Decision.ACT  # a hasty person lets go anyway
 
 
-def _trial(scenario, blocks, condition, time_limit, tmp_path, seed=1):
+# Two blue blocks and a grey one apart on an open table: what the operator does there does not
+# hang on the course of a contact-rich scene. (On the study's clutter it did: seeded alike, a
+# trial of config 1 picked at 37.5 s on an Intel Xeon and made no pick in 50 s on an AMD EPYC.)
+OPEN_TABLE = [BlockSpec(name, colour, np.full(3, 0.032), RigidTransform([x, y, 0.0162]))
+              for name, colour, x, y in (("blue_0", "blue", 0.5, -0.12), ("blue_1", "blue", 0.45, 0.1),
+                                         ("grey_0", "grey", 0.62, 0.05))]
+
+
+def _trial(scenario, condition, time_limit, tmp_path, seed=1):
     from teleop_drake.study.runtime.trial import TrialSpec, run_trial
 
     scenario = scenario.with_assist(device="cpu", condition=condition)
-    spec = TrialSpec(condition, "1", trial="synthetic", task=TaskSpec(("blue", "pink"), 3),
+    spec = TrialSpec(condition, "1", trial="synthetic", task=TaskSpec(("blue",), 2),
                      time_limit=time_limit)
-    return run_trial(scenario, spec, make_synthetic_factory(blocks, condition, "intermediate", seed),
-                     tmp_path, blocks=blocks)
+    return run_trial(scenario, spec, make_synthetic_factory(OPEN_TABLE, condition, "intermediate", seed),
+                     tmp_path, blocks=OPEN_TABLE)
 
 
 @pytest.mark.slow
 @pytest.mark.integration
-def test_in_exp_it_takes_the_ghost_and_stacks_a_block(scenario, settled_blocks_config1, tmp_path):
-    # 50 s: no ghost comes for blue_2, boxed in by tall neighbours, so it nudges it out (14 to 22 s),
-    # then takes the ghost, picks at 37.5 s and places at 46 s (before the face-centre contact
-    # spheres, all within 30 s).
-    result = _trial(scenario, settled_blocks_config1, "exp", 50.0, tmp_path)
+@pytest.mark.parametrize("condition", ["exp", "con"])
+def test_it_stacks_a_block_by_hand_in_con_and_through_the_ghosts_in_exp(scenario, condition, tmp_path):
+    result = _trial(scenario, condition, 30.0, tmp_path)  # seeds 1 to 6 all finish in 11 to 15 s
     codes = [e["code"] for e in result.events]
-    assert "assist_on" in codes and "pickt" in codes, codes
+    assert ("assist_on" in codes) == (condition == "exp"), codes  # nothing to engage in con
+    assert "pickt" in codes, codes
     place = next((e for e in result.events if e["code"] == "place"), None)
     assert place is not None, codes
-    assert place["support"].split("_")[0] == place["block"].split("_")[0]  # on its own colour
-    assert place["tower_height"] == 2
+    assert place["support"].startswith("blue_") and place["block"].startswith("blue_")
+    assert place["tower_height"] == 2 and result.success
 
 
-@pytest.mark.slow
-@pytest.mark.integration
-def test_in_con_it_grasps_by_itself_without_assist(scenario, settled_blocks_config1, tmp_path):
-    # 30 s: its first block stands among tall neighbours; it is nudged out and picked at 25 s.
-    result = _trial(scenario, settled_blocks_config1, "con", 30.0, tmp_path)
-    codes = [e["code"] for e in result.events]
-    assert "pickt" in codes, codes
-    assert "assist_on" not in codes  # there is nothing to engage in con
-
-
-# The operator alone, its scene inputs fixed ------------------------------------------------------
 SIZE = np.array([0.05, 0.05, 0.05])
 BLOCKS = [SimpleNamespace(color="blue", size=SIZE) for _ in range(3)]
 # Block 0 is the most isolated, so it is the base; block 1 is the first brought to it, block 2 is

@@ -300,11 +300,13 @@ def trial_row(trial: SimTrial, out_dir: str | os.PathLike[str]) -> dict[str, Any
 
 
 def platform_of(metadata: dict[str, Any]) -> str:
-    """What ran a trial, from its log's ``versions``: e.g. "python 3.12.3, numpy 2.5.2, drake 1.51.1".
-    A trial's course depends on it: two platforms round some sums differently, and a contact-rich
-    simulation grows a difference in the last bit into another trial within seconds."""
+    """What ran a trial, from its log's ``versions``: e.g. "python 3.12.3, numpy 2.5.2, drake 1.51.1,
+    cpu AMD EPYC" (logs from before the processor was recorded: without it). A trial's course
+    depends on it: two platforms round some sums differently, and a contact-rich simulation grows
+    a difference in the last bit into another trial within seconds."""
     versions = metadata.get("versions") or {}
-    return ", ".join(f"{name} {versions.get(name) or '?'}" for name in ("python", "numpy", "drake"))
+    names = ("python", "numpy", "drake", "cpu") if "cpu" in versions else ("python", "numpy", "drake")
+    return ", ".join(f"{name} {versions.get(name) or '?'}" for name in names)
 
 
 def error_row(trial: SimTrial, error: str) -> dict[str, Any]:

@@ -58,8 +58,23 @@ class TrialResult:
 SOLVER_FAILURE = "SAP solver failed to converge"
 
 
+def cpu_model() -> str:
+    """The processor's model name (Linux), else what `platform` knows of it: a trial's course
+    depends on it too (numpy, for one, picks its vector code by processor: a test trial with the
+    same code, seed and versions took another course on an AMD EPYC than on the Intel Xeon it was
+    written on)."""
+    try:
+        with open("/proc/cpuinfo") as cpuinfo:
+            for line in cpuinfo:
+                if line.startswith("model name"):
+                    return line.partition(":")[2].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def versions() -> dict:
-    out = {"python": platform.python_version()}
+    out = {"python": platform.python_version(), "cpu": cpu_model()}
     for package in ("teleop_drake", "drake", "warp-lang", "numpy", "pyarrow"):
         try:
             out[package] = importlib.metadata.version(package)
