@@ -575,12 +575,11 @@ class SyntheticOperator(OperatorSource):
         elif decision == Decision.GIVE_UP:  # back up and line up over the tower again
             mind.assist = False
             if gap > BLOCKED_ABOVE:
-                # The hand is longer along its fingers than across them: lowering onto a tower
-                # beside a tall block, it can stop on that block with the held block centimetres
-                # up, where the fingers cleared it (the noise-free operator hovered so for 58 s
-                # beside a 12.8 cm stick 7 cm away, then let the block drop). A person turns the
-                # hand. An eighth of a turn at a time: there, both face-aligned ways were blocked,
-                # by one neighbour or another (the block goes down at 45 degrees on the tower).
+                # Lowering onto a tower among tall blocks, the hand (longer along its fingers
+                # than across) or a finger can stop on one with the held block centimetres up
+                # (the noise-free operator hovered so for 58 s, then let the block drop). A person
+                # turns the hand; here an eighth of a turn at a time, the block going down at 45
+                # degrees on the tower at the odd turns.
                 mind.turns += 1
             self._go(mind, "to_tower", t)
 
