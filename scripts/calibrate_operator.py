@@ -4,13 +4,16 @@
     .venv/bin/python scripts/calibrate_operator.py run OUT [--workers N] [--time-limit 300] [--scenario study]
     .venv/bin/python scripts/calibrate_operator.py fit OUT [--report docs/simstudy/calibration.md]
 
-`run` runs con trials of the `intermediate` person at each point of `GRID` (perception noise x
-place noise x early closing) on the configurations, in the study's scene (the resumable simstudy
-runner: run it again to finish or extend).
+`run` runs con trials of the `intermediate` person at each point of the grids of rounds 1 to K
+(`GRIDS`, perception noise x place noise x early closing; `--round K`, the last by default) on the
+configurations, in the study's scene (the resumable simstudy runner: the trials of rounds already
+run are kept, and run it again to finish). A later round is centred where the fit of the earlier
+ones points.
 `fit` fits Poisson GLMs of each trial's pick and place failures, the trial's duration as exposure,
-on the varied parameters (statsmodels), takes the grid point whose fitted 7-minute rates are
-nearest the paper's (squared log ratio, pick and place weighted alike), and refines it within the
-grid's box on the fitted models (scipy's L-BFGS-B), rounded to two significant digits. imp and
+on the varied parameters (statsmodels), over the trials of every round, takes the grid point of
+any round whose fitted 7-minute rates are nearest the paper's (squared log ratio, pick and place
+weighted alike), and refines it within the box of all the rounds on the fitted models (scipy's
+L-BFGS-B), rounded to two significant digits. imp and
 exp are never run here: their predictions come from the study with the chosen skill, unchanged.
 """
 
@@ -31,9 +34,14 @@ BASE_SKILL = "intermediate"
 # The grid: each parameter's levels (one level: held there). Perception noise misplaces grasps,
 # place noise placements (where it believes the tower's top is); early closing closes (or opens)
 # where it is once patience is spent. The other parameters stay at the intermediate person's.
-# The levels bracket the choice of the calibration before this one (8.7 mm, 6 mm, 0.22; its place
-# noise was at the top of its grid).
-GRID = {"perception_noise": (0.006, 0.012), "place_noise": (0.004, 0.010), "early_close": (0.1, 0.35)}
+# Round 1 brackets the choice of the calibration before this one (8.7 mm, 6 mm, 0.22; its place
+# noise was at the top of its grid). Its fit put the best point at a corner (12 mm, 4 mm, 0.35;
+# 3.45 pick and 2.94 place failures fitted): most place failures were blocks let go of 10 to 25 mm
+# off the tower's centre, which place noise and a hasty person's doubled tolerance make. Round 2
+# goes toward more perception noise and less place noise and haste.
+GRIDS = ({"perception_noise": (0.006, 0.012), "place_noise": (0.004, 0.010), "early_close": (0.1, 0.35)},
+         {"perception_noise": (0.012, 0.020), "place_noise": (0.0015, 0.004), "early_close": (0.05, 0.2)})
+PARAMETERS = tuple(GRIDS[0])
 CONFIGS = ("1", "2", "3")
 SCENARIO = "study"  # the study's scenario (models/scenarios/study.yaml): calibrated where it is run
 TRIAL_S = 420.0  # the paper's trials
@@ -44,21 +52,24 @@ def skill_spec(**values: float) -> str:
     return ",".join([BASE_SKILL, *(f"{name}={value:g}" for name, value in values.items())])
 
 
-def grid() -> list[str]:
-    return [skill_spec(**dict(zip(GRID, values))) for values in itertools.product(*GRID.values())]
+def grid(rounds: int = len(GRIDS)) -> list[str]:
+    """The skill specs of rounds 1 to `rounds`, in order."""
+    return [skill_spec(**dict(zip(g, values)))
+            for g in GRIDS[:rounds] for values in itertools.product(*g.values())]
 
 
 def run(out: Path, workers: int, time_limit: float, trials: int, configs=CONFIGS,
-        scenario: str = SCENARIO) -> None:
-    plan = plan_trials(trials, conditions=("con",), configs=configs, skills=grid(),
+        scenario: str = SCENARIO, rounds: int = len(GRIDS)) -> None:
+    plan = plan_trials(trials, conditions=("con",), configs=configs, skills=grid(rounds),
                        time_limit=time_limit, scenario=scenario)
-    run_study(plan, out, workers=workers, parameters={"calibration": "con only", "grid": grid()})
+    run_study(plan, out, workers=workers,
+              parameters={"calibration": "con only", "rounds": rounds, "grid": grid(rounds)})
 
 
 def _parameters(spec: str) -> dict[str, float]:
     """The grid parameters' values of a skill spec, as the operator reads it."""
     skill = parse_skill(spec)
-    return {name: float(getattr(skill, name)) for name in GRID}
+    return {name: float(getattr(skill, name)) for name in PARAMETERS}
 
 
 def fit(out: Path) -> dict:
@@ -76,7 +87,7 @@ def fit(out: Path) -> dict:
         if rows[metric].sum() == 0:  # no failure at all: nothing to fit (a smoke run)
             fitted[metric] = pd.Series(np.zeros(len(candidates)))
             continue
-        varied = [name for name, levels in GRID.items() if len(levels) > 1]
+        varied = [name for name in PARAMETERS if len({v for g in GRIDS for v in g[name]}) > 1]
         model = smf.glm(f"{metric} ~ {' + '.join(varied)}", rows,
                         family=sm.families.Poisson(), exposure=rows["duration"]).fit()
         models[metric] = model
@@ -114,7 +125,7 @@ def _refine(models: dict, start) -> dict:
     def loss(x) -> float:
         return sum(np.log(max(r, 1e-3) / PAPER_CON[m]) ** 2 for m, r in rates(x).items())
 
-    box = [(min(GRID[n]), max(GRID[n])) for n in names]
+    box = [(min(min(g[n]) for g in GRIDS), max(max(g[n]) for g in GRIDS)) for n in names]
     x = minimize(loss, start.to_numpy(float), bounds=box, method="L-BFGS-B").x
     x = np.array([float(f"{v:.2g}") for v in x])
     return {"skill": skill_spec(**dict(zip(names, x))), "loss": float(loss(x)),
@@ -154,13 +165,15 @@ def main(argv=None) -> int:
     r.add_argument("--trials", type=int, default=1, help="per (grid point, config)")
     r.add_argument("--configs", default=",".join(CONFIGS))
     r.add_argument("--scenario", default=SCENARIO)
+    r.add_argument("--round", type=int, default=len(GRIDS), choices=range(1, len(GRIDS) + 1),
+                   help="run the grids of rounds 1 to this one (default: all)")
     f = sub.add_parser("fit")
     f.add_argument("out", type=Path)
     f.add_argument("--report", type=Path)
     args = parser.parse_args(argv)
     if args.command == "run":
         run(args.out, args.workers, args.time_limit, args.trials, args.configs.split(","),
-            args.scenario)
+            args.scenario, args.round)
         return 0
     result = fit(args.out)
     print(json.dumps(result, indent=1))
