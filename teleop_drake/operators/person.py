@@ -77,9 +77,9 @@ SKILLS = {
                     early_close=0.02, early_release=0.02, wrong_ghost=0.05, idle_assist=0.05,
                     wrong_button=0.01),
     # Fitted on con alone against the paper's con figures (docs/simstudy/calibration.md):
-    # `scripts/calibrate_operator.py`, 16 three-minute con trials on the study's scene, the best
-    # grid point refined on the fitted models.
-    "calibrated": Skill(perception_noise=0.0087, place_noise=0.006, early_close=0.22),
+    # `scripts/calibrate_operator.py`, 32 five-minute con trials on the study's scene in two grid
+    # rounds, the best grid point refined on the fitted models.
+    "calibrated": Skill(perception_noise=0.017, place_noise=0.0015, early_close=0.05),
     # The positive control: no noise, no slips, no learning; still a servo with a short delay.
     "noise_free": Skill(speed=0.9, delay=0.05, velocity_noise=0.0, perception_noise=0.0,
                         place_noise=0.0, yaw_noise=0.0, look_noise=0.0, early_close=0.0, early_release=0.0,
