@@ -1,0 +1,71 @@
+"""The calibration's grids and fit (scripts/calibrate_operator.py) on made-up con trials whose
+failures follow a known log-linear model, without simulating."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from teleop_drake.operators.person import parse_skill
+from teleop_drake.study.data.metrics import write_metrics_csv
+
+ROOT = Path(__file__).resolve().parents[1]
+# Failures per second: exp(intercept + slopes . parameters), as the fit's GLMs model them.
+TRUTH = {"pick_failures": (-6.5, {"perception_noise": 100.0, "place_noise": 0.0, "early_close": 1.0}),
+         "place_failures": (-6.2, {"perception_noise": -20.0, "place_noise": 80.0, "early_close": 0.5})}
+
+
+@pytest.fixture(scope="module")
+def calibration():
+    path = ROOT / "scripts" / "calibrate_operator.py"
+    spec = importlib.util.spec_from_file_location("calibrate_operator", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def rate(metric: str, parameters: dict) -> float:
+    intercept, slopes = TRUTH[metric]
+    return float(np.exp(intercept + sum(slopes[n] * parameters[n] for n in slopes)))
+
+
+def test_a_later_round_keeps_the_earlier_rounds_points_and_their_names(calibration):
+    """Round 2 adds points after round 1's, which keep their specs (the trial names): a run of
+    both rounds in round 1's directory runs only round 2's trials."""
+    first, both = calibration.grid(1), calibration.grid()
+    assert len(first) == 8 and both[:8] == first and len(set(both)) == len(both)
+    for spec in both:
+        skill = parse_skill(spec)  # every point is a valid spec of the base person
+        assert all(getattr(skill, name) >= 0 for name in calibration.PARAMETERS)
+
+
+def test_the_fit_recovers_the_model_and_refines_within_every_rounds_box(calibration, tmp_path):
+    """Trials at every point of both rounds, 100 per point (each slope then within about three
+    standard errors of the tolerances below):
+    the fitted models are the generating ones, and the chosen point gives the paper's rates on
+    them where the box allows it."""
+    rng = np.random.default_rng(3)
+    rows = []
+    for spec in calibration.grid():
+        parameters = calibration._parameters(spec)
+        for k in range(100):
+            counts = {m: int(rng.poisson(rate(m, parameters) * 300.0)) for m in TRUTH}
+            rows.append({"skill": spec, "condition": "con", "config": str(1 + k % 2), "error": None,
+                         "duration": 300.0, "trial": f"t{len(rows)}", **counts})
+    write_metrics_csv(rows, tmp_path / "summary.csv")
+    result = calibration.fit(tmp_path)
+    for metric, (intercept, slopes) in TRUTH.items():
+        fitted = result["models"][metric]
+        assert fitted["Intercept"] == pytest.approx(intercept, abs=0.2)
+        for name, slope in slopes.items():
+            assert fitted[name] == pytest.approx(slope, abs=25.0 if "noise" in name else 0.6)
+    chosen = calibration._parameters(result["chosen"])
+    for name in calibration.PARAMETERS:
+        levels = [v for g in calibration.GRIDS for v in g[name]]
+        assert min(levels) <= chosen[name] <= max(levels)
+    # The truth reaches 4.22 and 1.22 per 7 minutes inside the box: the refined point does too.
+    for metric, target in calibration.PAPER_CON.items():
+        assert rate(metric, chosen) * calibration.TRIAL_S == pytest.approx(target, rel=0.15)
