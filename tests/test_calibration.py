@@ -1,5 +1,6 @@
 """The calibration's grids and fit (scripts/calibrate_operator.py) on made-up con trials whose
-failures follow a known log-linear model, without simulating."""
+failures follow a known log-linear model, and the release analysis (scripts/released_blocks.py)
+on a made-up log, without simulating."""
 
 from __future__ import annotations
 
@@ -69,3 +70,39 @@ def test_the_fit_recovers_the_model_and_refines_within_every_rounds_box(calibrat
     # The truth reaches 4.22 and 1.22 per 7 minutes inside the box: the refined point does too.
     for metric, target in calibration.PAPER_CON.items():
         assert rate(metric, chosen) * calibration.TRIAL_S == pytest.approx(target, rel=0.15)
+
+
+def _released_blocks_module():
+    path = ROOT / "scripts" / "released_blocks.py"
+    spec = importlib.util.spec_from_file_location("released_blocks", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_a_release_reports_how_the_held_block_hung_and_what_followed(tmp_path):
+    """A block held 30 degrees tilted about x, 5 mm off the gripper's centre and 12 mm off its
+    support's, let go of 3 mm up and fallen: one row that says so (the poses as a log keeps them,
+    quaternions scalar first, made by Drake)."""
+    from pydrake.math import RollPitchYaw, RotationMatrix
+
+    from teleop_drake.study.data.trial_log import TrialLogWriter, encode_events
+
+    q_tilted = RotationMatrix(RollPitchYaw(np.deg2rad(30), 0.0, 0.0)).ToQuaternion().wxyz()
+    support = np.r_[0.5, 0.0, 0.016, 1.0, 0.0, 0.0, 0.0]
+    held = np.r_[0.512, 0.0, 0.051, q_tilted]
+    X_WG = np.r_[0.507, 0.0, 0.06, 0.0, 1.0, 0.0, 0.0]
+    events = {1: [{"code": "release", "block": "blue_1", "meant_for": "blue_0", "gap_below": 0.003}],
+              2: [{"code": "erfal", "block": "blue_1", "meant_for": "blue_0"}]}
+    path = tmp_path / "trials" / "sim_con_c1_x.arrows"
+    path.parent.mkdir()
+    blocks = [{"name": f"blue_{k}", "color": "blue", "size": [0.032] * 3} for k in range(2)]
+    with TrialLogWriter(path, {"blocks": blocks}) as writer:
+        for i in range(3):
+            writer.write_row({"t": 0.05 * i, "X_WG": X_WG, "block_poses": np.r_[support, held],
+                              "events": encode_events(events.get(i, []), t=0.05 * i)})
+    [row] = _released_blocks_module().releases(path)
+    assert row["outcome"] == "erfal" and row["event"] == "release" and row["gap_mm"] == pytest.approx(3.0)
+    assert row["tilt_deg"] == pytest.approx(30.0, abs=1e-3)
+    assert row["off_gripper_mm"] == pytest.approx(5.0, abs=1e-3)
+    assert row["off_support_mm"] == pytest.approx(12.0, abs=1e-3)
