@@ -48,6 +48,11 @@ TRIAL_S = 420.0  # the paper's trials
 PAPER_CON = {"pick_failures": 4.22, "place_failures": 1.22}  # per 7-minute trial
 
 
+def levels(name: str) -> list[float]:
+    """Every level of parameter `name` over all the rounds."""
+    return [value for g in GRIDS for value in g[name]]
+
+
 def skill_spec(**values: float) -> str:
     return ",".join([BASE_SKILL, *(f"{name}={value:g}" for name, value in values.items())])
 
@@ -87,7 +92,7 @@ def fit(out: Path) -> dict:
         if rows[metric].sum() == 0:  # no failure at all: nothing to fit (a smoke run)
             fitted[metric] = pd.Series(np.zeros(len(candidates)))
             continue
-        varied = [name for name in PARAMETERS if len({v for g in GRIDS for v in g[name]}) > 1]
+        varied = [name for name in PARAMETERS if len(set(levels(name))) > 1]
         model = smf.glm(f"{metric} ~ {' + '.join(varied)}", rows,
                         family=sm.families.Poisson(), exposure=rows["duration"]).fit()
         models[metric] = model
@@ -125,7 +130,7 @@ def _refine(models: dict, start) -> dict:
     def loss(x) -> float:
         return sum(np.log(max(r, 1e-3) / PAPER_CON[m]) ** 2 for m, r in rates(x).items())
 
-    box = [(min(min(g[n]) for g in GRIDS), max(max(g[n]) for g in GRIDS)) for n in names]
+    box = [(min(levels(n)), max(levels(n))) for n in names]
     x = minimize(loss, start.to_numpy(float), bounds=box, method="L-BFGS-B").x
     x = np.array([float(f"{v:.2g}") for v in x])
     return {"skill": skill_spec(**dict(zip(names, x))), "loss": float(loss(x)),

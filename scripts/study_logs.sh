@@ -7,8 +7,8 @@
 #   bash scripts/study_logs.sh unpack out/study docs/simstudy/trials   # before resuming
 #
 # pack writes one new archive, logs-<UTC time>-<count>.tar.xz, of the logs in STUDY/trials that
-# no archive holds yet (about 1.7 MB a 7-minute trial); unpack extracts every archive into STUDY,
-# leaving logs that are already there as they are.
+# no archive holds yet (about 1.2 MB a trial: the study's first 38 took 44 MB); unpack extracts
+# every archive into STUDY, leaving logs that are already there as they are.
 set -euo pipefail
 shopt -s nullglob
 command=$1 study=$2 archives=$3

@@ -4,16 +4,13 @@ on a made-up log, without simulating."""
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
+from script_modules import load_script
 
 from teleop_drake.operators.person import parse_skill
 from teleop_drake.study.data.metrics import write_metrics_csv
 
-ROOT = Path(__file__).resolve().parents[1]
 # Failures per second: exp(intercept + slopes . parameters), as the fit's GLMs model them.
 TRUTH = {"pick_failures": (-6.5, {"perception_noise": 100.0, "place_noise": 0.0, "early_close": 1.0}),
          "place_failures": (-6.2, {"perception_noise": -20.0, "place_noise": 80.0, "early_close": 0.5})}
@@ -21,11 +18,7 @@ TRUTH = {"pick_failures": (-6.5, {"perception_noise": 100.0, "place_noise": 0.0,
 
 @pytest.fixture(scope="module")
 def calibration():
-    path = ROOT / "scripts" / "calibrate_operator.py"
-    spec = importlib.util.spec_from_file_location("calibrate_operator", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("calibrate_operator")
 
 
 def rate(metric: str, parameters: dict) -> float:
@@ -72,14 +65,6 @@ def test_the_fit_recovers_the_model_and_refines_within_every_rounds_box(calibrat
         assert rate(metric, chosen) * calibration.TRIAL_S == pytest.approx(target, rel=0.15)
 
 
-def _released_blocks_module():
-    path = ROOT / "scripts" / "released_blocks.py"
-    spec = importlib.util.spec_from_file_location("released_blocks", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_a_release_reports_how_the_held_block_hung_and_what_followed(tmp_path):
     """A block held 30 degrees tilted about x, 5 mm off the gripper's centre and 12 mm off its
     support's, let go of 3 mm up and fallen: one row that says so (the poses as a log keeps them,
@@ -101,7 +86,7 @@ def test_a_release_reports_how_the_held_block_hung_and_what_followed(tmp_path):
         for i in range(3):
             writer.write_row({"t": 0.05 * i, "X_WG": X_WG, "block_poses": np.r_[support, held],
                               "events": encode_events(events.get(i, []), t=0.05 * i)})
-    [row] = _released_blocks_module().releases(path)
+    [row] = load_script("released_blocks").releases(path)
     assert row["outcome"] == "erfal" and row["event"] == "release" and row["gap_mm"] == pytest.approx(3.0)
     assert row["tilt_deg"] == pytest.approx(30.0, abs=1e-3)
     assert row["off_gripper_mm"] == pytest.approx(5.0, abs=1e-3)

@@ -6,7 +6,6 @@ ordering check; and the sweep planner's variants (scripts/sensitivity_sweep.py),
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import re
 from dataclasses import replace
@@ -14,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from script_modules import load_script
 
 from teleop_drake.cli import main as cli_main
 from teleop_drake.operators.person import SKILLS, Skill, parse_skill
@@ -31,16 +31,11 @@ from teleop_drake.study.data.metrics import write_metrics_csv
 from teleop_drake.study.runtime import simstudy
 
 N_BOOT = 100
-ROOT = Path(__file__).resolve().parents[1]
 MAIN_RATES = {"con": 4.0, "imp": 2.5, "exp": 1.0}  # pick failures per trial; place a third
 
 
 def _sweep_module():
-    path = ROOT / "scripts" / "sensitivity_sweep.py"
-    spec = importlib.util.spec_from_file_location("sensitivity_sweep", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("sensitivity_sweep")
 
 
 def row(trial: simstudy.SimTrial, pick: int, place: int, completed: bool = False) -> dict:
