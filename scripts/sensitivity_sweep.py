@@ -63,7 +63,7 @@ def main(argv=None) -> int:
     parser.add_argument("--time-limit", type=float, default=240.0,
                         help="simulated seconds per trial (default 240)")
     parser.add_argument("--seed", type=int, default=0, help="base seed of the simulated people (default 0)")
-    parser.add_argument("--shard", type=parse_shard, default=None, metavar="K/N",
+    parser.add_argument("--shard", type=parse_shard, default=None, metavar="K[,K...]/N",
                         help="run only the trials whose place in the plan is K modulo N (as simstudy's)")
     parser.add_argument("--dry-run", action="store_true", help="print the plan and exit")
     args = parser.parse_args(argv)

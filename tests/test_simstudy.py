@@ -8,6 +8,7 @@ The runner's semantics are tested with fake trial functions (module level, so th
 and Ray can unpickle them) that write small but real trial logs, so metrics and summaries are real.
 """
 
+import argparse
 import copy
 import os
 import re
@@ -26,6 +27,7 @@ from teleop_drake.study.runtime import simstudy
 from teleop_drake.study.runtime.simstudy import (
     SimTrial,
     is_done,
+    parse_shard,
     plan_controls,
     plan_participants,
     plan_trials,
@@ -419,7 +421,7 @@ def test_a_trial_function_that_leaves_no_log_is_a_failure(tmp_path):
 def test_shards_split_a_study_and_their_logs_together_make_its_summary(tmp_path, reference):
     trials, expected = reference
     for k in range(3):
-        rows = run_study(trials, tmp_path / f"shard{k}", trial_fn=fake_trial, progress=False, shard=(k, 3))
+        rows = run_study(trials, tmp_path / f"shard{k}", trial_fn=fake_trial, progress=False, shard=((k,), 3))
         assert sorted(row["trial"] for row in rows) == sorted(t.name for t in trials[k::3])
     together = tmp_path / "together"
     for k in range(3):
@@ -428,9 +430,21 @@ def test_shards_split_a_study_and_their_logs_together_make_its_summary(tmp_path,
     assert not (together / "calls").exists() and summary(together) == expected
 
 
+def test_one_machine_may_take_several_shards(tmp_path, reference):
+    trials, _ = reference
+    rows = run_study(trials, tmp_path, trial_fn=fake_trial, progress=False, shard=parse_shard("0,2/3"))
+    assert sorted(row["trial"] for row in rows) == sorted(t.name for t in trials[0::3] + trials[2::3])
+
+
+@pytest.mark.parametrize("text", ["3/3", "1", "a/3", "0,/3", "-1/3"])
+def test_a_shard_that_is_not_k_of_n_is_refused_with_its_form(text):
+    with pytest.raises(argparse.ArgumentTypeError, match="is not K/N or K1,K2/N"):
+        parse_shard(text)
+
+
 def test_summary_only_summarises_what_is_done_and_runs_nothing(tmp_path, reference):
     trials, expected = reference
-    run_study(trials, tmp_path, trial_fn=fake_trial, progress=False, shard=(1, 3))
+    run_study(trials, tmp_path, trial_fn=fake_trial, progress=False, shard=((1,), 3))
     (tmp_path / "summary.csv").unlink()
     stray = tmp_path / ".partial" / trials[0].name  # as a runner at work would have it
     stray.mkdir(parents=True)

@@ -551,7 +551,7 @@ def _import_ray():
 
 def run_study(trials: Sequence[SimTrial], out_dir: str | os.PathLike[str], workers: int = 1,
               trial_fn: TrialFn = run_sim_trial, progress: bool = True, ray_address: str | None = None,
-              parameters: dict | None = None, shard: tuple[int, int] | None = None,
+              parameters: dict | None = None, shard: tuple[tuple[int, ...], int] | None = None,
               summary_only: bool = False) -> list[dict[str, Any]]:
     """Runs every trial of `trials` whose complete log is not in `out_dir` yet, and writes
     summary.csv, timings.csv and study.json (see the module docstring).
@@ -568,11 +568,12 @@ def run_study(trials: Sequence[SimTrial], out_dir: str | os.PathLike[str], worke
     cluster (`out_dir` should be shared with its nodes; if it is not, logs are sent back), "local"
     starts a Ray instance here with `workers` CPUs (all of them for workers=1). An already
     initialised Ray is used as it is. `parameters`: what else defines the study, for study.json.
-    `shard` (k, n): run only the pending trials whose place in the plan is k modulo n, so that n
-    machines can share a study, each into its own `out_dir` (the logs put together in one `out_dir`
-    and the same command run there make the whole study's summary). `summary_only`: run nothing,
-    only write the summary of the trials done so far, and study.json (safe beside a runner at work
-    on `out_dir`: it reads only complete logs, and leaves timings.csv and .partial/ alone).
+    `shard` (ks, n): run only the pending trials whose place in the plan modulo n is one of ks, so
+    that n machines (or fewer, taking several ks each) can share a study, each into its own
+    `out_dir` (the logs put together in one `out_dir` and the same command run there make the whole
+    study's summary). `summary_only`: run nothing, only write the summary of the trials done so
+    far, and study.json (safe beside a runner at work on `out_dir`: it reads only complete logs, and
+    leaves timings.csv and .partial/ alone).
 
     Returns the summary rows (sorted by trial name), with wall_s for the trials run now.
     """
@@ -597,7 +598,7 @@ def run_study(trials: Sequence[SimTrial], out_dir: str | os.PathLike[str], worke
     for place, trial in enumerate(trials):
         if is_done(trial, out_dir):
             rows[trial.name] = trial_row(trial, out_dir)
-        elif shard is None or place % shard[1] == shard[0]:
+        elif shard is None or place % shard[1] in shard[0]:
             pending.append(trial)
     timings: dict[str, dict[str, Any]] = {}
     bar = _Progress(len(rows) + len(pending), len(rows), progress)
@@ -771,25 +772,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ray", dest="ray_address", default=None, metavar="auto|ADDRESS|local",
                         help="run the trials as Ray tasks: join a cluster (auto or an address) or "
                         f"start one here (local); needs {RAY_INSTALL_HINT}")
-    parser.add_argument("--shard", type=parse_shard, default=None, metavar="K/N",
-                        help="run only the trials whose place in the plan is K modulo N (0 <= K < N), "
-                        "to share a study between N machines; put their trial logs together and run "
-                        "the command without --shard for the whole summary")
+    parser.add_argument("--shard", type=parse_shard, default=None, metavar="K[,K...]/N",
+                        help="run only the trials whose place in the plan is K modulo N (0 <= K < N; "
+                        "several Ks take several shards), to share a study between machines; put "
+                        "their trial logs together and run the command without --shard for the "
+                        "whole summary")
     parser.add_argument("--summary-only", action="store_true",
                         help="run nothing: write summary.csv of the trials done so far (also while "
                         "another run of the study is at work in --out)")
     parser.add_argument("--quiet", action="store_true", help="no progress output")
 
 
-def parse_shard(text: str) -> tuple[int, int]:
-    """"K/N" as (K, N), for --shard; an ArgumentTypeError names the form otherwise."""
-    k, sep, n = text.partition("/")
+def parse_shard(text: str) -> tuple[tuple[int, ...], int]:
+    """"K/N" or "K1,K2/N" as ((K1, K2), N), for --shard; an ArgumentTypeError names the form
+    otherwise."""
+    ks, sep, n = text.partition("/")
     try:
-        shard = (int(k), int(n))
+        shard = (tuple(int(k) for k in ks.split(",")), int(n))
     except ValueError:
         shard = None
-    if not sep or shard is None or not 0 <= shard[0] < shard[1]:
-        raise argparse.ArgumentTypeError(f"'{text}' is not K/N with 0 <= K < N, e.g. 0/4")
+    if not sep or shard is None or not all(0 <= k < shard[1] for k in shard[0]):
+        raise argparse.ArgumentTypeError(
+            f"'{text}' is not K/N or K1,K2/N with 0 <= K < N, e.g. 0/4 or 0,3/4")
     return shard
 
 
