@@ -1,6 +1,7 @@
 """The calibration's grids and fit (scripts/calibrate_operator.py) on made-up con trials whose
-failures follow a known log-linear model, and the release analysis (scripts/released_blocks.py)
-on a made-up log, without simulating."""
+failures follow a known log-linear model, and the log analyses of releases
+(scripts/released_blocks.py) and of the ghosts taken (scripts/offered_ghosts.py) on made-up logs,
+without simulating."""
 
 from __future__ import annotations
 
@@ -91,3 +92,32 @@ def test_a_release_reports_how_the_held_block_hung_and_what_followed(tmp_path):
     assert row["tilt_deg"] == pytest.approx(30.0, abs=1e-3)
     assert row["off_gripper_mm"] == pytest.approx(5.0, abs=1e-3)
     assert row["off_support_mm"] == pytest.approx(12.0, abs=1e-3)
+
+
+def test_an_engagement_on_a_ghost_reports_whether_it_collided_and_how_the_pick_ended(tmp_path):
+    """Two engagements in an exp-nofilter log on one block alone on the table: first on the
+    top-down grasp of it (free), then on the same hand pose 3 cm lower (the fingers in the
+    table); the first ended in a pick, the second in an air grasp."""
+    from pydrake.math import RollPitchYaw, RotationMatrix
+
+    from teleop_drake.scenario import resolve_scenario_path
+    from teleop_drake.study.data.trial_log import TrialLogWriter, encode_events
+
+    block = np.r_[0.5, 0.0, 0.016, 1.0, 0.0, 0.0, 0.0]
+    q_down = RotationMatrix(RollPitchYaw(np.pi, 0.0, np.pi / 2)).ToQuaternion().wxyz()
+    free, low = np.r_[0.5, 0.0, 0.026, q_down], np.r_[0.5, 0.0, -0.004, q_down]
+    engaged = [False, True, True, False, True, True]
+    ghost = [free, free, free, low, low, low]
+    events = {2: [{"code": "pickt", "block": "blue_0"}], 5: [{"code": "erair", "block": None}]}
+    path = tmp_path / "trials" / "sim_p00_1_exp-nofilter_c1_x.arrows"
+    path.parent.mkdir()
+    metadata = {"condition": "exp", "blocks": [{"name": "blue_0", "color": "blue", "size": [0.032] * 3}],
+                "scenario_yaml": resolve_scenario_path("study").read_text()}
+    with TrialLogWriter(path, metadata) as writer:
+        for i in range(6):
+            writer.write_row({"t": 0.05 * i, "assist_engaged": engaged[i], "suggestion_kind": "grasp",
+                              "suggestion_pose": ghost[i], "block_poses": block,
+                              "events": encode_events(events.get(i, []), t=0.05 * i)})
+    rows = load_script("offered_ghosts").engagements(path)
+    assert [(r["condition"], r["collides"], r["outcome"]) for r in rows] == [
+        ("exp-nofilter", False, "pickt"), ("exp-nofilter", True, "erair")]

@@ -1,0 +1,100 @@
+"""Whether the grasps the operator took from the assist collided, and how those picks ended: the
+negative control's mechanism, measured in its logs.
+
+    .venv/bin/python scripts/offered_ghosts.py STUDY_DIR [--csv OUT.csv]
+
+For every engagement of the assist on a grasp ghost (the assist button pressed with a grasp on
+offer) in the exp and exp-nofilter logs of STUDY_DIR/trials: whether that offered hand pose, with
+its approach corridor, collided with the blocks and table as they stood then (the trial's own
+collision filter, rebuilt from the scenario in the log: with the filter on it never should), and
+how the pick that followed ended (pickt, or the first pick failure, erair or erpop). In exp-nofilter
+the filter's verdicts were ignored, so its ghosts may collide; if they seldom do on this scene, the
+filter cannot make much difference to pick failures, and the negative control cannot show one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from teleop_drake.assist.collision import make_collision_filter
+from teleop_drake.assist.collision.types import Boxes, CandidatePoses
+from teleop_drake.assist.grasp import GraspPlanner
+from teleop_drake.scenario import scenario_from_dict
+from teleop_drake.sleep import quaternions_to_rotations
+from teleop_drake.study.data.metrics import PAPER_FAILURES
+from teleop_drake.study.data.trial_log import read_trial_log
+
+TABLE_ID = -1  # as assist/system.py's scene: the blocks, then the table
+
+
+def scene_at(poses: np.ndarray, sizes: np.ndarray, table) -> Boxes:
+    """The blocks at `poses` (n, 7: p_WB, q_WB wxyz), then the table, as the assist saw them."""
+    table_half = np.asarray(table.size, float) / 2
+    centers = np.vstack([poses[:, :3], [*table.center_xy, -table_half[2]]])
+    rotations = np.concatenate([quaternions_to_rotations(poses[:, 3:]), np.eye(3)[None]])
+    half = np.vstack([sizes / 2, table_half])
+    return Boxes(centers, rotations, half, np.append(np.arange(len(sizes)), TABLE_ID))
+
+
+def engagements(log_path: Path) -> list[dict]:
+    log = read_trial_log(log_path)
+    condition = "exp-nofilter" if "exp-nofilter" in log_path.stem else log.metadata["condition"]
+    scenario = scenario_from_dict(yaml.safe_load(log.metadata["scenario_yaml"]), str(log_path))
+    planner = GraspPlanner(make_collision_filter("cpu"), scenario.assist.grasp)
+    sizes = np.array([b["size"] for b in log.metadata["blocks"]], float)
+    t = log.column("t")
+    engaged = log.column("assist_engaged").astype(bool)
+    kind = log.column("suggestion_kind")
+    pose = log.column("suggestion_pose")
+    poses = log.column("block_poses").reshape(len(t), len(sizes), 7)
+    outcomes = [(e["t"], e["code"]) for e in log.events if e["code"] in ("pickt", *PAPER_FAILURES.pick)]
+    rows = []
+    for k in np.flatnonzero(engaged[1:] & ~engaged[:-1]) + 1:
+        if kind[k] != "grasp":
+            continue
+        planner.filter.set_scene(scene_at(poses[k], sizes, scenario.table))
+        R_WG = quaternions_to_rotations(pose[k, 3:][None])
+        collides = bool(planner.filter.collides(CandidatePoses(R_WG, pose[k, :3][None]),
+                                                planner.hand_with_corridor, ())[0])
+        after = next((code for time, code in outcomes if time >= t[k]), None)
+        rows.append({"trial": log_path.stem, "condition": condition, "t": float(t[k]),
+                     "collides": collides, "outcome": after})
+    return rows
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("study", type=Path)
+    parser.add_argument("--csv", type=Path)
+    args = parser.parse_args(argv)
+    logs = sorted(p for p in (args.study / "trials").glob("*.arrows") if "_exp" in p.stem)
+    if not logs:
+        parser.error(f"no exp or exp-nofilter trial logs in {args.study / 'trials'}")
+    rows = [row for path in logs for row in engagements(path)]
+    cells = defaultdict(list)
+    for row in rows:
+        cells[row["condition"], row["collides"]].append(row["outcome"])
+    print(f"{len(rows)} engagements on a grasp ghost in {len(logs)} logs")
+    print("| condition | ghost | engagements | then picked | then a pick failure |")
+    print("| --- | --- | --- | --- | --- |")
+    for (condition, collides), ends in sorted(cells.items()):
+        picked = sum(e == "pickt" for e in ends)
+        failed = sum(e in PAPER_FAILURES.pick for e in ends)
+        print(f"| {condition} | {'colliding' if collides else 'free'} | {len(ends)} | {picked} | {failed} |")
+    if args.csv and rows:
+        with open(args.csv, "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
