@@ -66,6 +66,23 @@ def test_counts_without_position_or_participants():
         models.fit_counts(rows, "pick_failures", [("exp", "xyz")])
 
 
+def test_a_partial_study_whose_exchangeable_fit_diverges_falls_back_to_independence():
+    """Half the trials of a 20-participant study, as a study part-way through has them (most
+    participants with one or two trials): the exchangeable working correlation does not converge
+    (its estimate runs past 1 here), and the fit says so and uses the independence working
+    correlation, whose sandwich intervals still cover the true ratios. A complete study keeps the
+    exchangeable one."""
+    rows = simulated_study(5, participants=20)
+    keep = np.random.default_rng(5).random(len(rows)) < 0.5
+    fit = models.fit_counts([r for r, k in zip(rows, keep) if k], "pick_failures", PAIRS, check=False)
+    assert fit.model == "GEE" and fit.working_correlation == "independence"
+    assert any("exchangeable working correlation did not converge" in n for n in fit.notes)
+    for pair, truth in TRUE_RATIO.items():
+        low, high = fit.ratios[pair].ci
+        assert low < truth < high and high / low < 20, (pair, fit.ratios[pair])
+    assert models.fit_counts(rows, "pick_failures", PAIRS, check=False).working_correlation == "exchangeable"
+
+
 def test_exact_conditional_interval_by_hand():
     # 0 vs 10 events, equal exposure: pi = share of the first arm; Clopper-Pearson upper bound for
     # 0 of 10 is 1 - 0.025^(1/10); R = pi / (1 - pi); p = 2 * 0.5^10.
@@ -99,19 +116,21 @@ def test_a_condition_without_events_gets_exact_intervals():
     assert imp_con.ci[0] < TRUE_RATIO[("imp", "con")] < imp_con.ci[1]
 
 
-def test_two_participants_give_unbounded_intervals_not_a_crash():
+def test_two_participants_give_exact_tests_not_a_model_or_a_crash():
     """The first 6 trials of the synthetic study: with 2 clusters the sandwich covariance is not
-    positive definite; the fit says so and its intervals say nothing (unbounded where a contrast's
-    variance comes out negative, else spanning dozens of orders of magnitude: which, depends on the
-    last bits of the fit, so on the numpy and statsmodels at hand) instead of raising."""
+    positive definite (its intervals would say nothing, or, as here on the independence working
+    correlation, IMP/CON 2.3 to 25 at p = 0.001 from two people); the fit says so and gives the
+    exact conditional tests instead of raising."""
     counts = [("sim-00", "con", "1", 1, 1), ("sim-00", "imp", "2", 2, 3), ("sim-00", "exp", "3", 3, 3),
               ("sim-01", "imp", "1", 1, 3), ("sim-01", "exp", "2", 2, 1), ("sim-01", "con", "3", 3, 0)]
     rows = [{"participant": p, "condition": c, "config": k, "position": n, "duration": 420.0,
              "pick_failures": y} for p, c, k, n, y in counts]
     fit = models.fit_counts(rows, "pick_failures", PAIRS, check=False)
-    assert any("not positive definite" in note for note in fit.notes)
-    for r in fit.ratios.values():
-        assert r.ci[0] < 1e-6 and r.ci[1] > 1e6 and r.p > 0.9, r
+    assert fit.model == "none" and any("not positive definite" in note for note in fit.notes)
+    totals = {"con": 1, "imp": 6, "exp": 4}
+    for (a, b), r in fit.ratios.items():
+        assert r.method == "exact"
+        assert (r.ratio, r.ci, r.p) == models.exact_rate_ratio(totals[a], 840.0, totals[b], 840.0)
 
 
 def test_kaplan_meier_by_hand():

@@ -2,7 +2,8 @@
 functions taking per-trial metric rows (or questionnaire scores) and returning dataclasses.
 
 - Failure counts per trial (`fit_counts`): Poisson GEE (log link, exchangeable working correlation
-  within participant, Mancl-DeRouen bias-reduced sandwich covariance), fixed effects condition +
+  within participant, or independence where that does not converge, as in a partial study of many
+  one-trial participants; Mancl-DeRouen bias-reduced sandwich covariance), fixed effects condition +
   order (`position`, 1..3 in the session, when the rows have it) + configuration. Under a log link
   a random intercept shifts every rate of a participant by one factor, so the GEE's rate ratios
   estimate the same ratios as the paper's Poisson GLMM. Estimated marginal means average the linear
@@ -35,7 +36,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 from statsmodels.stats.multitest import multipletests
-from statsmodels.tools.sm_exceptions import ConvergenceWarning
+from statsmodels.tools.sm_exceptions import ConvergenceWarning, IterationLimitWarning
 
 LEVEL = 0.95
 ADJUST = "holm"  # statsmodels.stats.multitest method for every family of pairwise tests
@@ -118,7 +119,8 @@ class RateRatio:
 @dataclass(frozen=True)
 class CountModel:
     """`fit_counts`' result. model: "GEE" (participants as clusters), "GLM" (one participant: trials
-    independent) or "none" (too few conditions with events); terms: the fixed effects fitted."""
+    independent) or "none" (too few conditions with events); terms: the fixed effects fitted;
+    working_correlation: the GEE's ("exchangeable", or "independence" where that did not converge)."""
     metric: str
     model: str
     terms: tuple[str, ...]
@@ -127,6 +129,7 @@ class CountModel:
     means: dict[str, MarginalMean]
     ratios: dict[Pair, RateRatio]
     notes: tuple[str, ...] = field(default=())
+    working_correlation: str = ""
 
 
 def exact_rate_ratio(count_a: int, exposure_a: float, count_b: int, exposure_b: float,
@@ -237,18 +240,32 @@ def _fit(frame: pd.DataFrame, conditions: list[str], terms: list[str], clustered
             break
         notes.append(f"dropped the {terms[k - 1]} term: the design is rank deficient with it")
     terms[:] = terms[:k]
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        try:
-            if clustered:
-                model = sm.GEE(frame["y"].to_numpy(float), X, groups=frame["participant"].to_numpy(),
-                               family=sm.families.Poisson(), cov_struct=sm.cov_struct.Exchangeable())
-                result = model.fit(cov_type="bias_reduced")
-            else:
-                result = sm.GLM(frame["y"].to_numpy(float), X, family=sm.families.Poisson()).fit()
-        except (np.linalg.LinAlgError, ValueError) as e:
-            notes.append(f"the model did not fit ({e}); exact conditional tests instead")
-            return None
+    y = frame["y"].to_numpy(float)
+    structures = (sm.cov_struct.Exchangeable(), sm.cov_struct.Independence()) if clustered else (None,)
+    for structure in structures:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                if structure is None:
+                    result = sm.GLM(y, X, family=sm.families.Poisson()).fit()
+                else:
+                    result = sm.GEE(y, X, groups=frame["participant"].to_numpy(),
+                                    family=sm.families.Poisson(),
+                                    cov_struct=structure).fit(cov_type="bias_reduced")
+            except (np.linalg.LinAlgError, ValueError) as e:
+                notes.append(f"the model did not fit ({e}); exact conditional tests instead")
+                return None
+        if not isinstance(structure, sm.cov_struct.Exchangeable):
+            break
+        correlation = float(np.squeeze(structure.dep_params))
+        if (not any(issubclass(w.category, (ConvergenceWarning, IterationLimitWarning)) for w in caught)
+                and np.isfinite(result.params).all() and abs(correlation) < 1):
+            break
+        # Seen with a partial study (many participants with one trial): the estimated correlation
+        # ran past 1 and the fit diverged, with intervals of 1e-20 to 1e19.
+        notes.append(f"the exchangeable working correlation did not converge (estimated "
+                     f"{correlation:.2f}): independence working correlation instead, the sandwich "
+                     f"covariance still within participant")
     notes += list(dict.fromkeys(f"model warning: {' '.join(str(w.message).split())}" for w in caught))
     cov = np.asarray(result.cov_params())
     if not (np.isfinite(result.params).all() and np.isfinite(cov).all()
@@ -256,6 +273,11 @@ def _fit(frame: pd.DataFrame, conditions: list[str], terms: list[str], clustered
         notes.append("the model's estimates diverge (a rate near 0); exact conditional tests instead")
         return None
     return result, grid
+
+
+def _positive_definite(cov) -> bool:
+    cov = np.asarray(cov)
+    return bool(np.all(np.linalg.eigvalsh((cov + cov.T) / 2) > 0))
 
 
 def _glmm_check(frame: pd.DataFrame, X: np.ndarray, pairs: Sequence[Pair],
@@ -320,6 +342,10 @@ def fit_counts(rows: Sequence[Row], metric: str, pairs: Sequence[Pair] | None = 
         terms = [t for t in terms if sub[t].nunique() >= 2]
         sub = sub.reset_index(drop=True)
         fitted = _fit(sub, with_events, terms, clustered, notes)
+        if fitted is not None and not _positive_definite(fitted[0].cov_params()):
+            notes.append(f"the sandwich covariance is not positive definite ({participants} "
+                         f"participants are too few): exact conditional tests instead")
+            fitted = None
     else:
         notes.append("fewer than two conditions have events: no model, exact conditional tests")
     means = {c: _raw_mean(frame, c) for c in conditions}
@@ -327,9 +353,6 @@ def fit_counts(rows: Sequence[Row], metric: str, pairs: Sequence[Pair] | None = 
     if fitted is not None:
         result, grid = fitted
         beta, cov = np.asarray(result.params), np.asarray(result.cov_params())
-        if not np.all(np.linalg.eigvalsh((cov + cov.T) / 2) > 0):
-            notes.append(f"the sandwich covariance is not positive definite ({participants} "
-                         f"participants are too few): some intervals are unbounded")
         for c in with_events:
             eta, se = float(grid[c] @ beta), _contrast_se(grid[c], cov)
             m = means[c]
@@ -352,8 +375,10 @@ def fit_counts(rows: Sequence[Row], metric: str, pairs: Sequence[Pair] | None = 
     ratios = {(a, b): RateRatio(a, b, ratio, ci, p, p_adj, method, float(totals[a]), float(totals[b]), chk)
               for (a, b, ratio, ci, p, method, chk), p_adj in zip(raw, adjusted)}
     name = "none" if fitted is None else ("GEE" if clustered else "GLM")
+    correlation = (type(fitted[0].model.cov_struct).__name__.lower()
+                   if fitted is not None and clustered else "")
     return CountModel(metric, name, tuple(terms) if fitted is not None else (), len(frame), participants,
-                      means, ratios, tuple(notes))
+                      means, ratios, tuple(notes), correlation)
 
 
 # ----------------------------------------------------------------------------------------- completion

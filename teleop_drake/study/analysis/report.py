@@ -637,8 +637,8 @@ def _model_methods(fits: dict[str, models.CountModel]) -> list[str]:
             what = "no model (exact conditional tests only)"
         else:
             terms = " + ".join(["condition", *(TERM_NAMES.get(t, t) for t in model.terms)])
-            within = (f"exchangeable within {model.participants} participants" if model.model == "GEE"
-                      else "trials independent")
+            within = (f"{model.working_correlation} within {model.participants} participants"
+                      if model.model == "GEE" else "trials independent")
             what = f"{model.model} ({terms}; {within})"
         notes = "".join(f"; {n}" for n in model.notes)
         out.append(f"{noun.capitalize()}: {what}, {model.trials} trials{notes}.")
@@ -650,13 +650,16 @@ def _methods(n_boot: int, seed: int, include_warmups: bool, fits: dict[str, mode
         "Trials with an error are excluded" + ("" if include_warmups else
                                                ", as are warm-ups (a trial name containing 'warmup')") + ".",
         "Failure counts (statsmodels): Poisson GEE, log link, participants as clusters with an exchangeable "
-        "working correlation and the Mancl-DeRouen bias-reduced sandwich covariance; fixed effects "
-        "condition + order (the trial's position 1..3 in the session) + configuration. Without a "
+        "working correlation (independence where that does not converge, as with many participants of "
+        "one trial in a partial study) and the Mancl-DeRouen bias-reduced sandwich covariance; fixed "
+        "effects condition + order (the trial's position 1..3 in the session) + configuration. Without a "
         "`position` column the order term is dropped; with one participant the trials are modelled as "
-        "independent (Poisson GLM). Under a log link a participant's random intercept scales all their "
-        "rates alike, so the GEE's rate ratios estimate the paper's GLMM ratios. Marginal means average "
-        "the linear predictor over the order and configuration levels (as emmeans) and are "
-        "population-averaged (the paper's GLMM means are at a typical participant, slightly lower).",
+        "independent (Poisson GLM); where the sandwich covariance is not positive definite (too few "
+        "participants), exact conditional tests instead. Under a log link a participant's random "
+        "intercept scales all their rates alike, so the GEE's rate ratios estimate the paper's GLMM "
+        "ratios. Marginal means average the linear predictor over the order and configuration levels "
+        "(as emmeans) and are population-averaged (the paper's GLMM means are at a typical participant, "
+        "slightly lower).",
         "Rate ratios: Wald 95% intervals; p two-sided, Holm-adjusted over the table's pairs (three "
         "for CON, IMP, EXP; statsmodels multipletests 'holm'). Where an arm has no events the model "
         "has no finite estimate: exact conditional interval (Clopper-Pearson for the share of the "
