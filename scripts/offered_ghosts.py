@@ -7,7 +7,8 @@ For every engagement of the assist on a grasp ghost (the assist button pressed w
 offer) in the exp and exp-nofilter logs of STUDY_DIR/trials: whether that offered hand pose, with
 its approach corridor, collided with the blocks and table as they stood then (the trial's own
 collision filter, rebuilt from the scenario in the log: with the filter on it never should), and
-how the pick that followed ended (pickt, or the first pick failure, erair or erpop). In exp-nofilter
+the first pick outcome after it (pickt, or a pick failure, erair or erpop; not tied to the ghost's
+block, nor cut off at the next engagement). In exp-nofilter
 the filter's verdicts were ignored, so its ghosts may collide; if they seldom do on this scene, the
 filter cannot make much difference to pick failures, and the negative control cannot show one.
 """
@@ -56,7 +57,7 @@ def engagements(log_path: Path) -> list[dict]:
     poses = log.column("block_poses").reshape(len(t), len(sizes), 7)
     outcomes = [(e["t"], e["code"]) for e in log.events if e["code"] in ("pickt", *PAPER_FAILURES.pick)]
     rows = []
-    for k in np.flatnonzero(engaged[1:] & ~engaged[:-1]) + 1:
+    for k in np.flatnonzero(engaged & ~np.r_[False, engaged[:-1]]):  # each engagement's first row
         if kind[k] != "grasp":
             continue
         planner.filter.set_scene(scene_at(poses[k], sizes, scenario.table))

@@ -64,7 +64,8 @@ def main(argv=None) -> int:
                         help="simulated seconds per trial (default 240)")
     parser.add_argument("--seed", type=int, default=0, help="base seed of the simulated people (default 0)")
     parser.add_argument("--shard", type=parse_shard, default=None, metavar="K[,K...]/N",
-                        help="run only the trials whose place in the plan is K modulo N (as simstudy's)")
+                        help="run only the trials whose place in the plan is K (or any of the Ks) modulo N, "
+                        "as simstudy's")
     parser.add_argument("--dry-run", action="store_true", help="print the plan and exit")
     args = parser.parse_args(argv)
     if args.workers < 1:

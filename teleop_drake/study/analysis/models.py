@@ -253,6 +253,10 @@ def _fit(frame: pd.DataFrame, conditions: list[str], terms: list[str], clustered
                                     family=sm.families.Poisson(),
                                     cov_struct=structure).fit(cov_type="bias_reduced")
             except (np.linalg.LinAlgError, ValueError) as e:
+                if isinstance(structure, sm.cov_struct.Exchangeable):
+                    notes.append(f"the exchangeable working correlation did not fit ({e}): "
+                                 f"independence working correlation instead")
+                    continue
                 notes.append(f"the model did not fit ({e}); exact conditional tests instead")
                 return None
         if not isinstance(structure, sm.cov_struct.Exchangeable):
@@ -343,8 +347,9 @@ def fit_counts(rows: Sequence[Row], metric: str, pairs: Sequence[Pair] | None = 
         sub = sub.reset_index(drop=True)
         fitted = _fit(sub, with_events, terms, clustered, notes)
         if fitted is not None and not _positive_definite(fitted[0].cov_params()):
-            notes.append(f"the sandwich covariance is not positive definite ({participants} "
-                         f"participants are too few): exact conditional tests instead")
+            notes.append(f"the model's covariance is not positive definite ({participants} participants, "
+                         f"too few, or too few of them with several trials): exact conditional tests "
+                         f"instead")
             fitted = None
     else:
         notes.append("fewer than two conditions have events: no model, exact conditional tests")
