@@ -1,5 +1,6 @@
 """Whether the grasps the operator took from the assist collided, and how those picks ended: the
-negative control's mechanism, measured in its logs.
+negative control's mechanism, measured in its logs; and in every condition, how the picks that the
+assist had brought the hand to ended, against those made by hand.
 
     .venv/bin/python scripts/offered_ghosts.py STUDY_DIR [--csv OUT.csv]
 
@@ -11,6 +12,10 @@ the first pick outcome after it (pickt, or a pick failure, erair or erpop; not t
 block, nor cut off at the next engagement). In exp-nofilter
 the filter's verdicts were ignored, so its ghosts may collide; if they seldom do on this scene, the
 filter cannot make much difference to pick failures, and the negative control cannot show one.
+
+Then, for every pick outcome (pickt, erair, erpop) in every log: whether the gripper's closing
+before it came with the assist at work (engaged within ASSISTED_WITHIN seconds before the close)
+or by hand, per condition.
 """
 
 from __future__ import annotations
@@ -33,6 +38,8 @@ from teleop_drake.study.data.metrics import PAPER_FAILURES
 from teleop_drake.study.data.trial_log import read_trial_log
 
 TABLE_ID = -1  # as assist/system.py's scene: the blocks, then the table
+ASSISTED_WITHIN = 2.0  # s: a close this soon after the assist moved the hand is the assist's
+PICK_OUTCOMES = ("pickt", *PAPER_FAILURES.pick)
 
 
 def scene_at(poses: np.ndarray, sizes: np.ndarray, table) -> Boxes:
@@ -46,7 +53,7 @@ def scene_at(poses: np.ndarray, sizes: np.ndarray, table) -> Boxes:
 
 def engagements(log_path: Path) -> list[dict]:
     log = read_trial_log(log_path)
-    condition = "exp-nofilter" if "exp-nofilter" in log_path.stem else log.metadata["condition"]
+    condition = trial_condition(log)
     scenario = scenario_from_dict(yaml.safe_load(log.metadata["scenario_yaml"]), str(log_path))
     planner = GraspPlanner(make_collision_filter("cpu"), scenario.assist.grasp)
     sizes = np.array([b["size"] for b in log.metadata["blocks"]], float)
@@ -55,7 +62,7 @@ def engagements(log_path: Path) -> list[dict]:
     kind = log.column("suggestion_kind")
     pose = log.column("suggestion_pose")
     poses = log.column("block_poses").reshape(len(t), len(sizes), 7)
-    outcomes = [(e["t"], e["code"]) for e in log.events if e["code"] in ("pickt", *PAPER_FAILURES.pick)]
+    outcomes = [(e["t"], e["code"]) for e in log.events if e["code"] in PICK_OUTCOMES]
     rows = []
     for k in np.flatnonzero(engaged & ~np.r_[False, engaged[:-1]]):  # each engagement's first row
         if kind[k] != "grasp":
@@ -70,25 +77,64 @@ def engagements(log_path: Path) -> list[dict]:
     return rows
 
 
+def trial_condition(log) -> str:
+    """The study condition of a log: exp-nofilter trials log the assist condition they ran, exp."""
+    return "exp-nofilter" if "exp-nofilter" in log.path.stem else log.metadata["condition"]
+
+
+def pick_outcomes(log_path: Path) -> list[dict]:
+    """Every pick outcome of a log, with whether the close before it was assisted."""
+    log = read_trial_log(log_path)
+    t = log.column("t")
+    engaged = log.column("assist_engaged").astype(bool)
+    closed = log.column("gripper_closed").astype(bool)
+    close_rows = np.flatnonzero(closed & ~np.r_[False, closed[:-1]])
+    rows = []
+    for event in log.events:
+        if event["code"] not in PICK_OUTCOMES:
+            continue
+        before = close_rows[t[close_rows] <= event["t"] + 1e-9]
+        if len(before) == 0:
+            continue
+        k = before[-1]
+        window = engaged[(t >= t[k] - ASSISTED_WITHIN) & (t <= t[k])]
+        rows.append({"trial": log_path.stem, "condition": trial_condition(log), "t": float(event["t"]),
+                     "outcome": event["code"], "assisted": bool(window.any())})
+    return rows
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("study", type=Path)
-    parser.add_argument("--csv", type=Path)
+    parser.add_argument("--csv", type=Path, help="the engagements, one row each")
     args = parser.parse_args(argv)
-    logs = sorted(p for p in (args.study / "trials").glob("*.arrows") if "_exp" in p.stem)
+    # The simulated participants' trials (sim_pNN_...): the noise-free control's are left out.
+    logs = sorted((args.study / "trials").glob("sim_p*.arrows"))
     if not logs:
-        parser.error(f"no exp or exp-nofilter trial logs in {args.study / 'trials'}")
-    rows = [row for path in logs for row in engagements(path)]
+        parser.error(f"no simulated participants' trial logs in {args.study / 'trials'}")
+    rows = [row for path in logs if "_exp" in path.stem for row in engagements(path)]
     cells = defaultdict(list)
     for row in rows:
         cells[row["condition"], row["collides"]].append(row["outcome"])
-    print(f"{len(rows)} engagements on a grasp ghost in {len(logs)} logs")
+    print(f"{len(rows)} engagements on a grasp ghost in the exp and exp-nofilter logs")
     print("| condition | ghost | engagements | then picked | then a pick failure |")
     print("| --- | --- | --- | --- | --- |")
     for (condition, collides), ends in sorted(cells.items()):
         picked = sum(e == "pickt" for e in ends)
         failed = sum(e in PAPER_FAILURES.pick for e in ends)
         print(f"| {condition} | {'colliding' if collides else 'free'} | {len(ends)} | {picked} | {failed} |")
+    picks = defaultdict(list)
+    for path in logs:
+        for row in pick_outcomes(path):
+            picks[row["condition"], row["assisted"]].append(row["outcome"])
+    print(f"\nPick outcomes in {len(logs)} logs, by whether the assist was engaged within "
+          f"{ASSISTED_WITHIN:g} s before the gripper closed:")
+    print("| condition | close | picks | erair | erpop | failed |")
+    print("| --- | --- | --- | --- | --- | --- |")
+    for (condition, assisted), ends in sorted(picks.items()):
+        counts = [sum(e == code for e in ends) for code in PICK_OUTCOMES]
+        print(f"| {condition} | {'assisted' if assisted else 'by hand'} | "
+              + " | ".join(map(str, counts)) + f" | {sum(counts[1:]) / len(ends):.0%} |")
     if args.csv and rows:
         with open(args.csv, "w", newline="") as f:
             writer = csv.DictWriter(f, fieldnames=list(rows[0]))

@@ -95,9 +95,10 @@ def test_a_release_reports_how_the_held_block_hung_and_what_followed(tmp_path):
 
 
 def test_an_engagement_on_a_ghost_reports_whether_it_collided_and_how_the_pick_ended(tmp_path):
-    """Two engagements in an exp-nofilter log on one block alone on the table: first on the
-    top-down grasp of it (free), then on the same hand pose 3 cm lower (the fingers in the
-    table); the first ended in a pick, the second in an air grasp."""
+    """An exp-nofilter log of one block alone on the table, a row every 1.5 s: an engagement on
+    the top-down grasp of it (free) and a close, a pick; one on the same hand pose 3 cm lower (the
+    fingers in the table) and a close, an air grasp; then a close by hand, the assist off for the
+    2 s before it, and the block slips out."""
     from pydrake.math import RollPitchYaw, RotationMatrix
 
     from teleop_drake.scenario import resolve_scenario_path
@@ -106,18 +107,25 @@ def test_an_engagement_on_a_ghost_reports_whether_it_collided_and_how_the_pick_e
     block = np.r_[0.5, 0.0, 0.016, 1.0, 0.0, 0.0, 0.0]
     q_down = RotationMatrix(RollPitchYaw(np.pi, 0.0, np.pi / 2)).ToQuaternion().wxyz()
     free, low = np.r_[0.5, 0.0, 0.026, q_down], np.r_[0.5, 0.0, -0.004, q_down]
-    engaged = [False, True, True, False, True, True]
-    ghost = [free, free, free, low, low, low]
-    events = {2: [{"code": "pickt", "block": "blue_0"}], 5: [{"code": "erair", "block": None}]}
+    engaged = [0, 1, 1, 0, 1, 1, 0, 0, 0]
+    closed = [0, 0, 1, 0, 0, 1, 0, 0, 1]
+    ghost = [free, free, free, low, low, low, low, low, low]
+    events = {2: [{"code": "pickt", "block": "blue_0"}], 5: [{"code": "erair", "block": None}],
+              8: [{"code": "erpop", "block": "blue_0"}]}
     path = tmp_path / "trials" / "sim_p00_1_exp-nofilter_c1_x.arrows"
     path.parent.mkdir()
     metadata = {"condition": "exp", "blocks": [{"name": "blue_0", "color": "blue", "size": [0.032] * 3}],
                 "scenario_yaml": resolve_scenario_path("study").read_text()}
     with TrialLogWriter(path, metadata) as writer:
-        for i in range(6):
-            writer.write_row({"t": 0.05 * i, "assist_engaged": engaged[i], "suggestion_kind": "grasp",
+        for i in range(9):
+            writer.write_row({"t": 1.5 * i, "assist_engaged": bool(engaged[i]),
+                              "gripper_closed": bool(closed[i]), "suggestion_kind": "grasp",
                               "suggestion_pose": ghost[i], "block_poses": block,
-                              "events": encode_events(events.get(i, []), t=0.05 * i)})
-    rows = load_script("offered_ghosts").engagements(path)
+                              "events": encode_events(events.get(i, []), t=1.5 * i)})
+    script = load_script("offered_ghosts")
+    rows = script.engagements(path)
     assert [(r["condition"], r["collides"], r["outcome"]) for r in rows] == [
         ("exp-nofilter", False, "pickt"), ("exp-nofilter", True, "erair")]
+    picks = script.pick_outcomes(path)
+    assert [(r["outcome"], r["assisted"]) for r in picks] == [
+        ("pickt", True), ("erair", True), ("erpop", False)]
