@@ -15,7 +15,8 @@ filter cannot make much difference to pick failures, and the negative control ca
 
 Then, for every pick outcome (pickt, erair, erpop) in every log: whether the gripper's closing
 before it came with the assist at work (engaged within ASSISTED_WITHIN seconds before the close)
-or by hand, per condition.
+or by hand, and if by hand, whether a grasp ghost was on offer within OFFERED_WITHIN seconds
+before it (in con none ever is), per condition.
 """
 
 from __future__ import annotations
@@ -39,6 +40,8 @@ from teleop_drake.study.data.trial_log import read_trial_log
 
 TABLE_ID = -1  # as assist/system.py's scene: the blocks, then the table
 ASSISTED_WITHIN = 2.0  # s: a close this soon after the assist moved the hand is the assist's
+OFFERED_WITHIN = 1.0  # s: a ghost on offer this soon before a close by hand was there to take
+CLOSES = ("assisted", "by hand, ghost on offer", "by hand, no ghost")
 PICK_OUTCOMES = ("pickt", *PAPER_FAILURES.pick)
 
 
@@ -83,11 +86,12 @@ def trial_condition(log) -> str:
 
 
 def pick_outcomes(log_path: Path) -> list[dict]:
-    """Every pick outcome of a log, with whether the close before it was assisted."""
+    """Every pick outcome of a log, with how the close before it came (one of CLOSES)."""
     log = read_trial_log(log_path)
     t = log.column("t")
     engaged = log.column("assist_engaged").astype(bool)
     closed = log.column("gripper_closed").astype(bool)
+    offered = log.column("suggestion_kind") == "grasp"
     close_rows = np.flatnonzero(closed & ~np.r_[False, closed[:-1]])
     rows = []
     for event in log.events:
@@ -97,9 +101,12 @@ def pick_outcomes(log_path: Path) -> list[dict]:
         if len(before) == 0:
             continue
         k = before[-1]
-        window = engaged[(t >= t[k] - ASSISTED_WITHIN) & (t <= t[k])]
+        if engaged[(t >= t[k] - ASSISTED_WITHIN) & (t <= t[k])].any():
+            close = CLOSES[0]
+        else:
+            close = CLOSES[1] if offered[(t >= t[k] - OFFERED_WITHIN) & (t <= t[k])].any() else CLOSES[2]
         rows.append({"trial": log_path.stem, "condition": trial_condition(log), "t": float(event["t"]),
-                     "outcome": event["code"], "assisted": bool(window.any())})
+                     "outcome": event["code"], "close": close})
     return rows
 
 
@@ -126,14 +133,15 @@ def main(argv=None) -> int:
     picks = defaultdict(list)
     for path in logs:
         for row in pick_outcomes(path):
-            picks[row["condition"], row["assisted"]].append(row["outcome"])
-    print(f"\nPick outcomes in {len(logs)} logs, by whether the assist was engaged within "
-          f"{ASSISTED_WITHIN:g} s before the gripper closed:")
+            picks[row["condition"], CLOSES.index(row["close"])].append(row["outcome"])
+    print(f"\nPick outcomes in {len(logs)} logs, by how the gripper's close came: the assist engaged "
+          f"within {ASSISTED_WITHIN:g} s before it, or by hand with a grasp ghost on offer within "
+          f"{OFFERED_WITHIN:g} s before it or without:")
     print("| condition | close | picks | erair | erpop | failed |")
     print("| --- | --- | --- | --- | --- | --- |")
-    for (condition, assisted), ends in sorted(picks.items()):
+    for (condition, close), ends in sorted(picks.items()):
         counts = [sum(e == code for e in ends) for code in PICK_OUTCOMES]
-        print(f"| {condition} | {'assisted' if assisted else 'by hand'} | "
+        print(f"| {condition} | {CLOSES[close]} | "
               + " | ".join(map(str, counts)) + f" | {sum(counts[1:]) / len(ends):.0%} |")
     if args.csv and rows:
         with open(args.csv, "w", newline="") as f:

@@ -98,7 +98,7 @@ def test_an_engagement_on_a_ghost_reports_whether_it_collided_and_how_the_pick_e
     """An exp-nofilter log of one block alone on the table, a row every 1.5 s: an engagement on
     the top-down grasp of it (free) and a close, a pick; one on the same hand pose 3 cm lower (the
     fingers in the table) and a close, an air grasp; then a close by hand, the assist off for the
-    2 s before it, and the block slips out."""
+    2 s before it and the ghost still on offer, and the block slips out."""
     from pydrake.math import RollPitchYaw, RotationMatrix
 
     from teleop_drake.scenario import resolve_scenario_path
@@ -127,5 +127,5 @@ def test_an_engagement_on_a_ghost_reports_whether_it_collided_and_how_the_pick_e
     assert [(r["condition"], r["collides"], r["outcome"]) for r in rows] == [
         ("exp-nofilter", False, "pickt"), ("exp-nofilter", True, "erair")]
     picks = script.pick_outcomes(path)
-    assert [(r["outcome"], r["assisted"]) for r in picks] == [
-        ("pickt", True), ("erair", True), ("erpop", False)]
+    assert [(r["outcome"], r["close"]) for r in picks] == [
+        ("pickt", "assisted"), ("erair", "assisted"), ("erpop", "by hand, ghost on offer")]
