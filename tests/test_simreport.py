@@ -148,6 +148,12 @@ def test_negative_control_sentence_follows_the_data(tmp_path):
     sentence = shrink_sentence(exp_con, off_con)
     assert "does not shrink" in sentence and "rigged" in sentence
     assert "shrinks" in shrink_sentence(off_con, exp_con)  # the other way round
+    # A shrink that the direct filter-off/on ratio gives no evidence for is within the noise; one
+    # it does (more pick failures with the filter off, CI above 1) is not.
+    unsure = replace(exp_con, ratio=1.04, ci=(0.72, 1.48), p=0.85, p_adjusted=0.85)
+    assert "within the noise: EXP-NOFILTER/EXP 1.04 [0.72, 1.48]" in shrink_sentence(off_con, exp_con, unsure)
+    sure = replace(unsure, ratio=1.9, ci=(1.3, 2.8), p=0.001, p_adjusted=0.003)
+    assert "within the noise" not in shrink_sentence(off_con, exp_con, sure)
     assert "no pick-failure advantage" in shrink_sentence(replace(exp_con, ratio=1.3), off_con)
     assert sum(control.signs["pick_failures"]) == 12 and control.unmatched == 0
 

@@ -11,7 +11,7 @@ sweep, so that neither can be pooled into it.
   clusters hold each exp trial and its repeat, or exact conditional intervals where an arm has no
   events), a sign test over the matched pairs, and the issue's check: EXP's pick-failure advantage
   over CON shrinks with the filter off when EXP-NOFILTER/CON lies above EXP/CON (its ratio moves
-  toward 1). Positive: the noise-free operator per condition, the upper bound, beside the main study.
+  toward 1), within the noise unless EXP-NOFILTER/EXP is itself above 1. Positive: the noise-free operator per condition, the upper bound, beside the main study.
 - Calibration: the calibration report (scripts/calibrate_operator.py) linked and embedded, and
   whether operators/person.py's ``calibrated`` skill is the fit it chose.
 - Sensitivity: a sweep directory (scripts/sensitivity_sweep.py), per skill variant the failures per
@@ -206,10 +206,12 @@ def negative_control(rows: Sequence[Row], main: RowSelection) -> NegativeControl
     return NegativeControl(fits, signs, unmatched)
 
 
-def shrink_sentence(exp_con: models.RateRatio, off_con: models.RateRatio) -> str:
+def shrink_sentence(exp_con: models.RateRatio, off_con: models.RateRatio,
+                    off_exp: models.RateRatio | None = None) -> str:
     """The issue's check in one sentence: EXP's pick-failure advantage over CON "shrinks" with the
     filter off when EXP-NOFILTER/CON is above EXP/CON (the ratio moves toward 1), else "does not
-    shrink"; no advantage (EXP/CON not below 1) leaves nothing to shrink."""
+    shrink"; no advantage (EXP/CON not below 1) leaves nothing to shrink. Given the direct ratio
+    EXP-NOFILTER/EXP, a shrink it gives no evidence for is said to be within the noise."""
     on, off = report._ratio_ci(exp_con.ratio, exp_con.ci), report._ratio_ci(off_con.ratio, off_con.ci)
     both = f"EXP-NOFILTER/CON {off} against EXP/CON {on}"
     if math.isnan(exp_con.ratio) or exp_con.ratio >= 1:
@@ -217,8 +219,13 @@ def shrink_sentence(exp_con: models.RateRatio, off_con: models.RateRatio) -> str
                 f"cannot show it shrinking.")
     if off_con.ratio > exp_con.ratio:
         past = " and past it (more pick failures than CON)" if off_con.ratio > 1 else ""
+        noise = ""
+        if off_exp is not None and not (off_exp.p_adjusted < 0.05 and off_exp.ci[0] > 1):
+            direct = report._ratio_ci(off_exp.ratio, off_exp.ci)
+            noise = (f"; but within the noise: EXP-NOFILTER/EXP {direct} gives no evidence that the "
+                     f"filter lowers pick failures")
         return (f"With the collision filter off, EXP's pick-failure advantage over CON shrinks: {both}, "
-                f"the ratio moves toward 1{past}.")
+                f"the ratio moves toward 1{past}{noise}.")
     return (f"With the collision filter off, EXP's pick-failure advantage over CON does not shrink: "
             f"{both}, the ratio does not move toward 1; by the issue's check the advantage does not "
             f"come from the collision filter, a sign that the operator model is rigged.")
@@ -243,7 +250,9 @@ def negative_lines(control: NegativeControl | str, depth: int) -> list[str]:
     if isinstance(control, str):
         return [*lines, control, ""]
     pick = control.fits["pick_failures"].ratios
-    lines += [f"- {shrink_sentence(pick[('exp', 'con')], pick[(NEGATIVE_CONTROL, 'con')])}",
+    shrink = shrink_sentence(pick[("exp", "con")], pick[(NEGATIVE_CONTROL, "con")],
+                             pick[(NEGATIVE_CONTROL, "exp")])
+    lines += [f"- {shrink}",
               f"- Filter off against on: {report.compare(pick[(NEGATIVE_CONTROL, 'exp')], 'pick failures')}",
               *(f"- {_sign_sentence(noun, control.signs[m])}" for m, noun in report.FAILURE_METRICS.items())]
     if control.unmatched:
