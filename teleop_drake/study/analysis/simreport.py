@@ -11,7 +11,8 @@ sweep, so that neither can be pooled into it.
   clusters hold each exp trial and its repeat, or exact conditional intervals where an arm has no
   events), a sign test over the matched pairs, and the issue's check: EXP's pick-failure advantage
   over CON shrinks with the filter off when EXP-NOFILTER/CON lies above EXP/CON (its ratio moves
-  toward 1), within the noise unless EXP-NOFILTER/EXP is itself above 1. Positive: the noise-free operator per condition, the upper bound, beside the main study.
+  toward 1), within the noise unless EXP-NOFILTER/EXP is itself above 1. Positive: the noise-free
+  operator per condition, the upper bound, beside the main study.
 - Calibration: the calibration report (scripts/calibrate_operator.py) linked and embedded, and
   whether operators/person.py's ``calibrated`` skill is the fit it chose.
 - Sensitivity: a sweep directory (scripts/sensitivity_sweep.py), per skill variant the failures per
