@@ -33,12 +33,12 @@ import yaml
 from teleop_drake.assist.collision import make_collision_filter
 from teleop_drake.assist.collision.types import Boxes, CandidatePoses
 from teleop_drake.assist.grasp import GraspPlanner
+from teleop_drake.messages import TABLE_ID
 from teleop_drake.scenario import scenario_from_dict
 from teleop_drake.sleep import quaternions_to_rotations
 from teleop_drake.study.data.metrics import PAPER_FAILURES
 from teleop_drake.study.data.trial_log import read_trial_log
 
-TABLE_ID = -1  # as assist/system.py's scene: the blocks, then the table
 ASSISTED_WITHIN = 2.0  # s: a close this soon after the assist moved the hand is the assist's
 OFFERED_WITHIN = 1.0  # s: a ghost on offer this soon before a close by hand was there to take
 CLOSES = ("assisted", "by hand, ghost on offer", "by hand, no ghost")

@@ -221,7 +221,7 @@ def shrink_sentence(exp_con: models.RateRatio, off_con: models.RateRatio,
     if off_con.ratio > exp_con.ratio:
         past = " and past it (more pick failures than CON)" if off_con.ratio > 1 else ""
         noise = ""
-        if off_exp is not None and not (off_exp.p_adjusted < 0.05 and off_exp.ci[0] > 1):
+        if off_exp is not None and not (off_exp.p_adjusted < report.ALPHA and off_exp.ci[0] > 1):
             direct = report._ratio_ci(off_exp.ratio, off_exp.ci)
             noise = (f"; but within the noise: EXP-NOFILTER/EXP {direct} gives no evidence that the "
                      f"filter lowers pick failures")
