@@ -22,7 +22,6 @@ before it (in con none ever is), per condition.
 from __future__ import annotations
 
 import argparse
-import csv
 import sys
 from collections import defaultdict
 from pathlib import Path
@@ -31,27 +30,17 @@ import numpy as np
 import yaml
 
 from teleop_drake.assist.collision import make_collision_filter
-from teleop_drake.assist.collision.types import Boxes, CandidatePoses
+from teleop_drake.assist.collision.types import CandidatePoses, blocks_and_table
 from teleop_drake.assist.grasp import GraspPlanner
-from teleop_drake.messages import TABLE_ID
 from teleop_drake.scenario import scenario_from_dict
 from teleop_drake.sleep import quaternions_to_rotations
-from teleop_drake.study.data.metrics import PAPER_FAILURES
+from teleop_drake.study.data.metrics import PAPER_FAILURES, write_csv
 from teleop_drake.study.data.trial_log import read_trial_log
 
 ASSISTED_WITHIN = 2.0  # s: a close this soon after the assist moved the hand is the assist's
 OFFERED_WITHIN = 1.0  # s: a ghost on offer this soon before a close by hand was there to take
 CLOSES = ("assisted", "by hand, ghost on offer", "by hand, no ghost")
 PICK_OUTCOMES = ("pickt", *PAPER_FAILURES.pick)
-
-
-def scene_at(poses: np.ndarray, sizes: np.ndarray, table) -> Boxes:
-    """The blocks at `poses` (n, 7: p_WB, q_WB wxyz), then the table, as the assist saw them."""
-    table_half = np.asarray(table.size, float) / 2
-    centers = np.vstack([poses[:, :3], [*table.center_xy, -table_half[2]]])
-    rotations = np.concatenate([quaternions_to_rotations(poses[:, 3:]), np.eye(3)[None]])
-    half = np.vstack([sizes / 2, table_half])
-    return Boxes(centers, rotations, half, np.append(np.arange(len(sizes)), TABLE_ID))
 
 
 def engagements(log_path: Path) -> list[dict]:
@@ -70,7 +59,9 @@ def engagements(log_path: Path) -> list[dict]:
     for k in np.flatnonzero(engaged & ~np.r_[False, engaged[:-1]]):  # each engagement's first row
         if kind[k] != "grasp":
             continue
-        planner.filter.set_scene(scene_at(poses[k], sizes, scenario.table))
+        planner.filter.set_scene(blocks_and_table(poses[k, :, :3], quaternions_to_rotations(poses[k, :, 3:]),
+                                                   sizes / 2, scenario.table.size,
+                                                   scenario.table.center_xy))
         R_WG = quaternions_to_rotations(pose[k, 3:][None])
         collides = bool(planner.filter.collides(CandidatePoses(R_WG, pose[k, :3][None]),
                                                 planner.hand_with_corridor, ())[0])
@@ -144,10 +135,7 @@ def main(argv=None) -> int:
         print(f"| {condition} | {CLOSES[close]} | "
               + " | ".join(map(str, counts)) + f" | {sum(counts[1:]) / len(ends):.0%} |")
     if args.csv and rows:
-        with open(args.csv, "w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-            writer.writeheader()
-            writer.writerows(rows)
+        write_csv(rows, args.csv)
     return 0
 
 

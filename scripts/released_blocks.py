@@ -12,13 +12,13 @@ that fell by tilt, for the blocks let go of within 2 cm of their support.
 from __future__ import annotations
 
 import argparse
-import csv
 import sys
 from pathlib import Path
 
 import numpy as np
 
 from teleop_drake.sleep import quaternions_to_rotations
+from teleop_drake.study.data.metrics import write_csv
 from teleop_drake.study.data.trial_log import read_trial_log
 
 OUTCOMES = ("place", "erfal", "erpmi", "erkno")
@@ -71,10 +71,7 @@ def main(argv=None) -> int:
         if off:
             print(f"{outcome}: held {np.median(off):.1f} mm (median) off the gripper's centre")
     if args.csv:
-        with open(args.csv, "w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-            writer.writeheader()
-            writer.writerows(rows)
+        write_csv(rows, args.csv)
     return 0
 
 

@@ -516,3 +516,22 @@ def test_implicit_assistance_state_lives_in_the_context(settled_blocks_config1, 
         gripper.set_path(gripper.GetMyMutableContextFromRoot(root), *paths[0])
 
     assert_state_lives_in_the_context(diagram, probe, times, prepare)
+
+
+def test_the_assist_sees_the_scene_that_the_clutter_was_built_as():
+    """Assistance.scene_boxes, from the blocks' body poses, is scene_boxes of the blocks' specs:
+    the same boxes, ids and table, so the scripts that rebuild the scene from logs see it too."""
+    from teleop_drake.assist.collision.types import scene_boxes
+    from teleop_drake.assist.system import Assistance
+    from teleop_drake.clutter import clutter_seed, generate_blocks
+    from teleop_drake.scenario import Scenario
+
+    s = Scenario()
+    blocks = generate_blocks(s.clutter, clutter_seed(s.clutter, "1"))
+    assistance = Assistance(None, None, range(len(blocks)), [b.size for b in blocks], s.table.size,
+                            s.table.center_xy, [0, 1])
+    seen = assistance.scene_boxes([b.X_WB for b in blocks])
+    built = scene_boxes(blocks, s.table.size, s.table.center_xy)
+    for field in ("centers", "rotations", "half_extents", "ids"):
+        np.testing.assert_array_equal(getattr(seen, field), getattr(built, field))
+    assert seen.ids[-1] == -1 and len(seen) == len(blocks) + 1

@@ -5,6 +5,8 @@ without simulating."""
 
 from __future__ import annotations
 
+import csv
+
 import numpy as np
 import pytest
 from script_modules import load_script
@@ -129,3 +131,7 @@ def test_an_engagement_on_a_ghost_reports_whether_it_collided_and_how_the_pick_e
     picks = script.pick_outcomes(path)
     assert [(r["outcome"], r["close"]) for r in picks] == [
         ("pickt", "assisted"), ("erair", "assisted"), ("erpop", "by hand, ghost on offer")]
+    assert script.main([str(tmp_path), "--csv", str(tmp_path / "engagements.csv")]) == 0
+    with open(tmp_path / "engagements.csv", newline="") as f:
+        written = list(csv.DictReader(f))
+    assert [(r["collides"], r["outcome"]) for r in written] == [("False", "pickt"), ("True", "erair")]

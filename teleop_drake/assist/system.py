@@ -7,11 +7,11 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
-from teleop_drake.assist.collision.types import Boxes
+from teleop_drake.assist.collision.types import Boxes, blocks_and_table
 from teleop_drake.assist.grasp import GraspPlanner
 from teleop_drake.assist.implicit import ImplicitPlanner, MotionWindow
 from teleop_drake.assist.place import PlacementPlanner, support_facet
-from teleop_drake.messages import NO_SUGGESTION, TABLE_ID, Held, Suggestion
+from teleop_drake.messages import NO_SUGGESTION, Held, Suggestion
 from teleop_drake.robot.geometry import HELD_OPENING, PAD_REGION
 
 
@@ -51,11 +51,8 @@ class Assistance(LeafSystem):
         self.implicit = implicit
         self._block_bodies = np.asarray(block_body_indices, dtype=int)
         self._fingers = tuple(int(i) for i in finger_body_indices)
-        n = len(self._block_bodies)
-        table_half = np.asarray(table_size, float) / 2
-        self._half_extents = np.vstack([np.asarray(block_sizes, float).reshape(n, 3) / 2, table_half])
-        self._table_center = np.array([*table_center_xy, -table_half[2]])
-        self._ids = np.append(np.arange(n), TABLE_ID)
+        self._block_half_extents = np.asarray(block_sizes, float).reshape(-1, 3) / 2
+        self._table = (tuple(table_size), tuple(table_center_xy))
         self.DeclareAbstractInputPort("X_WG", AbstractValue.Make(RigidTransform()))
         self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
         self.DeclareVectorInputPort("gripper_closed", 1)
@@ -86,9 +83,8 @@ class Assistance(LeafSystem):
     def scene_boxes(self, body_poses) -> Boxes:
         """The blocks at their current poses, then the table (id -1)."""
         poses = [body_poses[i] for i in self._block_bodies]
-        rotations = np.array([X.rotation().matrix() for X in poses] + [np.eye(3)])
-        centers = np.array([X.translation() for X in poses] + [self._table_center])
-        return Boxes(centers, rotations, self._half_extents, self._ids)
+        return blocks_and_table([X.translation() for X in poses], [X.rotation().matrix() for X in poses],
+                                self._block_half_extents, *self._table)
 
     def _held_block(self, X_WG: RigidTransform, body_poses, scene: Boxes, previous: Held | None):
         """The block between the closed fingers, or None."""

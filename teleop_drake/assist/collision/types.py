@@ -6,6 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from teleop_drake.messages import TABLE_ID
+
 
 @dataclass(frozen=True)
 class Boxes:
@@ -65,17 +67,23 @@ class PatternSelection:
     snap: int | None
 
 
+def blocks_and_table(centers, rotations, half_extents, table_size, table_center_xy) -> Boxes:
+    """Scene boxes: block i (id i) with centre `centers[i]`, rotation `rotations[i]` and half
+    extents `half_extents[i]`, then the table (id TABLE_ID), a level box of full extents
+    `table_size` with its top face at z = 0 over `table_center_xy`."""
+    table_half = np.asarray(table_size, float) / 2
+    n = len(centers)
+    return Boxes(
+        np.vstack([np.reshape(centers, (n, 3)), [*table_center_xy, -table_half[2]]]).astype(float),
+        np.concatenate([np.reshape(rotations, (n, 3, 3)), np.eye(3)[None]]).astype(float),
+        np.vstack([np.reshape(half_extents, (n, 3)), table_half]).astype(float),
+        np.append(np.arange(n), TABLE_ID).astype(int),
+    )
+
+
 def scene_boxes(blocks, table_size, table_center_xy) -> Boxes:
     """Scene boxes from `teleop_drake.station.BlockSpec`s (id = block index) and the table (id -1),
-    a box of full extents `table_size` with its top face at z = 0."""
-    size_z = table_size[2]
-    centers = [np.asarray(b.X_WB.translation()) for b in blocks] + [[*table_center_xy, -size_z / 2]]
-    rotations = [b.X_WB.rotation().matrix() for b in blocks] + [np.eye(3)]
-    half = [np.asarray(b.size) / 2 for b in blocks] + [np.asarray(table_size) / 2]
-    ids = list(range(len(blocks))) + [-1]
-    return Boxes(
-        np.array(centers, dtype=float),
-        np.array(rotations, dtype=float),
-        np.array(half, dtype=float),
-        np.array(ids, dtype=int),
-    )
+    as `blocks_and_table`."""
+    return blocks_and_table([b.X_WB.translation() for b in blocks],
+                            [b.X_WB.rotation().matrix() for b in blocks],
+                            [np.asarray(b.size) / 2 for b in blocks], table_size, table_center_xy)

@@ -169,21 +169,22 @@ def log_metrics(log: TrialLog, failures: FailureCodes = PAPER_FAILURES) -> dict[
             **trial_metrics(log.events, log.metadata, duration, failures)}
 
 
-def _fieldnames(rows: list[dict[str, Any]]) -> list[str]:
-    # The fixed COLUMNS order, restricted to the keys present, then any other keys in first-seen order.
+def write_csv(rows: list[dict[str, Any]], path: str | os.PathLike[str], columns=()) -> None:
+    """One CSV line per row: the `columns` present first, in that order, then any other keys in
+    first-seen order; None and absent as empty."""
     present = {key for row in rows for key in row}
-    names = [c for c in COLUMNS if c in present]
+    names = [c for c in columns if c in present]
     for row in rows:
         names += [key for key in row if key not in names]
-    return names
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=names, restval="")
+        writer.writeheader()
+        writer.writerows(rows)
 
 
 def write_metrics_csv(rows: list[dict[str, Any]], path: str | os.PathLike[str]) -> None:
     """One CSV line per trial, columns in a stable order (COLUMNS first); None and absent as empty."""
-    with open(path, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=_fieldnames(rows), restval="")
-        writer.writeheader()
-        writer.writerows(rows)
+    write_csv(rows, path, COLUMNS)
 
 
 def _fmt(value: Any, digits: int = 1) -> str:
