@@ -133,7 +133,13 @@ def test_report_keeps_controls_out_of_the_main_comparison(tmp_path):
     lines = [line for line in sens.splitlines() if line.startswith("| patience ×2 ")]
     assert len(lines) == 1 and lines[0].endswith("| IMP < CON < EXP | no |")
     assert "| perception_noise ×0.5 (" in sens and sens.count("| EXP < IMP < CON | yes |") == 5
-    assert "is the main study's in 5 of 6 variants" in sens
+    assert "is the main study's in 5 of 6 variants" in sens and "IMP and EXP below CON by pick " \
+        "failures per trial in 5 of them." in sens
+    assert lines[0].endswith("| no | IMP < CON < EXP | no |")
+    pooled = [line for line in sens.splitlines() if line.startswith("| pick failures | EXP/CON |")]
+    assert len(pooled) == 1 and "Pooled over the variants" in sens and "36 of the sweep's trials" in sens
+    # CON 4 a trial and EXP 1 (6 in one variant): (5 × 1 + 6) / (6 × 4) pooled; the main study's beside.
+    assert pooled[0].split(" | ")[2].startswith("0.46 [")
 
     assert "teleop-drake simstudy --participants 12 --skill calibrated --controls" in text
     assert "python scripts/sensitivity_sweep.py" in text and "`teleop-drake simreport study`" in text

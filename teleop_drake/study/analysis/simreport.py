@@ -17,7 +17,7 @@ sweep, so that neither can be pooled into it.
   whether operators/person.py's ``calibrated`` skill is the fit it chose.
 - Sensitivity: a sweep directory (scripts/sensitivity_sweep.py), per skill variant the failures per
   trial of each condition and whether the conditions' order by pick failures per trial is the main
-  study's.
+  study's; then the rate ratios pooled over the variants beside the main study's.
 - Method and Reproduce: the design from study.json and the commands.
 """
 
@@ -425,9 +425,11 @@ def sensitivity_lines(sweep: SimStudy | None, study: SimStudy, depth: int) -> li
     variants = {v["skill"]: v for v in (sweep.parameters.get("sweep") or {}).get("variants", ())}
     lines += [completeness(sweep, "Sweep: "), "",
               f"Main study's order by pick failures per trial: {ordering_text(main_order)}.", ""]
+    assisted = [c for c in conditions if c != "con"]
+    below = f"{' and '.join(label(c) for c in assisted)} below CON"
     header = ["variant", "skill", "trials", *(f"{label(c)} pick / place per trial" for c in conditions),
-              "order by pick failures", "as the main study"]
-    cells, same = [], 0
+              below, "order by pick failures", "as the main study"]
+    cells, same, fewer = [], 0, 0
     for skill in selection.skills or sorted({str(r.get("skill")) for r in sweep.rows}):
         rows = _analysed(RowSelection((skill,), tuple(conditions)).apply(sweep.rows)[0])
         pick = _per_trial(rows, conditions, "pick_failures")
@@ -435,20 +437,53 @@ def sensitivity_lines(sweep: SimStudy | None, study: SimStudy, depth: int) -> li
         order = ordering(pick)
         verdict = "-" if order is None or main_order is None else ("yes" if order == main_order else "no")
         same += verdict == "yes"
+        helped = ("-" if order is None or "con" not in pick
+                  else "yes" if all(pick[c] < pick["con"] for c in assisted) else "no")
+        fewer += helped == "yes"
         v = variants.get(skill)
         name = f"{v['parameter']} ×{v['factor']:g} ({v['value']:.3g})" if v else skill
         cells.append([name, f"`{skill}`", str(len(rows)),
-                      *(f"{fmt(pick[c])} / {fmt(place[c])}" for c in conditions), ordering_text(order),
-                      verdict])
+                      *(f"{fmt(pick[c])} / {fmt(place[c])}" for c in conditions), helped,
+                      ordering_text(order), verdict])
     lines += [report._markdown_table(header, cells), "",
               f"The order of the conditions by pick failures per trial is the main study's in {same} of "
-              f"{len(cells)} variants (ties count as a different order).", ""]
+              f"{len(cells)} variants (ties count as a different order); {below} by pick failures per "
+              f"trial in {fewer} of them.", ""]
+    lines += pooled_sweep_lines(sweep, main_rows, conditions)
     time_limits = sweep.parameters.get("time_limits") or [sweep.parameters.get("time_limit")]
     lines += [f"Sweep design: {sweep.parameters.get('design', {}).get('trials_per_cell', '?')} trial per "
               f"condition × configuration ({', '.join(sweep.parameters.get('configs') or ())}) × variant, "
               f"{', '.join(f'{t:g}' for t in time_limits if t is not None)} s trials; raw means per trial "
               f"(few trials: an order, not a test).", ""]
     return lines
+
+
+def pooled_sweep_lines(sweep: SimStudy, main_rows: Sequence[Row], conditions: Sequence[str]) -> list[str]:
+    """The sweep's rate ratios pooled over its variants, beside the main study's: the failure model
+    of the main comparison (GEE, each variant's simulated person a cluster, so the variant's own
+    level is the cluster's) fitted to all the sweep's trials of `conditions`."""
+    rows = _analysed(RowSelection(None, tuple(conditions)).apply(sweep.rows)[0])
+    if len({condition_of(r) for r in rows}) < 2:
+        return []
+    pairs = report.ratio_order(conditions)
+    cells, notes = [], []
+    for metric, noun in report.FAILURE_METRICS.items():
+        pooled = models.fit_counts(rows, metric, pairs, check=False)
+        main = models.fit_counts(main_rows, metric, pairs, check=False) if main_rows else None
+        for pair in pairs:
+            a = pooled.ratios[pair]
+            b = main.ratios.get(pair) if main is not None else None
+            cells.append([noun, f"{label(pair[0])}/{label(pair[1])}", report._ratio_ci(a.ratio, a.ci),
+                          fmt_p(a.p_adjusted), a.method,
+                          "-" if b is None else report._ratio_ci(b.ratio, b.ci)])
+        notes += [f"{noun}: {note}" for note in pooled.notes]
+    people = len({str(r.get("participant")) for r in rows})
+    return ["Pooled over the variants (the main comparison's failure model on all "
+            f"{len(rows)} of the sweep's trials, {people} simulated people as clusters: so few that "
+            "the sandwich intervals are approximate):", "",
+            report._markdown_table(["failures", "A/B", "sweep, pooled [95% CI]", "p (Holm)", "method",
+                                    "main study [95% CI]"], cells), "",
+            *([("Model notes: " + "; ".join(notes) + "."), ""] if notes else [])]
 
 
 # ------------------------------------------------------------------------------------- method, reproduce
