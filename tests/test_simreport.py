@@ -6,6 +6,7 @@ ordering check; and the sweep planner's variants (scripts/sensitivity_sweep.py),
 from __future__ import annotations
 
 import argparse
+import difflib
 import json
 import re
 from dataclasses import replace
@@ -254,3 +255,21 @@ def test_the_platform_each_trial_ran_on_is_reported_and_adjusted_for(tmp_path):
     write_metrics_csv(rows, directory / simstudy.SUMMARY_CSV)
     text = write_simreport(directory, tmp_path / "out", n_boot=N_BOOT).read_text()
     assert "Every main trial ran on one platform: python 3.11.7" in section(text, "## Where the trials ran")
+
+
+def test_the_committed_report_is_what_its_committed_data_give(tmp_path):
+    """docs/simstudy/report.md, regenerated from the summaries committed beside it (the study's and
+    the sweep's), is the committed text but for the lines that name directories: the figures the
+    README quotes come from the data in git, by the code in git."""
+    docs = Path(__file__).resolve().parent.parent / "docs" / "simstudy"
+    path = write_simreport(docs, tmp_path, title="Synthetic user study: study",
+                           calibration=docs / "calibration.md", sweep=docs / "sweep",
+                           command="teleop-drake simreport out/study --out docs/simstudy --sweep out/sweep")
+
+    def comparable(text: str) -> list[str]:
+        body = text.split("\n## Reproduce", 1)[0].splitlines()
+        return [line for line in body if not line.startswith("Fitted on con alone")]  # a relative link
+    fresh, committed = comparable(path.read_text()), comparable((docs / "report.md").read_text())
+    changed = "\n".join(difflib.unified_diff(committed, fresh, "committed", "regenerated", lineterm=""))
+    assert fresh == committed, (f"docs/simstudy/report.md is not what its data give now; if the change "
+                                f"is meant, regenerate it (Reproduce, its last line):\n{changed}")
