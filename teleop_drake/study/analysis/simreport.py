@@ -459,9 +459,10 @@ def sensitivity_lines(sweep: SimStudy | None, study: SimStudy, depth: int) -> li
 
 
 def pooled_sweep_lines(sweep: SimStudy, main_rows: Sequence[Row], conditions: Sequence[str]) -> list[str]:
-    """The sweep's rate ratios pooled over its variants, beside the main study's: the failure model
-    of the main comparison (GEE, each variant's simulated person a cluster, so the variant's own
-    level is the cluster's) fitted to all the sweep's trials of `conditions`."""
+    """The sweep's rate ratios pooled over its variants, beside the main study's: the main
+    comparison's failure model fitted to all the sweep's trials of `conditions`. Each variant's
+    simulated person is a cluster, so the ratios are marginal over the variants and the intervals
+    allow for a variant's trials going alike."""
     rows = _analysed(RowSelection(None, tuple(conditions)).apply(sweep.rows)[0])
     if len({condition_of(r) for r in rows}) < 2:
         return []
