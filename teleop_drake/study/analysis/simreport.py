@@ -464,15 +464,14 @@ def pooled_sweep_lines(sweep: SimStudy, main_rows: Sequence[Row], conditions: Se
     simulated person is a cluster, so the ratios are marginal over the variants and the intervals
     allow for a variant's trials going alike."""
     rows = _analysed(RowSelection(None, tuple(conditions)).apply(sweep.rows)[0])
-    if len({condition_of(r) for r in rows}) < 2:
+    pooled_fits = report.failure_models(rows, check=False)
+    if not pooled_fits:
         return []
-    pairs = report.ratio_order(conditions)
+    main_fits = report.failure_models(main_rows, check=False) if main_rows else {}
     cells, notes = [], []
     for metric, noun in report.FAILURE_METRICS.items():
-        pooled = models.fit_counts(rows, metric, pairs, check=False)
-        main = models.fit_counts(main_rows, metric, pairs, check=False) if main_rows else None
-        for pair in pairs:
-            a = pooled.ratios[pair]
+        pooled, main = pooled_fits[metric], main_fits.get(metric)
+        for pair, a in pooled.ratios.items():
             b = main.ratios.get(pair) if main is not None else None
             cells.append([noun, f"{label(pair[0])}/{label(pair[1])}", report._ratio_ci(a.ratio, a.ci),
                           fmt_p(a.p_adjusted), a.method,
